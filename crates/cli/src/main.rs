@@ -1,0 +1,65 @@
+//! `radar-slam`: radar odometry and SLAM for spinning FMCW radar in the Oxford Radar RobotCar
+//! format. Each subcommand lives in its own module under `commands/`.
+
+mod commands;
+
+use clap::{Parser, Subcommand};
+
+/// Radar odometry and SLAM for spinning FMCW radar (Oxford Radar RobotCar format).
+#[derive(Parser)]
+#[command(name = "radar-slam", version, about, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Summarise a dataset folder: scans, time span, geometry, gt coverage, problems.
+    Info(commands::info::Args),
+    /// Convert one polar scan to a Cartesian image (16-bit PNG or f32 .npy).
+    Cart(commands::cart::Args),
+    /// Simulate a realistic radar traversal into a folder in the Oxford layout.
+    Simulate(commands::simulate::Args),
+    /// Radar odometry over a dataset, written as a gt-format CSV with covariances.
+    Odometry(commands::odometry::Args),
+    /// Evaluate poses against ground truth: KITTI drift, ATE, per-frame errors.
+    Eval(commands::eval::Args),
+    /// Tune the softmax temperature so covariances are calibrated against gt.
+    Calibrate(commands::calibrate::Args),
+    /// Optimise a 2D pose graph (g2o format).
+    Pgo(commands::pgo::Args),
+    /// Run the full SLAM pipeline on a dataset and write every output.
+    Run(commands::run::Args),
+    /// Simulate a short urban drive, run SLAM on it, evaluate and show the outputs.
+    Demo(commands::demo::Args),
+    /// Print or check the pipeline configuration.
+    Config(commands::config::Args),
+    /// Print poses published over shared memory by `radar-slam run --publish`.
+    Listen(commands::listen::Args),
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Info(a) => commands::info::run(a),
+        Command::Cart(a) => commands::cart::run(a),
+        Command::Simulate(a) => commands::simulate::run(a),
+        Command::Odometry(a) => commands::odometry::run(a),
+        Command::Eval(a) => commands::eval::run(a),
+        Command::Calibrate(a) => commands::calibrate::run(a),
+        Command::Pgo(a) => commands::pgo::run(a),
+        Command::Run(a) => commands::run::run(a),
+        Command::Demo(a) => commands::demo::run(a),
+        Command::Config(a) => commands::config::run(a),
+        Command::Listen(a) => commands::listen::run(a),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            // One line: the error and its causes, never a panic trace.
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,1 @@
+//! trajectory evaluation: KITTI drift, ATE, RPE, Mahalanobis

@@ -1,0 +1,1 @@
+//! radar keypoints, weighted SVD and place embeddings

@@ -1,0 +1,1 @@
+//! ONNX Runtime discovery, model loading and contract checks

@@ -1,0 +1,1 @@
+//! sparse SE(2) pose-graph optimisation and loop-closure index

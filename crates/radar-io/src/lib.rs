@@ -1,0 +1,20 @@
+//! Oxford Radar RobotCar formats and the vocabulary every other crate uses.
+//!
+//! - [`PolarScan`]: one radar sweep decoded from (and encodable back to) the Oxford polar PNG.
+//! - [`cartesian`]: polar -> Cartesian conversion with the official SDK's conventions.
+//! - [`dataset`]: a folder in the Oxford layout, scans in time order, streaming reads.
+//! - [`gt`]: the `radar_odometry.csv` format (ground truth and our own odometry output).
+//! - [`se2`]: SE(2) poses, relative poses with covariance, timestamps.
+//!
+//! Conventions (DESIGN.md section 2): sensor frame x forward, y right, z down; yaw positive
+//! turns x towards y (a right turn); `T_a_b` is the pose of frame b in frame a; time is UNIX
+//! microseconds as `i64`.
+
+pub mod error;
+pub mod polar;
+pub mod se2;
+pub mod test_data;
+
+pub use error::{IoError, Result};
+pub use polar::{PolarScan, DEFAULT_RANGE_RESOLUTION_M, ENCODER_SIZE, METADATA_COLUMNS};
+pub use se2::{mid_timestamp, Pose2, RelativePose, StampedPose, TimestampUs};

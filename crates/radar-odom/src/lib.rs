@@ -1,0 +1,1 @@
+//! masked FFT correlative radar odometry with calibrated covariance

@@ -1,0 +1,1 @@
+//! realistic synthetic Navtech radar traversals in the Oxford layout

@@ -1,0 +1,1 @@
+//! the embeddable radar SLAM pipeline
