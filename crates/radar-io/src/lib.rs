@@ -11,10 +11,14 @@
 //! microseconds as `i64`.
 
 pub mod error;
+pub mod gt;
 pub mod polar;
 pub mod se2;
 pub mod test_data;
 
 pub use error::{IoError, Result};
 pub use polar::{PolarScan, DEFAULT_RANGE_RESOLUTION_M, ENCODER_SIZE, METADATA_COLUMNS};
-pub use se2::{mid_timestamp, Pose2, RelativePose, StampedPose, TimestampUs};
+pub use se2::{
+    compose, mid_timestamp, path_length, pose_from_xyyaw, pose_to_xyyaw, Pose2, RelativePose,
+    StampedPose, TimestampUs,
+};
