@@ -2,6 +2,7 @@
 //!
 //! - [`PolarScan`]: one radar sweep decoded from (and encodable back to) the Oxford polar PNG.
 //! - [`cartesian`]: polar -> Cartesian conversion with the official SDK's conventions.
+//! - [`raster`]: `.npy` (float32) and 16-bit PNG files of Cartesian images.
 //! - [`dataset`]: a folder in the Oxford layout, scans in time order, streaming reads.
 //! - [`gt`]: the `radar_odometry.csv` format (ground truth and our own odometry output).
 //! - [`se2`]: SE(2) poses, relative poses with covariance, timestamps.
@@ -10,12 +11,15 @@
 //! turns x towards y (a right turn); `T_a_b` is the pose of frame b in frame a; time is UNIX
 //! microseconds as `i64`.
 
+pub mod cartesian;
 pub mod error;
 pub mod gt;
 pub mod polar;
+pub mod raster;
 pub mod se2;
 pub mod test_data;
 
+pub use cartesian::{CartesianConfig, CartesianGrid, PolarSample};
 pub use error::{IoError, Result};
 pub use polar::{PolarScan, DEFAULT_RANGE_RESOLUTION_M, ENCODER_SIZE, METADATA_COLUMNS};
 pub use se2::{
