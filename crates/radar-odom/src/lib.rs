@@ -1,1 +1,33 @@
-//! masked FFT correlative radar odometry with calibrated covariance
+//! Masked FFT correlative radar odometry with calibrated covariance (Masking by Moving).
+//!
+//! Two consecutive scans become masked Cartesian images; for each candidate yaw the later
+//! image is rotated about the sensor and FFT cross-correlated with the earlier one, giving a
+//! [`CorrelationVolume`] over `(x, y, yaw)`. A softmax over the volume gives the pose
+//! (soft-argmax) and its 3x3 covariance.
+//!
+//! - [`DenseOdometry`]: scans in, `T_{k-1,k}` with covariance out (gt convention).
+//! - [`DenseMatcher`]: the matcher on Cartesian images, exact or fast.
+//! - [`mask`]: raw, classical (k-strongest / CA-CFAR) and the learned-mask hook.
+//! - [`calibration`]: the covariance temperature that makes Mahalanobis distances ~3.
+//!
+//! Frames (DESIGN.md section 2): x forward, y right, yaw positive = right turn; poses are
+//! `T_{k-1,k}`, the later scan's pose in the earlier scan's frame; metres and radians.
+
+pub mod calibration;
+mod cartesian;
+pub mod error;
+mod fft2;
+pub mod mask;
+pub mod matcher;
+pub mod odometry;
+mod rotate;
+pub mod volume;
+
+pub use calibration::{
+    calibrate_beta_cov, mahalanobis_squared, CalibrationFrame, CalibrationReport,
+};
+pub use error::OdomError;
+pub use mask::{CfarConfig, ClassicalMaskConfig, ImageMask, MaskConfig};
+pub use matcher::{DenseMatcher, FastModeConfig, MatchMode, MatchResult, MatcherConfig};
+pub use odometry::{DenseOdometry, DenseOdometryConfig};
+pub use volume::{Cell, CorrelationVolume, SoftmaxMoments};

@@ -1,0 +1,621 @@
+//! The dense correlative matcher of Masking by Moving: for every candidate yaw, rotate the
+//! later image about the sensor and FFT cross-correlate it with the earlier one, then take
+//! the softmax over the whole volume for the pose (soft-argmax) and its covariance.
+//!
+//! Pose convention: the result is `T_{k-1,k}`, the pose of the later scan in the earlier
+//! scan's frame (x forward, y right, yaw positive = right turn): a static point `p` of the
+//! later scan lies at `R(yaw) p + (x, y)` in the earlier one.
+
+use std::sync::Mutex;
+
+use nalgebra::{Matrix3, Vector2, Vector3};
+use ndarray::Array2;
+use radar_io::Pose2;
+use rayon::prelude::*;
+use realfft::num_complex::Complex32;
+use serde::{Deserialize, Serialize};
+
+use crate::error::OdomError;
+use crate::fft2::{Fft2, Fft2Work};
+use crate::rotate::Disk;
+use crate::volume::CorrelationVolume;
+
+/// How much of the correlation volume a match computes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum MatchMode {
+    /// Every candidate yaw over `[-theta_max, theta_max]` and every cell of the softmax:
+    /// the reference.
+    Exact,
+    /// Candidate yaws in a window about the prior, widened until the planes at its edges
+    /// carry negligible softmax weight, and only cells of non-negligible weight summed.
+    /// Same estimate as `Exact` to within rounding whenever the softmax is unimodal in yaw.
+    #[default]
+    Fast,
+}
+
+/// Settings of the fast mode.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FastModeConfig {
+    /// Candidate yaws evaluated first on each side of the prior (default 2, i.e. 5 planes).
+    pub theta_half_window: usize,
+    /// Planes and cells whose weight is below `exp(-tail)` times the peak's at the smaller
+    /// of the two temperatures are neglected (default 30: 1e-13, far below f32 rounding of
+    /// the volume itself; the window grows until its edge planes are below this).
+    pub tail: f64,
+}
+
+impl Default for FastModeConfig {
+    fn default() -> Self {
+        Self {
+            theta_half_window: 2,
+            tail: 30.0,
+        }
+    }
+}
+
+/// Settings of the dense matcher.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MatcherConfig {
+    /// Cartesian pixel size, metres (default 0.4).
+    pub resolution_m: f64,
+    /// Half side of the Cartesian image and of the translation search, metres (default 50:
+    /// 251 x 251 px at 0.4 m/px, FFT size 256).
+    pub half_extent_m: f64,
+    /// Largest candidate yaw magnitude, radians (default pi/12 = 15 deg).
+    pub theta_max_rad: f64,
+    /// Candidate yaw spacing, radians (default pi/360 = 0.5 deg: 61 candidates).
+    pub theta_step_rad: f64,
+    /// Softmax temperature for the pose (dimensionless, multiplies the normalised
+    /// correlation; default 400).
+    pub beta: f64,
+    /// Softmax temperature for the covariance (default 400 before calibration; set by
+    /// `radar-slam calibrate`).
+    pub beta_cov: f64,
+    /// Exact or fast evaluation (default fast).
+    pub mode: MatchMode,
+    /// Fast-mode settings.
+    pub fast: FastModeConfig,
+    /// Gaussian smoothing of both images before matching, standard deviation in metres
+    /// (default 0.4; 0 = none). It makes bilinear rotation nearly exact (otherwise the
+    /// unrotated candidate, the only one not blurred by interpolation, is penalised: a bias
+    /// towards non-zero yaw) and widens sharp correlation peaks so that the soft-argmax
+    /// interpolates between cells instead of locking onto one.
+    pub smoothing_m: f64,
+    /// Sub-cell refinement (default true): on each axis where the softmax at `beta` is
+    /// narrower than one cell (so the soft-argmax is locked to a cell centre), the pose is
+    /// the vertex of the parabola through the peak cell and its neighbours instead.
+    pub subcell_refinement: bool,
+    /// Standard deviation added in quadrature to x and y, metres (default 0.01): keeps the
+    /// information matrix finite when the softmax collapses onto one cell.
+    pub min_std_xy_m: f64,
+    /// Standard deviation added in quadrature to yaw, radians (default 1e-4).
+    pub min_std_yaw_rad: f64,
+}
+
+impl Default for MatcherConfig {
+    fn default() -> Self {
+        Self {
+            resolution_m: 0.4,
+            half_extent_m: 50.0,
+            theta_max_rad: std::f64::consts::PI / 12.0,
+            theta_step_rad: std::f64::consts::PI / 360.0,
+            beta: 400.0,
+            beta_cov: 400.0,
+            mode: MatchMode::Fast,
+            fast: FastModeConfig::default(),
+            smoothing_m: 0.4,
+            subcell_refinement: true,
+            min_std_xy_m: 0.01,
+            min_std_yaw_rad: 1e-4,
+        }
+    }
+}
+
+impl MatcherConfig {
+    /// Checks every field; the error names the one that is wrong.
+    pub fn validate(&self) -> Result<(), OdomError> {
+        let pos = |v: f64, name: &str| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(OdomError::Config(format!("{name} = {v} must be positive")))
+            }
+        };
+        pos(self.resolution_m, "resolution_m")?;
+        pos(self.half_extent_m, "half_extent_m")?;
+        pos(self.theta_step_rad, "theta_step_rad")?;
+        pos(self.beta, "beta")?;
+        pos(self.beta_cov, "beta_cov")?;
+        pos(self.fast.tail, "fast.tail")?;
+        if !(self.theta_max_rad.is_finite() && self.theta_max_rad >= 0.0) {
+            return Err(OdomError::Config(format!(
+                "theta_max_rad = {} must be >= 0",
+                self.theta_max_rad
+            )));
+        }
+        if self.theta_max_rad >= std::f64::consts::FRAC_PI_2 {
+            return Err(OdomError::Config(format!(
+                "theta_max_rad = {} must be below pi/2 (use Fourier-Mellin for any rotation)",
+                self.theta_max_rad
+            )));
+        }
+        let half_px = self.half_extent_m / self.resolution_m;
+        if !(2.0..=4096.0).contains(&half_px) {
+            return Err(OdomError::Config(format!(
+                "half_extent_m / resolution_m = {half_px:.1} px must be within 2..4096"
+            )));
+        }
+        if self.theta_max_rad / self.theta_step_rad > 10_000.0 {
+            return Err(OdomError::Config(
+                "theta_max_rad / theta_step_rad exceeds 10000 candidates".into(),
+            ));
+        }
+        for (v, name) in [
+            (self.min_std_xy_m, "min_std_xy_m"),
+            (self.min_std_yaw_rad, "min_std_yaw_rad"),
+            (self.smoothing_m, "smoothing_m"),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(OdomError::Config(format!("{name} = {v} must be >= 0")));
+            }
+        }
+        Ok(())
+    }
+
+    /// Cartesian image side in pixels: `2 * round(half_extent / resolution) + 1`, the radar
+    /// at the centre pixel.
+    pub fn width_px(&self) -> usize {
+        2 * (self.half_extent_m / self.resolution_m).round() as usize + 1
+    }
+
+    /// Candidate yaws, radians: `i * step` for `i` in `-m..=m`, `m = round(theta_max / step)`.
+    pub fn thetas(&self) -> Vec<f64> {
+        let m = (self.theta_max_rad / self.theta_step_rad).round() as i64;
+        (-m..=m).map(|i| i as f64 * self.theta_step_rad).collect()
+    }
+}
+
+/// The outcome of one match.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MatchResult {
+    /// `T_{k-1,k}` (soft-argmax at `beta`), metres and radians.
+    pub pose: Pose2,
+    /// Covariance of `(x, y, yaw)`: softmax spread at `beta_cov` about `pose`, plus the
+    /// configured floors.
+    pub covariance: Matrix3<f64>,
+    /// Largest normalised correlation in the volume (0 for empty images).
+    pub peak_correlation: f64,
+    /// Candidate yaws computed (all of them in exact mode).
+    pub planes_evaluated: usize,
+}
+
+/// The spectrum and energy of a disk-masked image.
+struct Reference {
+    spectrum: Vec<Complex32>,
+    energy: f64,
+    loaded: bool,
+}
+
+/// Per-thread buffers.
+struct Workspace {
+    fft: Fft2Work,
+    image: Vec<f32>,
+    spectrum: Vec<Complex32>,
+}
+
+/// FFT correlative matcher for one grid geometry; plans and buffers are made once and
+/// reused (no allocation per match).
+pub struct DenseMatcher {
+    config: MatcherConfig,
+    fft: Fft2,
+    disk: Disk,
+    reference: Reference,
+    next_reference: Reference,
+    padded: Vec<f32>,
+    volume: CorrelationVolume,
+    workspaces: Vec<Mutex<Workspace>>,
+    selected: Vec<bool>,
+    thetas: Vec<f64>,
+    /// Image smoothing applied before rotation and correlation.
+    smoothing: GaussianBlur,
+    /// The smoothed input image (`w x w`).
+    smoothed: Array2<f32>,
+    /// Scratch for the separable blur.
+    blur_scratch: Vec<f32>,
+}
+
+impl DenseMatcher {
+    /// Plans FFTs and allocates buffers for `config`'s grid.
+    pub fn new(config: MatcherConfig) -> Result<Self, OdomError> {
+        config.validate()?;
+        let w = config.width_px();
+        let n = w.next_power_of_two().max(4);
+        let fft = Fft2::new(n);
+        let thetas = config.thetas();
+        let k = thetas.len();
+        let make_ref = || Reference {
+            spectrum: vec![Complex32::new(0.0, 0.0); fft.spectrum_len()],
+            energy: 0.0,
+            loaded: false,
+        };
+        let workspaces = (0..rayon::current_num_threads() + 1)
+            .map(|_| {
+                Mutex::new(Workspace {
+                    fft: fft.workspace(),
+                    image: vec![0.0; n * n],
+                    spectrum: vec![Complex32::new(0.0, 0.0); fft.spectrum_len()],
+                })
+            })
+            .collect();
+        let smoothing = GaussianBlur::new(config.smoothing_m / config.resolution_m);
+        Ok(Self {
+            config,
+            smoothing,
+            smoothed: Array2::zeros((w, w)),
+            blur_scratch: vec![0.0; w * w],
+            disk: Disk::new(w),
+            reference: make_ref(),
+            next_reference: make_ref(),
+            padded: vec![0.0; n * n],
+            volume: CorrelationVolume::new(n, config.resolution_m, thetas.clone()),
+            thetas,
+            workspaces,
+            selected: vec![false; k],
+            fft,
+        })
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &MatcherConfig {
+        &self.config
+    }
+
+    /// Side of the square Cartesian images this matcher takes, pixels.
+    pub fn width_px(&self) -> usize {
+        self.disk.width()
+    }
+
+    /// The correlation volume of the last match (for calibration and inspection).
+    pub fn volume(&self) -> &CorrelationVolume {
+        &self.volume
+    }
+
+    /// Replaces the temperatures (e.g. after calibration); the grid is unchanged.
+    pub fn set_temperatures(&mut self, beta: f64, beta_cov: f64) -> Result<(), OdomError> {
+        let mut c = self.config;
+        c.beta = beta;
+        c.beta_cov = beta_cov;
+        c.validate()?;
+        self.config = c;
+        Ok(())
+    }
+
+    fn check_image(&self, image: &Array2<f32>, what: &str) -> Result<(), OdomError> {
+        let w = self.width_px();
+        if image.dim() != (w, w) {
+            return Err(OdomError::InvalidInput(format!(
+                "{what} image is {:?}, the matcher expects {w} x {w} px",
+                image.dim()
+            )));
+        }
+        if image.iter().any(|v| !v.is_finite()) {
+            return Err(OdomError::InvalidInput(format!(
+                "{what} image holds NaN or infinite values"
+            )));
+        }
+        Ok(())
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn load_into(
+        fft: &Fft2,
+        disk: &Disk,
+        padded: &mut [f32],
+        work: &mut Fft2Work,
+        image: &Array2<f32>,
+        target: &mut Reference,
+    ) -> Result<(), OdomError> {
+        let flat = image
+            .as_slice()
+            .ok_or_else(|| OdomError::InvalidInput("image is not in standard layout".into()))?;
+        target.energy = disk.copy_into(flat, padded, fft.n());
+        fft.forward(padded, work, &mut target.spectrum)?;
+        target.loaded = true;
+        Ok(())
+    }
+
+    /// Makes `image` the earlier (fixed) image of the next [`Self::match_next`].
+    pub fn set_reference(&mut self, image: &Array2<f32>) -> Result<(), OdomError> {
+        self.check_image(image, "reference")?;
+        self.smoothing
+            .apply(image, &mut self.smoothed, &mut self.blur_scratch);
+        let mut ws = self.workspaces[0]
+            .lock()
+            .map_err(|_| OdomError::InvalidInput("matcher workspace poisoned".into()))?;
+        Self::load_into(
+            &self.fft,
+            &self.disk,
+            &mut self.padded,
+            &mut ws.fft,
+            &self.smoothed,
+            &mut self.reference,
+        )
+    }
+
+    /// Matches two images: `earlier` (scan k-1) and `later` (scan k), both `w x w` Cartesian
+    /// images in the SDK layout (row 0 forward), pixel values >= 0. `prior` centres the fast
+    /// mode's yaw window (e.g. a constant-velocity prediction); it does not bias the result.
+    pub fn match_images(
+        &mut self,
+        earlier: &Array2<f32>,
+        later: &Array2<f32>,
+        prior: Option<&Pose2>,
+    ) -> Result<MatchResult, OdomError> {
+        self.set_reference(earlier)?;
+        self.match_next(later, prior)
+    }
+
+    /// Matches `later` against the current reference, then makes `later` the reference for
+    /// the next call (its spectrum is computed once and reused: the streaming path).
+    pub fn match_next(
+        &mut self,
+        later: &Array2<f32>,
+        prior: Option<&Pose2>,
+    ) -> Result<MatchResult, OdomError> {
+        self.check_image(later, "later")?;
+        if !self.reference.loaded {
+            return Err(OdomError::InvalidInput(
+                "no reference image: call set_reference first".into(),
+            ));
+        }
+        self.smoothing
+            .apply(later, &mut self.smoothed, &mut self.blur_scratch);
+        let smoothed = std::mem::replace(&mut self.smoothed, Array2::zeros((0, 0)));
+        let result = self.match_smoothed(&smoothed, prior);
+        self.smoothed = smoothed;
+        result
+    }
+
+    fn match_smoothed(
+        &mut self,
+        later: &Array2<f32>,
+        prior: Option<&Pose2>,
+    ) -> Result<MatchResult, OdomError> {
+        let flat = later
+            .as_slice()
+            .ok_or_else(|| OdomError::InvalidInput("image is not in standard layout".into()))?;
+        let k = self.volume.thetas().len();
+        self.volume.begin();
+        self.selected.fill(false);
+        let beta_min = self.config.beta.min(self.config.beta_cov);
+        let tail = self.config.fast.tail;
+        match self.config.mode {
+            MatchMode::Exact => {
+                self.selected.fill(true);
+                self.compute_planes(flat)?;
+            }
+            MatchMode::Fast => {
+                let prior_yaw = prior.map(|p| p.rotation.angle()).unwrap_or(0.0);
+                let m = (k / 2) as i64;
+                let centre = ((prior_yaw / self.config.theta_step_rad).round() as i64 + m)
+                    .clamp(0, k as i64 - 1) as usize;
+                let hw = self.config.fast.theta_half_window.max(1);
+                let (mut lo, mut hi) = (centre.saturating_sub(hw), (centre + hw).min(k - 1));
+                for i in lo..=hi {
+                    self.selected[i] = true;
+                }
+                self.compute_planes(flat)?;
+                loop {
+                    let gmax = self.volume.max().map(|(g, _)| g as f64).unwrap_or(0.0);
+                    let heavy = |i: usize, v: &CorrelationVolume| {
+                        beta_min * (gmax - v.plane_max(i) as f64) < tail
+                    };
+                    let grow_lo = lo > 0 && heavy(lo, &self.volume);
+                    let grow_hi = hi + 1 < k && heavy(hi, &self.volume);
+                    if !grow_lo && !grow_hi {
+                        break;
+                    }
+                    self.selected.fill(false);
+                    if grow_lo {
+                        let nlo = lo.saturating_sub(hw);
+                        self.selected[nlo..lo].fill(true);
+                        lo = nlo;
+                    }
+                    if grow_hi {
+                        let nhi = (hi + hw).min(k - 1);
+                        self.selected[hi + 1..=nhi].fill(true);
+                        hi = nhi;
+                    }
+                    self.compute_planes(flat)?;
+                }
+            }
+        }
+        let gate = match self.config.mode {
+            MatchMode::Exact => None,
+            MatchMode::Fast => Some(tail),
+        };
+        let peak = self.volume.max().map(|(g, _)| g as f64).unwrap_or(0.0);
+        let pose_m = self
+            .volume
+            .softmax_moments(self.config.beta, gate)
+            .ok_or_else(|| OdomError::InvalidInput("empty correlation volume".into()))?;
+        let cov_m = self
+            .volume
+            .softmax_moments(self.config.beta_cov, gate)
+            .ok_or_else(|| OdomError::InvalidInput("empty correlation volume".into()))?;
+        let mut p = pose_m.mean;
+        if self.config.subcell_refinement {
+            // where the softmax has collapsed below the grid, the soft-argmax is locked to a
+            // cell centre: take the parabolic sub-cell peak on those axes instead
+            if let Some(r) = self.volume.refined_peak() {
+                let spread = pose_m.spread_about(&p);
+                let cells = [
+                    self.config.resolution_m,
+                    self.config.resolution_m,
+                    self.config.theta_step_rad,
+                ];
+                for a in 0..3 {
+                    if spread[(a, a)].sqrt() < cells[a] && (r[a] - p[a]).abs() < cells[a] {
+                        p[a] = r[a];
+                    }
+                }
+            }
+        }
+        let mut covariance = cov_m.spread_about(&p);
+        let fxy = self.config.min_std_xy_m.powi(2);
+        let fyaw = self.config.min_std_yaw_rad.powi(2);
+        covariance[(0, 0)] += fxy;
+        covariance[(1, 1)] += fxy;
+        covariance[(2, 2)] += fyaw;
+        let planes_evaluated = self.volume.evaluated_count();
+
+        // the later image becomes the next reference (its unrotated spectrum)
+        {
+            let mut ws = self.workspaces[0]
+                .lock()
+                .map_err(|_| OdomError::InvalidInput("matcher workspace poisoned".into()))?;
+            Self::load_into(
+                &self.fft,
+                &self.disk,
+                &mut self.padded,
+                &mut ws.fft,
+                later,
+                &mut self.next_reference,
+            )?;
+        }
+        std::mem::swap(&mut self.reference, &mut self.next_reference);
+
+        Ok(MatchResult {
+            pose: Pose2::new(Vector2::new(p.x, p.y), p.z),
+            covariance,
+            peak_correlation: peak,
+            planes_evaluated,
+        })
+    }
+
+    /// Computes the selected planes that are not yet evaluated, in parallel.
+    fn compute_planes(&mut self, later: &[f32]) -> Result<(), OdomError> {
+        let n = self.fft.n();
+        let scale = 1.0 / (n as f64 * n as f64);
+        let fft = &self.fft;
+        let disk = &self.disk;
+        let reference = &self.reference;
+        let workspaces = &self.workspaces;
+        let selected = &self.selected;
+        let thetas = &self.thetas;
+        self.volume
+            .planes_mut()
+            .filter(|(k, _)| selected[*k])
+            .try_for_each(|(k, (plane, pmax))| {
+                let slot = rayon::current_thread_index()
+                    .map(|i| i.min(workspaces.len() - 1))
+                    .unwrap_or(workspaces.len() - 1);
+                let mut guard = workspaces[slot]
+                    .lock()
+                    .map_err(|_| OdomError::InvalidInput("matcher workspace poisoned".into()))?;
+                let ws = &mut *guard;
+                {
+                    let e2 = disk.rotate_into(later, thetas[k], &mut ws.image, n);
+                    fft.forward(&ws.image, &mut ws.fft, &mut ws.spectrum)?;
+                    for (b, a) in ws.spectrum.iter_mut().zip(&reference.spectrum) {
+                        *b = a * b.conj();
+                    }
+                    fft.inverse(&mut ws.spectrum, &mut ws.fft, plane)?;
+                    let denom = (reference.energy * e2).sqrt();
+                    let s = if denom > 1e-20 {
+                        (scale / denom) as f32
+                    } else {
+                        0.0
+                    };
+                    let mut m = f32::NEG_INFINITY;
+                    for v in plane.iter_mut() {
+                        *v *= s;
+                        m = m.max(*v);
+                    }
+                    *pmax = m;
+                }
+                Ok::<(), OdomError>(())
+            })?;
+        for k in 0..self.selected.len() {
+            if self.selected[k] {
+                self.volume.mark_evaluated(k);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `(x, y, yaw)` of a pose.
+pub(crate) fn xyyaw(p: &Pose2) -> Vector3<f64> {
+    Vector3::new(p.translation.x, p.translation.y, p.rotation.angle())
+}
+
+/// Separable Gaussian blur of a square image (zero outside), truncated at 3 sigma.
+#[derive(Debug, Clone)]
+struct GaussianBlur {
+    kernel: Vec<f32>,
+}
+
+impl GaussianBlur {
+    /// A blur of `sigma_px` pixels (`<= 0`: the identity).
+    fn new(sigma_px: f64) -> Self {
+        if sigma_px <= 0.0 {
+            return Self { kernel: vec![1.0] };
+        }
+        let r = (3.0 * sigma_px).ceil() as i64;
+        let mut k: Vec<f32> = (-r..=r)
+            .map(|i| (-(i * i) as f64 / (2.0 * sigma_px * sigma_px)).exp() as f32)
+            .collect();
+        let s: f32 = k.iter().sum();
+        k.iter_mut().for_each(|v| *v /= s);
+        Self { kernel: k }
+    }
+
+    /// `out = blur(src)`; `scratch` holds `w * w` values.
+    fn apply(&self, src: &Array2<f32>, out: &mut Array2<f32>, scratch: &mut [f32]) {
+        let (h, w) = src.dim();
+        if out.dim() != (h, w) {
+            *out = Array2::zeros((h, w));
+        }
+        let (Some(s), Some(o)) = (src.as_slice(), out.as_slice_mut()) else {
+            out.assign(src);
+            return;
+        };
+        if self.kernel.len() == 1 {
+            o.copy_from_slice(s);
+            return;
+        }
+        let r = self.kernel.len() / 2;
+        // rows
+        for i in 0..h {
+            let row = &s[i * w..(i + 1) * w];
+            let dst = &mut scratch[i * w..(i + 1) * w];
+            for (j, d) in dst.iter_mut().enumerate() {
+                let lo = j.saturating_sub(r);
+                let hi = (j + r).min(w - 1);
+                let mut acc = 0.0f32;
+                for (jj, &v) in row.iter().enumerate().take(hi + 1).skip(lo) {
+                    acc += v * self.kernel[jj + r - j];
+                }
+                *d = acc;
+            }
+        }
+        // columns
+        o.fill(0.0);
+        for i in 0..h {
+            let lo = i.saturating_sub(r);
+            let hi = (i + r).min(h - 1);
+            let dst = &mut o[i * w..(i + 1) * w];
+            for ii in lo..=hi {
+                let k = self.kernel[ii + r - i];
+                let srow = &scratch[ii * w..(ii + 1) * w];
+                for (d, &v) in dst.iter_mut().zip(srow) {
+                    *d += k * v;
+                }
+            }
+        }
+    }
+}
