@@ -12,6 +12,7 @@
 //! microseconds as `i64`.
 
 pub mod cartesian;
+pub mod dataset;
 pub mod error;
 pub mod gt;
 pub mod polar;
@@ -20,6 +21,7 @@ pub mod se2;
 pub mod test_data;
 
 pub use cartesian::{CartesianConfig, CartesianGrid, PolarSample};
+pub use dataset::{Dataset, Problem, ScanEntry, ScanStream, Severity, StreamOptions};
 pub use error::{IoError, Result};
 pub use polar::{PolarScan, DEFAULT_RANGE_RESOLUTION_M, ENCODER_SIZE, METADATA_COLUMNS};
 pub use se2::{
