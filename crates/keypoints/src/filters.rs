@@ -1,0 +1,197 @@
+//! Image filters used by the classical front end: separable Gaussian blur (exact kernel for
+//! small sigma, three box passes for large sigma), gradient magnitude and bilinear sampling.
+//!
+//! Images are `ndarray::Array2<f32>` in row-major (row, column) order; sigmas are in pixels.
+//! Outside the image counts as zero (radar images are zero beyond the data).
+
+use ndarray::Array2;
+
+/// Sigma (pixels) from which the blur uses three box passes instead of an exact kernel.
+const BOX_SIGMA_PX: f32 = 1.5;
+
+/// Gaussian blur of `img` with standard deviation `sigma_px` (pixels); `sigma_px <= 0`
+/// returns a copy.
+///
+/// Both axes run as column passes (vectorisable row-vector arithmetic) with a transpose in
+/// between.
+pub fn gaussian_blur(img: &Array2<f32>, sigma_px: f32) -> Array2<f32> {
+    if sigma_px <= 0.0 {
+        return img.clone();
+    }
+    let (h, w) = img.dim();
+    let src = img.as_standard_layout();
+    let mut a = src.as_slice().expect("standard layout").to_vec();
+    let mut b = vec![0.0f32; h * w];
+    let pass = |src: &mut Vec<f32>, tmp: &mut Vec<f32>, rows: usize, cols: usize| {
+        if sigma_px < BOX_SIGMA_PX {
+            convolve_cols(src, tmp, rows, cols, &gaussian_kernel(sigma_px));
+            std::mem::swap(src, tmp);
+        } else {
+            // Three boxes of width 2r+1 have variance 3 ((2r+1)^2 - 1) / 12.
+            let r = (((4.0 * sigma_px * sigma_px + 1.0).sqrt() - 1.0) / 2.0).round() as usize;
+            for _ in 0..3 {
+                box_cols(src, tmp, rows, cols, r.max(1));
+                std::mem::swap(src, tmp);
+            }
+        }
+    };
+    pass(&mut a, &mut b, h, w);
+    transpose(&a, &mut b, h, w);
+    std::mem::swap(&mut a, &mut b);
+    pass(&mut a, &mut b, w, h);
+    transpose(&a, &mut b, w, h);
+    Array2::from_shape_vec((h, w), b).expect("shape")
+}
+
+/// Transposes a row-major `h x w` image into `dst` (`w x h`), in cache-friendly blocks.
+fn transpose(src: &[f32], dst: &mut [f32], h: usize, w: usize) {
+    const BLOCK: usize = 32;
+    for i0 in (0..h).step_by(BLOCK) {
+        for j0 in (0..w).step_by(BLOCK) {
+            for i in i0..(i0 + BLOCK).min(h) {
+                for j in j0..(j0 + BLOCK).min(w) {
+                    dst[j * h + i] = src[i * w + j];
+                }
+            }
+        }
+    }
+}
+
+/// Normalised 1-D Gaussian kernel truncated at 3 sigma.
+fn gaussian_kernel(sigma: f32) -> Vec<f32> {
+    let radius = (3.0 * sigma).ceil().max(1.0) as i32;
+    let mut k: Vec<f32> = (-radius..=radius)
+        .map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp())
+        .collect();
+    let sum: f32 = k.iter().sum();
+    k.iter_mut().for_each(|v| *v /= sum);
+    k
+}
+
+fn convolve_cols(src: &[f32], dst: &mut [f32], h: usize, w: usize, k: &[f32]) {
+    let r = k.len() / 2;
+    for i in 0..h {
+        let out = &mut dst[i * w..(i + 1) * w];
+        out.iter_mut().for_each(|v| *v = 0.0);
+        let lo = i.saturating_sub(r);
+        let hi = (i + r).min(h - 1);
+        for ii in lo..=hi {
+            let kv = k[ii + r - i];
+            let row = &src[ii * w..(ii + 1) * w];
+            for (o, &v) in out.iter_mut().zip(row) {
+                *o += kv * v;
+            }
+        }
+    }
+}
+
+/// Box mean of width 2r+1 along columns (zero outside).
+fn box_cols(src: &[f32], dst: &mut [f32], h: usize, w: usize, r: usize) {
+    let norm = 1.0 / (2 * r + 1) as f32;
+    let mut acc = vec![0.0f32; w];
+    for row in src.chunks_exact(w).take(r.min(h)) {
+        acc.iter_mut().zip(row).for_each(|(a, &v)| *a += v);
+    }
+    for i in 0..h {
+        if i + r < h {
+            let add = &src[(i + r) * w..(i + r + 1) * w];
+            acc.iter_mut().zip(add).for_each(|(a, &v)| *a += v);
+        }
+        if i > r {
+            let sub = &src[(i - r - 1) * w..(i - r) * w];
+            acc.iter_mut().zip(sub).for_each(|(a, &v)| *a -= v);
+        }
+        let out = &mut dst[i * w..(i + 1) * w];
+        out.iter_mut().zip(&acc).for_each(|(o, &a)| *o = a * norm);
+    }
+}
+
+/// Gradient magnitude by central differences (zero on the border).
+pub fn gradient_magnitude(img: &Array2<f32>) -> Array2<f32> {
+    let (h, w) = img.dim();
+    let mut out = Array2::<f32>::zeros((h, w));
+    for i in 1..h.saturating_sub(1) {
+        for j in 1..w.saturating_sub(1) {
+            let gx = img[[i, j + 1]] - img[[i, j - 1]];
+            let gy = img[[i + 1, j]] - img[[i - 1, j]];
+            out[[i, j]] = 0.5 * (gx * gx + gy * gy).sqrt();
+        }
+    }
+    out
+}
+
+/// Top-left corner `(i, j)` and fractions `(fu, fv)` of the bilinear neighbourhood of
+/// fractional pixel `(u, v)`, or `None` unless `0 <= u <= h-1` and `0 <= v <= w-1`.
+pub fn bilinear_corner(u: f64, v: f64, h: usize, w: usize) -> Option<(usize, usize, f32, f32)> {
+    if h < 2 || w < 2 || !(u >= 0.0 && v >= 0.0 && u <= (h - 1) as f64 && v <= (w - 1) as f64) {
+        return None;
+    }
+    let i = (u.floor() as usize).min(h - 2);
+    let j = (v.floor() as usize).min(w - 2);
+    Some((i, j, (u - i as f64) as f32, (v - j as f64) as f32))
+}
+
+/// Bilinear sample of `img` at fractional pixel `(u, v)`; `None` outside the image.
+pub fn bilinear(img: &Array2<f32>, u: f64, v: f64) -> Option<f32> {
+    let (h, w) = img.dim();
+    let (i, j, fu, fv) = bilinear_corner(u, v, h, w)?;
+    let a = img[[i, j]] + (img[[i, j + 1]] - img[[i, j]]) * fv;
+    let b = img[[i + 1, j]] + (img[[i + 1, j + 1]] - img[[i + 1, j]]) * fv;
+    Some(a + (b - a) * fu)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn impulse(n: usize) -> Array2<f32> {
+        let mut a = Array2::zeros((n, n));
+        a[[n / 2, n / 2]] = 1.0;
+        a
+    }
+
+    fn variance_along_rows(img: &Array2<f32>) -> f32 {
+        let c = (img.nrows() / 2) as f32;
+        let total: f32 = img.sum();
+        img.indexed_iter()
+            .map(|((i, _), &v)| v * (i as f32 - c).powi(2))
+            .sum::<f32>()
+            / total
+    }
+
+    #[test]
+    fn blur_preserves_mass_and_has_the_requested_spread() {
+        for sigma in [1.0f32, 1.4, 2.5, 6.0, 12.0] {
+            let b = gaussian_blur(&impulse(161), sigma);
+            assert!((b.sum() - 1.0).abs() < 1e-3, "mass at sigma {sigma}");
+            let sd = variance_along_rows(&b).sqrt();
+            assert!((sd - sigma).abs() < 0.25 * sigma, "sigma {sigma}: got {sd}");
+        }
+    }
+
+    #[test]
+    fn blur_of_a_non_square_image_keeps_its_shape_and_orientation() {
+        let mut img = Array2::<f32>::zeros((40, 90));
+        img[[10, 70]] = 1.0;
+        let b = gaussian_blur(&img, 2.0);
+        assert_eq!(b.dim(), (40, 90));
+        let (mut best, mut at) = (0.0, (0, 0));
+        for ((i, j), &v) in b.indexed_iter() {
+            if v > best {
+                best = v;
+                at = (i, j);
+            }
+        }
+        assert_eq!(at, (10, 70));
+    }
+
+    #[test]
+    fn bilinear_interpolates_and_refuses_outside() {
+        let img = Array2::from_shape_fn((3, 3), |(i, j)| (i * 10 + j) as f32);
+        assert_eq!(bilinear(&img, 0.5, 0.5), Some(5.5));
+        assert_eq!(bilinear(&img, 2.0, 2.0), Some(22.0));
+        assert_eq!(bilinear(&img, -0.1, 1.0), None);
+        assert_eq!(bilinear(&img, 1.0, 2.5), None);
+        assert!(bilinear(&img, f64::NAN, 1.0).is_none());
+    }
+}

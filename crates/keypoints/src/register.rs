@@ -1,0 +1,142 @@
+//! Coarse-to-fine registration of two frames: soft matching around a prior (Algorithm 1),
+//! robust weighted SVD (Algorithm 2 + RANSAC/IRLS), repeated with shrinking search radii.
+
+use nalgebra::Matrix3;
+use radar_io::Pose2;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{KeypointError, Result};
+use crate::frame::Frame;
+use crate::matching::{soft_matches, SearchRegion};
+use crate::pose::{pose_covariance, robust_fit, FitQuality, RobustConfig};
+
+/// Settings of [`register`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct RegistrationConfig {
+    /// Softmax temperature on cosine similarity. Default 0.01.
+    pub temperature: f32,
+    /// Search radius (metres) around the current estimate for each pass, coarse to fine.
+    /// Default [4.0, 2.0, 1.0, 0.75, 0.75].
+    pub search_radii_m: Vec<f64>,
+    /// Outlier stage settings.
+    pub robust: RobustConfig,
+    /// A solution needs at least this many inliers. Default 30.
+    pub min_inliers: usize,
+    /// ... and at least this share of the match weight in inliers. Default 0.25.
+    pub min_inlier_weight: f64,
+    /// ... and an inlier RMS residual at most this (metres). Default 0.5.
+    pub max_residual_m: f64,
+    /// Factor on the least-squares covariance (soft matches are correlated). Default 4.0.
+    pub covariance_inflation: f64,
+}
+
+impl Default for RegistrationConfig {
+    fn default() -> Self {
+        Self {
+            temperature: 0.01,
+            search_radii_m: vec![4.0, 2.0, 1.0, 0.75, 0.75],
+            robust: RobustConfig::default(),
+            min_inliers: 30,
+            min_inlier_weight: 0.25,
+            max_residual_m: 0.5,
+            covariance_inflation: 4.0,
+        }
+    }
+}
+
+impl RegistrationConfig {
+    /// Checks every field; the error names the field and value.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.temperature.is_finite() && self.temperature > 0.0) {
+            return Err(KeypointError::InvalidConfig(format!(
+                "temperature must be positive, got {}",
+                self.temperature
+            )));
+        }
+        if self.search_radii_m.is_empty()
+            || self
+                .search_radii_m
+                .iter()
+                .any(|r| !(r.is_finite() && *r > 0.0))
+        {
+            return Err(KeypointError::InvalidConfig(format!(
+                "search_radii_m must be a non-empty list of positive radii, got {:?}",
+                self.search_radii_m
+            )));
+        }
+        if !(self.covariance_inflation.is_finite() && self.covariance_inflation > 0.0) {
+            return Err(KeypointError::InvalidConfig(format!(
+                "covariance_inflation must be positive, got {}",
+                self.covariance_inflation
+            )));
+        }
+        self.robust.validate()
+    }
+
+    /// Whether a fit passes the quality checks (inlier count, weight share, residual).
+    pub fn accepts(&self, q: &FitQuality) -> bool {
+        q.inliers >= self.min_inliers
+            && q.inlier_weight >= self.min_inlier_weight
+            && q.residual_m <= self.max_residual_m
+    }
+}
+
+/// A registration result: `T_dst_src` with covariance and quality figures.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Registration {
+    /// `T_dst_src`: pose of the source frame in the destination frame, metres/radians.
+    pub pose: Pose2,
+    /// Covariance of (x, y, yaw) of `pose`, metres and radians.
+    pub covariance: Matrix3<f64>,
+    /// Quality of the last pass.
+    pub quality: FitQuality,
+    /// Whether the quality passes [`RegistrationConfig::accepts`].
+    pub accepted: bool,
+}
+
+/// Registers `source` into `destination` starting from `prior` (`T_dst_src`).
+///
+/// Returns the best fit even when it fails the quality checks (see `accepted`); errors only
+/// when no fit is possible at all (too few matches).
+pub fn register(
+    source: &Frame,
+    destination: &Frame,
+    prior: &Pose2,
+    config: &RegistrationConfig,
+) -> Result<Registration> {
+    if source.dim() != destination.dim() {
+        return Err(KeypointError::InvalidInput(format!(
+            "descriptor lengths differ: source {}, destination {}",
+            source.dim(),
+            destination.dim()
+        )));
+    }
+    let mut pose = *prior;
+    let mut last = None;
+    for &radius_m in &config.search_radii_m {
+        let matches = soft_matches(
+            source.keypoints(),
+            destination,
+            SearchRegion::Around {
+                prior: pose,
+                radius_m,
+            },
+            config.temperature,
+        );
+        let fit = robust_fit(&matches, &config.robust)?;
+        pose = fit.pose;
+        last = Some((matches, fit));
+    }
+    let (matches, fit) = last.expect("at least one pass");
+    let floor = Matrix3::from_diagonal(&nalgebra::Vector3::new(1e-4, 1e-4, 1e-6));
+    let covariance = pose_covariance(&matches, &fit.inliers, &pose, config.covariance_inflation)
+        .map(|c| c + floor)
+        .unwrap_or_else(|| Matrix3::from_diagonal(&nalgebra::Vector3::new(1e2, 1e2, 1.0)));
+    Ok(Registration {
+        pose,
+        covariance,
+        quality: fit.quality,
+        accepted: config.accepts(&fit.quality),
+    })
+}
