@@ -1,0 +1,185 @@
+//! Building the pipeline's parts from [`SlamConfig`]: adapters from the odometry, keypoint
+//! and pose-graph crates to the traits the pipeline drives.
+
+use nalgebra::Matrix3;
+use radar_io::{PolarScan, Pose2, RelativePose};
+use radar_pose_graph::{EdgeId, EdgeKind, NodeId, PoseGraph};
+use serde::{Deserialize, Serialize};
+
+use crate::components::{Odometry, PlaceDescription, PlaceRecognition, Registration};
+use crate::config::{OdometryMethod, SlamConfig};
+use crate::graph::GraphBackend;
+use crate::place_index::PlaceSearch;
+use crate::{Result, SlamError};
+
+/// Place recognition for loop closure.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlaceRecognitionConfig {
+    /// Cartesian resolution of the images described and registered, metres per pixel.
+    /// Default 0.5.
+    pub resolution_m: f64,
+    /// Their width and height, pixels (0.5 m * 201 px = +-50 m). Default 201.
+    pub width_px: usize,
+}
+
+impl Default for PlaceRecognitionConfig {
+    fn default() -> Self {
+        PlaceRecognitionConfig {
+            resolution_m: 0.5,
+            width_px: 201,
+        }
+    }
+}
+
+impl PlaceRecognitionConfig {
+    /// Checks value ranges, naming the key.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if !(self.resolution_m.is_finite() && self.resolution_m > 0.0) {
+            return Err(format!(
+                "place_recognition.resolution_m must be > 0, got {}",
+                self.resolution_m
+            ));
+        }
+        if self.width_px < 16 {
+            return Err(format!(
+                "place_recognition.width_px must be >= 16, got {}",
+                self.width_px
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Dense Masking-by-Moving odometry (radar-odom).
+struct Dense(radar_odom::DenseOdometry);
+
+impl Odometry for Dense {
+    fn process(&mut self, scan: &PolarScan) -> Result<Option<RelativePose>> {
+        self.0
+            .process(scan)
+            .map_err(|e| SlamError::Odometry(e.to_string()))
+    }
+}
+
+/// The odometry `config.odometry` selects.
+pub(crate) fn build_odometry(config: &SlamConfig) -> Result<Box<dyn Odometry>> {
+    match config.odometry.method {
+        OdometryMethod::Dense => {
+            let odom = radar_odom::DenseOdometry::new(config.odometry.dense.clone())
+                .map_err(|e| SlamError::Config(format!("odometry.dense: {e}")))?;
+            Ok(Box::new(Dense(odom)))
+        }
+        OdometryMethod::Keypoints => crate::keypoint_frontend::build_odometry(config),
+    }
+}
+
+/// The place recognition `config.place_recognition` selects.
+pub(crate) fn build_place_recognition(
+    config: &SlamConfig,
+) -> Result<crate::keypoint_frontend::KeypointPlaces> {
+    crate::keypoint_frontend::KeypointPlaces::new(&config.place_recognition)
+}
+
+/// radar-pose-graph's exact cosine index, created at the first embedding's dimension.
+pub(crate) struct Places(Option<radar_pose_graph::PlaceIndex>);
+
+impl PlaceSearch for Places {
+    fn add(&mut self, embedding: &[f32]) {
+        self.0
+            .get_or_insert_with(|| radar_pose_graph::PlaceIndex::new(embedding.len()))
+            .add(embedding);
+    }
+
+    fn query(&self, embedding: &[f32], exclude_recent: usize, k: usize) -> Vec<(usize, f32)> {
+        // An invalid query embedding (zeros, wrong size) matches nothing.
+        self.0
+            .as_ref()
+            .and_then(|i| i.try_query(embedding, exclude_recent, k).ok())
+            .unwrap_or_default()
+    }
+}
+
+pub(crate) fn build_place_index(_config: &SlamConfig) -> Result<Places> {
+    Ok(Places(None))
+}
+
+/// radar-pose-graph's optimiser, node 0 anchored.
+pub(crate) struct Graph {
+    graph: PoseGraph,
+    optimizer: radar_pose_graph::OptimizerConfig,
+}
+
+impl GraphBackend for Graph {
+    type Edge = EdgeId;
+
+    fn add_node(&mut self, initial: Pose2) -> usize {
+        let id = self.graph.add_node(initial);
+        if id.0 == 0 {
+            // Anchoring node 0 of a fresh graph cannot fail.
+            let _ = self.graph.set_anchor(id);
+        }
+        id.0
+    }
+
+    fn add_edge(
+        &mut self,
+        from: usize,
+        to: usize,
+        measurement: Pose2,
+        information: Matrix3<f64>,
+        loop_closure: bool,
+    ) -> Result<EdgeId> {
+        let kind = if loop_closure {
+            EdgeKind::LoopClosure
+        } else {
+            EdgeKind::Odometry
+        };
+        self.graph
+            .add_edge(NodeId(from), NodeId(to), measurement, information, kind)
+            .map_err(|e| SlamError::PoseGraph(e.to_string()))
+    }
+
+    fn remove_edge(&mut self, edge: EdgeId) -> Result<()> {
+        self.graph
+            .remove_edge(edge)
+            .map(|_| ())
+            .map_err(|e| SlamError::PoseGraph(e.to_string()))
+    }
+
+    fn optimise(&mut self) -> Result<()> {
+        self.graph
+            .optimise(&self.optimizer)
+            .map(|_| ())
+            .map_err(|e| SlamError::PoseGraph(e.to_string()))
+    }
+
+    fn pose(&self, node: usize) -> Pose2 {
+        self.graph.poses()[node]
+    }
+}
+
+pub(crate) fn build_graph(config: &SlamConfig) -> Result<Graph> {
+    Ok(Graph {
+        graph: PoseGraph::new(),
+        optimizer: config.pose_graph.optimizer.to_optimizer_config(),
+    })
+}
+
+/// A place recognition that never finds anything (loop closure disabled, or tests).
+pub struct NoPlaceRecognition;
+
+impl PlaceRecognition for NoPlaceRecognition {
+    type Place = ();
+
+    fn describe(&mut self, _scan: &PolarScan) -> Result<PlaceDescription<()>> {
+        Ok(PlaceDescription {
+            embedding: vec![0.0],
+            place: (),
+        })
+    }
+
+    fn register(&mut self, _: &(), _: &()) -> Result<Option<Registration>> {
+        Ok(None)
+    }
+}
