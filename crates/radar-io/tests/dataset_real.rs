@@ -164,7 +164,7 @@ fn stream_decodes_only_a_bounded_number_of_scans_ahead() {
     let rest: Vec<_> = stream.collect();
     assert_eq!(rest.len(), 59);
     let decoded_ahead = rest.iter().take_while(|(_, r)| r.is_ok()).count();
-    assert!(decoded_ahead >= 1 && decoded_ahead <= 6, "{decoded_ahead}");
+    assert!((1..=6).contains(&decoded_ahead), "{decoded_ahead}");
     // per-scan errors do not stop the stream, and they name the file
     let err = rest.last().unwrap().1.as_ref().unwrap_err().to_string();
     assert!(err.contains(".png"), "{err}");
