@@ -192,26 +192,39 @@ fn compose_missing(
         adjacency[a].push((b, k, true));
         adjacency[b].push((a, k, false));
     }
-    let mut queue: VecDeque<usize> = (0..n).filter(|&k| poses[k].is_some()).collect();
+    // 0-1 BFS: odometry edges cost 0, loop closures 1; a node's pose is composed from its
+    // parent when it is popped (its distance is final then).
+    let mut dist = vec![usize::MAX; n];
+    let mut parent: Vec<Option<(usize, usize, bool)>> = vec![None; n];
+    let mut queue: VecDeque<usize> = VecDeque::new();
+    for k in (0..n).filter(|&k| poses[k].is_some()) {
+        dist[k] = 0;
+        queue.push_back(k);
+    }
     let mut done = vec![false; n];
     while let Some(a) = queue.pop_front() {
         if done[a] {
             continue;
         }
         done[a] = true;
-        let pa = poses[a].unwrap_or_else(Pose2::identity);
+        if let Some((p, k, forward)) = parent[a] {
+            let e = &edges[k];
+            let pp = poses[p].unwrap_or_else(Pose2::identity);
+            poses[a] = Some(if forward {
+                pp * e.measurement
+            } else {
+                pp * e.measurement.inverse()
+            });
+        }
         for &(b, k, forward) in &adjacency[a] {
-            if poses[b].is_some() {
+            let e = &edges[k];
+            let w = usize::from((e.i - e.j).abs() != 1);
+            if done[b] || dist[a] + w >= dist[b] {
                 continue;
             }
-            let e = &edges[k];
-            let pb = if forward {
-                pa * e.measurement
-            } else {
-                pa * e.measurement.inverse()
-            };
-            poses[b] = Some(pb);
-            if (e.i - e.j).abs() == 1 {
+            dist[b] = dist[a] + w;
+            parent[b] = Some((a, k, forward));
+            if w == 0 {
                 queue.push_front(b);
             } else {
                 queue.push_back(b);

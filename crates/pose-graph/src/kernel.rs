@@ -19,8 +19,10 @@ pub enum RobustKernel {
         /// Scale `c` in whitened units.
         c: f64,
     },
-    /// Dynamic covariance scaling (Agarwal et al., ICRA 2013): the error is scaled by
-    /// `k = min(1, 2 phi / (phi + s))`, so `rho = k^2 s` and the weight is `k^2`.
+    /// Dynamic covariance scaling (Agarwal et al., ICRA 2013): the information is scaled by
+    /// `k^2` with `k = min(1, 2 phi / (phi + s))`. As a kernel (the closed form of switchable
+    /// constraints) `rho(s) = s` for `s <= phi`, else `phi (3 s - phi) / (phi + s)` (bounded by
+    /// `3 phi`), whose derivative is exactly `k^2`, so damping decisions see a consistent cost.
     Dcs {
         /// `phi`, in chi2 units (1 in the paper; larger keeps more closures).
         phi: f64,
@@ -48,11 +50,11 @@ impl RobustKernel {
                 (c2 * (s / c2).ln_1p(), 1.0 / (1.0 + s / c2))
             }
             RobustKernel::Dcs { phi } => {
-                let k = 2.0 * phi / (phi + s);
-                if k >= 1.0 {
+                if s <= phi {
                     (s, 1.0)
                 } else {
-                    (k * k * s, k * k)
+                    let k = 2.0 * phi / (phi + s);
+                    (phi * (3.0 * s - phi) / (phi + s), k * k)
                 }
             }
         }
@@ -85,6 +87,7 @@ mod tests {
         for k in [
             RobustKernel::Huber { delta: 1.5 },
             RobustKernel::Cauchy { c: 2.0 },
+            RobustKernel::Dcs { phi: 1.0 },
             RobustKernel::None,
         ] {
             for &s in &[0.3, 1.0, 4.0, 30.0] {
@@ -100,6 +103,6 @@ mod tests {
         let k = RobustKernel::Dcs { phi: 1.0 };
         assert_eq!(k.evaluate(0.5), (0.5, 1.0));
         let (rho, w) = k.evaluate(99.0);
-        assert!((w - 0.0004).abs() < 1e-12 && (rho - 0.0396).abs() < 1e-9);
+        assert!((w - 0.0004).abs() < 1e-12 && (rho - 2.96).abs() < 1e-9);
     }
 }

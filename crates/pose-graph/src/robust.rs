@@ -15,6 +15,13 @@ pub struct OutlierRejectionConfig {
     /// A loop closure whose chi2 at the robust solution exceeds this is rejected (weight set
     /// to 0). Default 16.27, the 99.9 % quantile of chi2 with 3 degrees of freedom.
     pub chi2_threshold: f64,
+    /// Maximum DCS + check + refine rounds; each later round starts from the previous
+    /// refined solution with all closures re-admitted, and the loop stops early when the
+    /// rejected set no longer changes. Default 3.
+    pub max_rounds: usize,
+    /// Time-ordered stages of the robust initialisation (1 = a single DCS solve from the
+    /// current poses). Default 8.
+    pub stages: usize,
 }
 
 impl Default for OutlierRejectionConfig {
@@ -22,6 +29,8 @@ impl Default for OutlierRejectionConfig {
         Self {
             dcs_phi: 1.0,
             chi2_threshold: 16.27,
+            max_rounds: 3,
+            stages: 8,
         }
     }
 }
@@ -29,10 +38,14 @@ impl Default for OutlierRejectionConfig {
 /// Outcome of [`PoseGraph::optimise_rejecting_outliers`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct OutlierRejectionReport {
-    /// The DCS solve.
+    /// The DCS solve of the last round.
     pub robust: OptimizationReport,
-    /// The least-squares refinement after rejection.
+    /// The least-squares refinement of the last round.
     pub refined: OptimizationReport,
+    /// Rounds run.
+    pub rounds: usize,
+    /// Wall time of the whole call (staged initialisation and all rounds).
+    pub total_time: std::time::Duration,
     /// Loop closures rejected (their weight is now 0; restore with `set_edge_weight`).
     pub rejected: Vec<EdgeId>,
 }
@@ -65,35 +78,102 @@ impl PoseGraph {
         config: &OptimizerConfig,
         rejection: &OutlierRejectionConfig,
     ) -> Result<OutlierRejectionReport> {
+        let t0 = std::time::Instant::now();
         let robust_config = OptimizerConfig {
             loop_closure_kernel: RobustKernel::Dcs {
                 phi: rejection.dcs_phi,
             },
+            relative_tolerance: config.relative_tolerance.min(1e-6),
             ..*config
         };
-        let robust = self.optimise(&robust_config)?;
-        let candidates: Vec<EdgeId> = self
-            .edges()
-            .filter(|(_, e)| e.kind == EdgeKind::LoopClosure && e.weight > 0.0)
-            .map(|(id, _)| id)
-            .collect();
-        let mut rejected = Vec::new();
-        for id in candidates {
-            if self.edge_chi2(id, config.residual)? > rejection.chi2_threshold {
-                self.set_edge_weight(id, 0.0)?;
-                rejected.push(id);
-            }
-        }
         let refine_config = OptimizerConfig {
             loop_closure_kernel: RobustKernel::None,
             initialisation: Initialisation::Current,
             ..*config
         };
-        let refined = self.optimise(&refine_config)?;
-        Ok(OutlierRejectionReport {
-            robust,
-            refined,
-            rejected,
-        })
+        let candidates: Vec<EdgeId> = self
+            .edges()
+            .filter(|(_, e)| e.kind == EdgeKind::LoopClosure && e.weight > 0.0)
+            .map(|(id, _)| id)
+            .collect();
+        if rejection.stages > 1 {
+            self.staged_robust_initialisation(&robust_config, rejection.stages)?;
+        }
+        let mut rejected: Vec<EdgeId> = Vec::new();
+        let mut round_config = OptimizerConfig {
+            initialisation: Initialisation::Current,
+            ..robust_config
+        };
+        let mut rounds = 0;
+        loop {
+            rounds += 1;
+            for &id in &rejected {
+                self.set_edge_weight(id, 1.0)?;
+            }
+            let robust = self.optimise(&round_config)?;
+            let mut now = Vec::new();
+            for &id in &candidates {
+                if self.edge_chi2(id, config.residual)? > rejection.chi2_threshold {
+                    self.set_edge_weight(id, 0.0)?;
+                    now.push(id);
+                }
+            }
+            let refined = self.optimise(&refine_config)?;
+            let stable = now == rejected;
+            rejected = now;
+            if stable || rounds >= rejection.max_rounds.max(1) {
+                return Ok(OutlierRejectionReport {
+                    robust,
+                    refined,
+                    rejected,
+                    rounds,
+                    total_time: t0.elapsed(),
+                });
+            }
+        }
+    }
+
+    /// Time-ordered robust initialisation: optimises the prefixes `0..n k / stages` of the
+    /// graph (nodes in index order, edges inside the prefix) under `config` (DCS on loop
+    /// closures), each new part initialised by chaining the initial guess's relative motion
+    /// onto the optimised pose of the node before it. True closures then always meet a
+    /// nearby estimate, so DCS tells them apart from wrong ones as a live SLAM system would.
+    fn staged_robust_initialisation(
+        &mut self,
+        config: &OptimizerConfig,
+        stages: usize,
+    ) -> Result<()> {
+        let n = self.poses.len();
+        let initial = self.poses.clone();
+        let mut done = 0usize;
+        for stage in 1..=stages {
+            let end = (n * stage).div_ceil(stages).max(2).min(n);
+            for k in done.max(1)..end {
+                let step = initial[k - 1].inverse() * initial[k];
+                self.poses[k] = self.poses[k - 1] * step;
+            }
+            if stage == stages {
+                break;
+            }
+            let mut sub = PoseGraph::new();
+            for p in &self.poses[..end] {
+                sub.add_node(*p);
+            }
+            if let Some(a) = self.fixed_node().filter(|a| a.0 < end) {
+                sub.set_anchor(a)?;
+            }
+            for p in self.priors.iter().filter(|p| p.node.0 < end) {
+                sub.priors.push(p.clone());
+            }
+            for (_, e) in self.edges().filter(|(_, e)| e.from.0 < end && e.to.0 < end) {
+                sub.edges.push(Some(e.clone()));
+            }
+            if sub.check_connected().is_ok() {
+                sub.optimise(config)?;
+                self.poses[..end].copy_from_slice(sub.poses());
+            }
+            done = end;
+        }
+        Ok(())
     }
 }
