@@ -17,6 +17,7 @@ pub mod calibration;
 mod cartesian;
 pub mod error;
 mod fft2;
+pub mod fourier_mellin;
 pub mod mask;
 pub mod matcher;
 pub mod odometry;
