@@ -2,6 +2,7 @@
 //! format. Each subcommand lives in its own module under `commands/`.
 
 mod commands;
+mod output;
 
 use clap::{Parser, Subcommand};
 

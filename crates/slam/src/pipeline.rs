@@ -408,6 +408,11 @@ impl Slam {
             .collect()
     }
 
+    /// The current best pose `T_map_k` of every keyframe so far, in keyframe order.
+    pub fn keyframe_trajectory(&self) -> Vec<Pose2> {
+        self.keyframes.iter().map(|k| self.pose_of(k.frame)).collect()
+    }
+
     /// The dead-reckoned (odometry-only) trajectory `T_0_k` of every scan processed so far.
     pub fn odometry_trajectory(&self) -> Vec<StampedPose> {
         (0..self.frames.len())

@@ -1,0 +1,11 @@
+//! What `radar-slam run` writes, one writer per file, and how it reports progress.
+
+pub mod foxglove;
+pub mod loops;
+pub mod metrics;
+pub mod plot;
+pub mod poses;
+pub mod progress;
+pub mod scan_image;
+pub mod settings;
+pub mod summary;

@@ -1,0 +1,163 @@
+//! The `[output]` section of the run configuration file: what `radar-slam run` writes.
+//!
+//! The file is one TOML document: `[output]` (this) plus the sections of
+//! [`radar_slam::SlamConfig`]. Unknown keys anywhere are rejected, naming the key.
+
+use std::path::Path;
+
+use anyhow::Context as _;
+use radar_slam::SlamConfig;
+use serde::{Deserialize, Serialize};
+
+/// What `radar-slam run` writes besides the pipeline's own results.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputConfig {
+    /// Write `run.mcap` (Foxglove). Default true.
+    pub mcap: bool,
+    /// Put a Cartesian scan image into the MCAP every this many scans (0: never). Default 1.
+    pub mcap_image_every_scans: usize,
+    /// Width and height of that image, pixels. Default 256.
+    pub mcap_image_width_px: usize,
+    /// Its resolution, metres per pixel (256 px * 0.5 m = +-64 m). Default 0.5.
+    pub mcap_image_resolution_m: f64,
+    /// Display gain: pixel = min(255, power / 255 * gain * 255). Default 3.0.
+    pub mcap_image_gain: f64,
+    /// Publish the keyframe trajectory (foxglove.PosesInFrame) every this many scans, and at
+    /// the end. Default 40 (10 s at 4 Hz).
+    pub mcap_trajectory_every_scans: usize,
+    /// At most this many keypoints per scan in the MCAP point cloud. Default 500.
+    pub mcap_max_keypoints: usize,
+    /// Write `trajectory.png`. Default true.
+    pub plot: bool,
+    /// Stop the run (keeping valid outputs) once more than this many scans were skipped as
+    /// unreadable or rejected. Default 100.
+    pub max_skipped_scans: usize,
+    /// Decoding threads reading scans ahead of the pipeline. Default 1 (the pipeline's own
+    /// threads use the second core of a 2-core machine).
+    pub decode_threads: usize,
+}
+
+impl Default for OutputConfig {
+    fn default() -> Self {
+        OutputConfig {
+            mcap: true,
+            mcap_image_every_scans: 1,
+            mcap_image_width_px: 256,
+            mcap_image_resolution_m: 0.5,
+            mcap_image_gain: 3.0,
+            mcap_trajectory_every_scans: 40,
+            mcap_max_keypoints: 500,
+            plot: true,
+            max_skipped_scans: 100,
+            decode_threads: 1,
+        }
+    }
+}
+
+impl OutputConfig {
+    /// Checks value ranges, naming the key.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        if self.mcap_image_width_px < 2 || self.mcap_image_width_px > 4096 {
+            anyhow::bail!(
+                "output.mcap_image_width_px must be in 2..=4096, got {}",
+                self.mcap_image_width_px
+            );
+        }
+        for (key, v) in [
+            ("mcap_image_resolution_m", self.mcap_image_resolution_m),
+            ("mcap_image_gain", self.mcap_image_gain),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                anyhow::bail!("output.{key} must be > 0, got {v}");
+            }
+        }
+        if self.decode_threads == 0 {
+            anyhow::bail!("output.decode_threads must be >= 1");
+        }
+        Ok(())
+    }
+}
+
+/// The whole run configuration file.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RunConfig {
+    /// The pipeline.
+    pub slam: SlamConfig,
+    /// The outputs.
+    pub output: OutputConfig,
+}
+
+impl RunConfig {
+    /// Parses a TOML document (see the module documentation).
+    pub fn from_toml(text: &str) -> anyhow::Result<Self> {
+        let mut table: toml::Table = text.parse().context("not valid TOML")?;
+        let output = match table.remove("output") {
+            Some(v) => OutputConfig::deserialize(v).context("in [output]")?,
+            None => OutputConfig::default(),
+        };
+        output.validate()?;
+        let rest = toml::to_string(&table)?;
+        let slam = SlamConfig::from_toml(&rest)?;
+        Ok(RunConfig { slam, output })
+    }
+
+    /// Reads and parses a configuration file.
+    pub fn read(path: &Path) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+        Self::from_toml(&text).with_context(|| format!("{}", path.display()))
+    }
+
+    /// The default configuration as TOML with a comment on every key.
+    pub fn documented_default() -> anyhow::Result<String> {
+        let mut text = radar_slam::documented_default_toml()?;
+        text.push_str(&radar_slam::config_doc::document_section(
+            "output",
+            &toml::Value::try_from(OutputConfig::default())?,
+            OUTPUT_DOCS,
+        ));
+        Ok(text)
+    }
+}
+
+/// One line of documentation per `[output]` key (the rustdoc of [`OutputConfig`]).
+const OUTPUT_DOCS: &[(&str, &str)] = &[
+    (
+        "output",
+        "What `radar-slam run` writes besides poses, closures and summary.",
+    ),
+    ("output.mcap", "Write run.mcap (Foxglove)."),
+    (
+        "output.mcap_image_every_scans",
+        "A Cartesian scan image every this many scans (0: never).",
+    ),
+    (
+        "output.mcap_image_width_px",
+        "Image width and height, pixels.",
+    ),
+    (
+        "output.mcap_image_resolution_m",
+        "Image resolution, metres per pixel.",
+    ),
+    (
+        "output.mcap_image_gain",
+        "Display gain: pixel = min(255, power * gain).",
+    ),
+    (
+        "output.mcap_trajectory_every_scans",
+        "Publish the keyframe trajectory every this many scans, and at the end.",
+    ),
+    (
+        "output.mcap_max_keypoints",
+        "At most this many keypoints per scan in the point cloud.",
+    ),
+    ("output.plot", "Write trajectory.png."),
+    (
+        "output.max_skipped_scans",
+        "Stop (keeping valid outputs) once more scans than this were skipped as unreadable.",
+    ),
+    (
+        "output.decode_threads",
+        "Threads decoding scans ahead of the pipeline.",
+    ),
+];

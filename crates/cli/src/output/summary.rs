@@ -1,0 +1,62 @@
+//! `summary.json`: counts, timings and metrics of a run.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use radar_slam::SlamStats;
+use serde::Serialize;
+
+use super::metrics::Metrics;
+
+/// A scan that was not used, and why.
+#[derive(Debug, Clone, Serialize)]
+pub struct SkippedScan {
+    /// Index in the dataset.
+    pub index: usize,
+    /// PNG name (first-row timestamp, us).
+    pub radar_timestamp: i64,
+    /// What was wrong.
+    pub reason: String,
+}
+
+/// Everything `summary.json` holds.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// The dataset folder.
+    pub dataset: String,
+    /// Scans in the dataset.
+    pub scans_in_dataset: usize,
+    /// Scans processed by the pipeline.
+    pub scans_processed: usize,
+    /// Scans skipped (unreadable, corrupt or rejected), with reasons.
+    pub scans_skipped: Vec<SkippedScan>,
+    /// True when the run was stopped early (Ctrl-C or too many skipped scans).
+    pub interrupted: bool,
+    /// Why it stopped early, when it did.
+    pub stop_reason: Option<String>,
+    /// Wall-clock time of the processing loop and the final optimisation, seconds.
+    pub wall_s: f64,
+    /// Scans processed per second of wall-clock time (decode included).
+    pub scans_per_s: f64,
+    /// Pipeline counters and timings.
+    pub slam: SlamStats,
+    /// Accepted loop closures.
+    pub loop_closures: usize,
+    /// Messages per MCAP topic.
+    pub mcap_messages: BTreeMap<String, u64>,
+    /// Path length of the optimised trajectory, metres.
+    pub path_length_m: f64,
+    /// Metrics of the odometry against gt (absent without gt).
+    pub odometry_metrics: Option<Metrics>,
+    /// Metrics of the optimised trajectory against gt (absent without gt).
+    pub optimised_metrics: Option<Metrics>,
+    /// Files written, relative to the output folder.
+    pub outputs: Vec<String>,
+}
+
+/// Writes `summary.json` atomically.
+pub fn write(path: &Path, summary: &Summary) -> anyhow::Result<()> {
+    let text = serde_json::to_string_pretty(summary)? + "\n";
+    radar_io::polar::write_atomically(path, text.as_bytes())?;
+    Ok(())
+}
