@@ -1,0 +1,542 @@
+//! Simulation configuration: sensor, route, world, traffic and artefacts.
+//!
+//! Every struct implements [`Default`] with the documented values (a Navtech CTS350-X as
+//! mounted on the Oxford Radar RobotCar, driving a procedural urban loop) and
+//! `serde` (missing fields take their defaults), so a config can be stored next to a dataset
+//! (`sim.json`) and read back.
+
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+use crate::error::{Result, SimError};
+
+/// Everything that defines a simulated traversal. Same config (seed included) gives a
+/// byte-identical dataset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SimConfig {
+    /// Master seed: world, traffic, timing jitter, speckle and artefacts all derive from it.
+    /// Default 1.
+    pub seed: u64,
+    /// How long to drive, seconds; `None` drives the whole route once. Default `None`.
+    pub duration_s: Option<f64>,
+    /// UNIX time of the first azimuth row of scan 0, microseconds. Default
+    /// 1_600_000_000_000_000 (2020-09-13). Ignored for ground-truth routes, which keep the
+    /// real traversal's times.
+    pub start_time_us: i64,
+    /// Where the vehicle drives.
+    pub route: RouteConfig,
+    /// The radar.
+    pub sensor: SensorConfig,
+    /// The static surroundings.
+    pub world: WorldConfig,
+    /// Moving vehicles.
+    pub traffic: TrafficConfig,
+    /// Sensor artefacts (noise, sidelobes, ghosts, streaks, dropped rows).
+    pub artefacts: ArtefactConfig,
+    /// Write per-scan static/moving label images under `labels/`. Default false.
+    pub write_labels: bool,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            seed: 1,
+            duration_s: None,
+            start_time_us: 1_600_000_000_000_000,
+            route: RouteConfig::default(),
+            sensor: SensorConfig::default(),
+            world: WorldConfig::default(),
+            traffic: TrafficConfig::default(),
+            artefacts: ArtefactConfig::default(),
+            write_labels: false,
+        }
+    }
+}
+
+impl SimConfig {
+    /// Checks every field; the error names the offending one.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(SimError::Config(m));
+        if let Some(d) = self.duration_s {
+            if !(d.is_finite() && d > 0.0) {
+                return bad(format!(
+                    "duration_s = {d}: must be a positive number of seconds"
+                ));
+            }
+        }
+        self.sensor.validate()?;
+        self.route.validate()?;
+        self.world.validate()?;
+        self.traffic.validate()?;
+        self.artefacts.validate()
+    }
+}
+
+/// The route source.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct RouteConfig {
+    /// Procedural loop or ground-truth CSV. Default [`RouteSource::Loop`].
+    pub source: RouteSource,
+    /// Cruise speed on straight roads, m/s. Default 9.0 (about 32 km/h).
+    pub cruise_speed_mps: f64,
+    /// Lateral acceleration limit in turns, m/s^2. Default 2.0.
+    pub lateral_accel_mps2: f64,
+    /// Longitudinal acceleration/braking limit, m/s^2. Default 1.5.
+    pub accel_mps2: f64,
+    /// Probability of stopping at each junction (traffic lights). Default 0.3.
+    pub stop_probability: f64,
+    /// Stop duration range, seconds. Default [2.0, 8.0].
+    pub stop_duration_s: [f64; 2],
+    /// Procedural loop: block side length range, metres. Default [80.0, 140.0].
+    pub block_size_m: [f64; 2],
+}
+
+impl Default for RouteConfig {
+    fn default() -> Self {
+        RouteConfig {
+            source: RouteSource::Loop,
+            cruise_speed_mps: 9.0,
+            lateral_accel_mps2: 2.0,
+            accel_mps2: 1.5,
+            stop_probability: 0.3,
+            stop_duration_s: [2.0, 8.0],
+            block_size_m: [80.0, 140.0],
+        }
+    }
+}
+
+impl RouteConfig {
+    fn validate(&self) -> Result<()> {
+        let pos = |name: &str, v: f64| -> Result<()> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(SimError::Config(format!(
+                    "route.{name} = {v}: must be positive"
+                )))
+            }
+        };
+        pos("cruise_speed_mps", self.cruise_speed_mps)?;
+        pos("lateral_accel_mps2", self.lateral_accel_mps2)?;
+        pos("accel_mps2", self.accel_mps2)?;
+        if !(0.0..=1.0).contains(&self.stop_probability) {
+            return Err(SimError::Config(format!(
+                "route.stop_probability = {}: must be in [0, 1]",
+                self.stop_probability
+            )));
+        }
+        let [a, b] = self.stop_duration_s;
+        if !(a.is_finite() && b.is_finite() && 0.0 <= a && a <= b) {
+            return Err(SimError::Config(format!(
+                "route.stop_duration_s = [{a}, {b}]: need 0 <= min <= max"
+            )));
+        }
+        let [a, b] = self.block_size_m;
+        if !(a.is_finite() && b.is_finite() && 40.0 <= a && a <= b) {
+            return Err(SimError::Config(format!(
+                "route.block_size_m = [{a}, {b}]: need 40 <= min <= max"
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Where the route comes from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RouteSource {
+    /// A procedural closed urban loop on a jittered street grid, with junctions, stops and
+    /// revisits in the same and in the opposite direction (about 2 km).
+    Loop,
+    /// A ground-truth odometry CSV (`radar_odometry.csv` columns); the vehicle follows the
+    /// composed poses, interpolated smoothly, with the real traversal's times.
+    GroundTruth(PathBuf),
+}
+
+/// The radar (defaults: Navtech CTS350-X of the Oxford Radar RobotCar).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SensorConfig {
+    /// Azimuth rows per rotation. Default 400.
+    pub azimuths: usize,
+    /// Encoder counts per turn. Default 5600 (row i has encoder `first_encoder + i * 5600/400`).
+    pub encoder_size: u16,
+    /// Encoder value of row 0. Default 13 (as the real scans: 13, 27, ..., 5599).
+    pub first_encoder: u16,
+    /// Rotation period, microseconds. Default 250_000 (4 Hz).
+    pub rotation_period_us: i64,
+    /// Range bins per row. Default 3768 (162.8 m).
+    pub bins: usize,
+    /// Range bin size, metres (bin k centred at `(k + 0.5) * res`). Default 0.0432.
+    pub range_resolution_m: f64,
+    /// Two-way azimuth beam width (power, full width at half maximum), degrees. Default 1.8.
+    pub beam_width_deg: f64,
+    /// Rays cast per azimuth row, spread over the row's azimuth step. Default 4.
+    pub rays_per_azimuth: usize,
+    /// Rows per timing packet (rows arrive in bursts). Default 16.
+    pub packet_rows: usize,
+    /// Offset of row 0 inside its packet (the real scans start with a 14-row packet). Default 2.
+    pub packet_phase: usize,
+    /// Range-law exponent of the received power after the sensor's range gain. Default 2.0.
+    pub range_exponent: f64,
+    /// Closest range at which the sensor sees anything, metres. Default 2.0.
+    pub min_range_m: f64,
+    /// Power of a normal-incidence concrete wall at 10 m, in output bytes. Default 104.
+    pub reference_wall_byte: f64,
+    /// Bytes per decade of power in the logarithmic output (`byte = k log10(power)`).
+    /// Default 20.3 (fits the quantisation steps 6, 9, 12, 14, 15, 17... of the real sensor).
+    pub bytes_per_decade: f64,
+    /// Largest output byte (the real sensor saturates at about 136). Default 136.
+    pub max_byte: u8,
+    /// Range resolution of the range point-spread function (power FWHM), bins. Default 6.0.
+    pub range_psf_fwhm_bins: f64,
+    /// Which time each azimuth's pose uses. Default [`DistortionTime::RowTimestamp`].
+    pub distortion_time: DistortionTime,
+}
+
+impl Default for SensorConfig {
+    fn default() -> Self {
+        SensorConfig {
+            azimuths: 400,
+            encoder_size: 5600,
+            first_encoder: 13,
+            rotation_period_us: 250_000,
+            bins: 3768,
+            range_resolution_m: radar_io::DEFAULT_RANGE_RESOLUTION_M,
+            beam_width_deg: 1.8,
+            rays_per_azimuth: 4,
+            packet_rows: 16,
+            packet_phase: 2,
+            range_exponent: 2.0,
+            min_range_m: 2.0,
+            reference_wall_byte: 104.0,
+            bytes_per_decade: 20.3,
+            max_byte: 136,
+            range_psf_fwhm_bins: 6.0,
+            distortion_time: DistortionTime::RowTimestamp,
+        }
+    }
+}
+
+impl SensorConfig {
+    /// Range of the last bin's far edge, metres.
+    pub fn max_range_m(&self) -> f64 {
+        self.bins as f64 * self.range_resolution_m
+    }
+
+    /// Encoder step between rows.
+    pub fn encoder_step(&self) -> u16 {
+        (self.encoder_size as usize / self.azimuths.max(1)) as u16
+    }
+
+    fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(SimError::Config(m));
+        if self.azimuths < 8 || self.encoder_size as usize % self.azimuths != 0 {
+            return bad(format!(
+                "sensor.azimuths = {}: need >= 8 and dividing encoder_size {}",
+                self.azimuths, self.encoder_size
+            ));
+        }
+        if self.first_encoder as usize >= self.encoder_size as usize / self.azimuths {
+            return bad(format!(
+                "sensor.first_encoder = {}: must be below the encoder step",
+                self.first_encoder
+            ));
+        }
+        if self.bins < 64 || self.bins > 20_000 {
+            return bad(format!("sensor.bins = {}: need 64..=20000", self.bins));
+        }
+        let pos = |name: &str, v: f64| -> Result<()> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(SimError::Config(format!(
+                    "sensor.{name} = {v}: must be positive"
+                )))
+            }
+        };
+        pos("range_resolution_m", self.range_resolution_m)?;
+        pos("beam_width_deg", self.beam_width_deg)?;
+        pos("range_exponent", self.range_exponent)?;
+        pos("min_range_m", self.min_range_m)?;
+        pos("bytes_per_decade", self.bytes_per_decade)?;
+        pos("range_psf_fwhm_bins", self.range_psf_fwhm_bins)?;
+        if self.rotation_period_us < 10_000 {
+            return bad(format!(
+                "sensor.rotation_period_us = {}: need >= 10000",
+                self.rotation_period_us
+            ));
+        }
+        if self.rays_per_azimuth == 0 || self.rays_per_azimuth > 32 {
+            return bad(format!(
+                "sensor.rays_per_azimuth = {}: need 1..=32",
+                self.rays_per_azimuth
+            ));
+        }
+        if self.packet_rows == 0 || self.packet_phase >= self.packet_rows {
+            return bad(format!(
+                "sensor.packet_rows = {}, packet_phase = {}: need packet_phase < packet_rows",
+                self.packet_rows, self.packet_phase
+            ));
+        }
+        let row_us = self.rotation_period_us as f64 / self.azimuths as f64;
+        if row_us * self.packet_rows as f64 <= 4000.0 {
+            return bad(format!(
+                "sensor: packets of {} rows last {:.0} us, too short for the bursty timing (need > 4 ms)",
+                self.packet_rows,
+                row_us * self.packet_rows as f64
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Which time the pose of each azimuth row is taken at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DistortionTime {
+    /// The row's own (bursty) timestamp: motion compensation with the row timestamps is exact.
+    RowTimestamp,
+    /// A uniform rotation between the scan's first and last rows: like the physical sensor,
+    /// whose timestamps are packet arrival times (a few ms of timing error).
+    UniformRotation,
+}
+
+/// The procedural static world along the roads.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct WorldConfig {
+    /// Fraction of road frontage with building facades (rest: fences, hedges, open). Default 0.55.
+    pub facade_fraction: f64,
+    /// Fraction of road frontage that is open (parks, wide junctions, car parks). Default 0.15.
+    pub open_fraction: f64,
+    /// Facade setback from the road centre line, metres. Default [8.0, 14.0].
+    pub facade_setback_m: [f64; 2],
+    /// Mean spacing of poles and signs along each side, metres. Default 28.0.
+    pub pole_spacing_m: f64,
+    /// Probability that a stretch of kerb has parked cars. Default 0.35.
+    pub parked_car_fraction: f64,
+    /// Mean spacing of roadside trees where there are trees, metres. Default 14.0.
+    pub tree_spacing_m: f64,
+    /// Weak ground clutter scatterers per 100 m^2 near roads. Default 1.5.
+    pub clutter_density: f64,
+    /// Background buildings (beyond the frontage) per hectare within 200 m of a road. Default 3.0.
+    pub background_density: f64,
+    /// Side length of the ray-casting grid cells, metres. Default 4.0.
+    pub grid_cell_m: f64,
+}
+
+impl Default for WorldConfig {
+    fn default() -> Self {
+        WorldConfig {
+            facade_fraction: 0.55,
+            open_fraction: 0.15,
+            facade_setback_m: [8.0, 14.0],
+            pole_spacing_m: 28.0,
+            parked_car_fraction: 0.35,
+            tree_spacing_m: 14.0,
+            clutter_density: 1.5,
+            background_density: 3.0,
+            grid_cell_m: 4.0,
+        }
+    }
+}
+
+impl WorldConfig {
+    fn validate(&self) -> Result<()> {
+        let frac = |name: &str, v: f64| -> Result<()> {
+            if (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(SimError::Config(format!(
+                    "world.{name} = {v}: must be in [0, 1]"
+                )))
+            }
+        };
+        frac("facade_fraction", self.facade_fraction)?;
+        frac("open_fraction", self.open_fraction)?;
+        frac("parked_car_fraction", self.parked_car_fraction)?;
+        if self.facade_fraction + self.open_fraction > 1.0 {
+            return Err(SimError::Config(
+                "world.facade_fraction + world.open_fraction must not exceed 1".into(),
+            ));
+        }
+        let [a, b] = self.facade_setback_m;
+        if !(a.is_finite() && b.is_finite() && 5.5 <= a && a <= b) {
+            return Err(SimError::Config(format!(
+                "world.facade_setback_m = [{a}, {b}]: need 5.5 <= min <= max"
+            )));
+        }
+        let pos = |name: &str, v: f64| -> Result<()> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(SimError::Config(format!(
+                    "world.{name} = {v}: must be positive"
+                )))
+            }
+        };
+        pos("pole_spacing_m", self.pole_spacing_m)?;
+        pos("tree_spacing_m", self.tree_spacing_m)?;
+        pos("grid_cell_m", self.grid_cell_m)?;
+        let nonneg = |name: &str, v: f64| -> Result<()> {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(SimError::Config(format!(
+                    "world.{name} = {v}: must be >= 0"
+                )))
+            }
+        };
+        nonneg("clutter_density", self.clutter_density)?;
+        nonneg("background_density", self.background_density)
+    }
+}
+
+/// Moving vehicles.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TrafficConfig {
+    /// Mean number of moving vehicles within sensor range at any time (`--traffic N`).
+    /// Default 4.
+    pub vehicles_in_range: f64,
+    /// Fraction of vehicles that are buses (12 x 2.5 m, strongly occluding). Default 0.2.
+    pub bus_fraction: f64,
+    /// Fraction of vehicles crossing the route at junctions (the rest drive along it, half
+    /// of them oncoming). Default 0.25.
+    pub crossing_fraction: f64,
+    /// Vehicle speed range, m/s. Default [5.0, 12.0].
+    pub speed_mps: [f64; 2],
+}
+
+impl Default for TrafficConfig {
+    fn default() -> Self {
+        TrafficConfig {
+            vehicles_in_range: 4.0,
+            bus_fraction: 0.2,
+            crossing_fraction: 0.25,
+            speed_mps: [5.0, 12.0],
+        }
+    }
+}
+
+impl TrafficConfig {
+    fn validate(&self) -> Result<()> {
+        if !(self.vehicles_in_range.is_finite() && (0.0..=100.0).contains(&self.vehicles_in_range))
+        {
+            return Err(SimError::Config(format!(
+                "traffic.vehicles_in_range = {}: need 0..=100",
+                self.vehicles_in_range
+            )));
+        }
+        for (name, v) in [
+            ("bus_fraction", self.bus_fraction),
+            ("crossing_fraction", self.crossing_fraction),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(SimError::Config(format!(
+                    "traffic.{name} = {v}: must be in [0, 1]"
+                )));
+            }
+        }
+        let [a, b] = self.speed_mps;
+        if !(a.is_finite() && b.is_finite() && 0.5 <= a && a <= b) {
+            return Err(SimError::Config(format!(
+                "traffic.speed_mps = [{a}, {b}]: need 0.5 <= min <= max"
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Sensor artefacts. Levels in dB are relative to the target that causes them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ArtefactConfig {
+    /// Mean noise power (linear units where `byte = k log10(power)`; below 2 the output is
+    /// an exact zero). Default 3.0 (about 45% zeros in empty range).
+    pub noise_power: f64,
+    /// Standard deviation of the per-row log noise level (natural log). Default 0.45.
+    pub noise_row_sigma: f64,
+    /// Near-range housing band: peak brightness in bytes (bins 0 to ~70). Default 46.
+    pub housing_peak_byte: f64,
+    /// Range sidelobe level, dB below the target (0 disables). Default 38.
+    pub range_sidelobe_db: f64,
+    /// Azimuth sidelobe level near the main lobe, dB below the target (0 disables). Default 27.
+    pub azimuth_sidelobe_db: f64,
+    /// Azimuth sidelobe half-width, degrees. Default 10.
+    pub azimuth_sidelobe_extent_deg: f64,
+    /// Multipath ghost level: extra loss of the mirror path, dB (0 disables). Default 14.
+    pub ghost_loss_db: f64,
+    /// Probability that an azimuth row is a bright interference streak. Default 0.004.
+    pub saturated_row_probability: f64,
+    /// Probability that an azimuth row is dropped (valid byte 0, interpolated). Default 0.001.
+    pub dropped_row_probability: f64,
+}
+
+impl Default for ArtefactConfig {
+    fn default() -> Self {
+        ArtefactConfig {
+            noise_power: 3.0,
+            noise_row_sigma: 0.45,
+            housing_peak_byte: 46.0,
+            range_sidelobe_db: 38.0,
+            azimuth_sidelobe_db: 27.0,
+            azimuth_sidelobe_extent_deg: 10.0,
+            ghost_loss_db: 14.0,
+            saturated_row_probability: 0.004,
+            dropped_row_probability: 0.001,
+        }
+    }
+}
+
+impl ArtefactConfig {
+    /// A clean sensor: no noise variation, sidelobes, ghosts, streaks or dropped rows (the
+    /// noise floor and housing band remain). Useful for geometry tests.
+    pub fn clean() -> Self {
+        ArtefactConfig {
+            noise_row_sigma: 0.0,
+            range_sidelobe_db: 0.0,
+            azimuth_sidelobe_db: 0.0,
+            ghost_loss_db: 0.0,
+            saturated_row_probability: 0.0,
+            dropped_row_probability: 0.0,
+            ..ArtefactConfig::default()
+        }
+    }
+
+    fn validate(&self) -> Result<()> {
+        let nonneg = |name: &str, v: f64| -> Result<()> {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(SimError::Config(format!(
+                    "artefacts.{name} = {v}: must be >= 0"
+                )))
+            }
+        };
+        nonneg("noise_power", self.noise_power)?;
+        nonneg("noise_row_sigma", self.noise_row_sigma)?;
+        nonneg("housing_peak_byte", self.housing_peak_byte)?;
+        nonneg("range_sidelobe_db", self.range_sidelobe_db)?;
+        nonneg("azimuth_sidelobe_db", self.azimuth_sidelobe_db)?;
+        nonneg(
+            "azimuth_sidelobe_extent_deg",
+            self.azimuth_sidelobe_extent_deg,
+        )?;
+        nonneg("ghost_loss_db", self.ghost_loss_db)?;
+        for (name, v) in [
+            ("saturated_row_probability", self.saturated_row_probability),
+            ("dropped_row_probability", self.dropped_row_probability),
+        ] {
+            if !(0.0..=0.5).contains(&v) {
+                return Err(SimError::Config(format!(
+                    "artefacts.{name} = {v}: need 0..=0.5"
+                )));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,153 @@
+//! Speckle and the sensor's logarithmic output.
+//!
+//! The receiver output of an FMCW radar is the power of a windowed FFT, so both thermal
+//! noise and returns from rough surfaces are speckled: the power is exponentially
+//! distributed around its mean, and correlated over a few range bins (the range
+//! resolution). [`SpeckleBank`] holds a long precomputed sequence of such unit-mean
+//! multipliers; each row reads it from a random offset (cheap, and statistically the same as
+//! fresh noise). [`Quantiser`] maps power to the sensor's bytes: `floor(k log10(n))` of the
+//! integer power `n`, so powers below 2 give exact zeros and low levels show the real
+//! sensor's gaps (0, 6, 9, 12, 14, 15, 17, ...).
+
+use rand::Rng;
+use rand_distr::StandardNormal;
+
+use crate::rng;
+
+/// A long sequence of unit-mean, range-correlated exponential speckle multipliers.
+#[derive(Debug, Clone)]
+pub struct SpeckleBank {
+    values: Vec<f32>,
+}
+
+impl SpeckleBank {
+    /// `len` values (rounded up to a power of two) whose power correlation along the
+    /// sequence has a full width at half maximum of `fwhm_bins`.
+    pub fn new(len: usize, fwhm_bins: f64, seed: u64) -> Self {
+        let len = len.next_power_of_two();
+        let sigma = (fwhm_bins / (2.0 * (2.0f64 * 2.0f64.ln()).sqrt())).max(0.3);
+        let half = (3.0 * sigma).ceil() as usize;
+        let taps: Vec<f64> = (0..=2 * half)
+            .map(|k| {
+                let d = k as f64 - half as f64;
+                (-d * d / (4.0 * sigma * sigma)).exp()
+            })
+            .collect();
+        let norm: f64 = taps.iter().map(|t| t * t).sum::<f64>();
+        let mut rng = rng::stream(seed, rng::tag::NOISE_BANK, 0);
+        let n = len + taps.len();
+        let re: Vec<f64> = (0..n)
+            .map(|_| rng.sample::<f64, _>(StandardNormal))
+            .collect();
+        let im: Vec<f64> = (0..n)
+            .map(|_| rng.sample::<f64, _>(StandardNormal))
+            .collect();
+        let mut values = Vec::with_capacity(len);
+        for i in 0..len {
+            let (mut a, mut b) = (0.0, 0.0);
+            for (k, t) in taps.iter().enumerate() {
+                a += t * re[i + k];
+                b += t * im[i + k];
+            }
+            // E[a^2 + b^2] = 2 * norm -> unit mean power
+            values.push(((a * a + b * b) / (2.0 * norm)) as f32);
+        }
+        SpeckleBank { values }
+    }
+
+    /// `n` consecutive multipliers starting at a position derived from `key` (wrapping).
+    pub fn slice(&self, key: u64, n: usize) -> impl Iterator<Item = f32> + '_ {
+        let mask = self.values.len() - 1;
+        let start = (rng::mix(key) as usize) & mask;
+        (0..n).map(move |i| self.values[(start + i) & mask])
+    }
+}
+
+/// Power to output byte: `0` below 2, else `min(max, floor(k log10(floor(p))))`.
+#[derive(Debug, Clone)]
+pub struct Quantiser {
+    bytes_per_decade: f64,
+    max_byte: u8,
+    table: Vec<u8>,
+}
+
+const TABLE_LEN: usize = 4096;
+
+impl Quantiser {
+    /// A quantiser with `k = bytes_per_decade` and saturation at `max_byte`.
+    pub fn new(bytes_per_decade: f64, max_byte: u8) -> Self {
+        let table = (0..TABLE_LEN)
+            .map(|n| {
+                if n < 2 {
+                    0
+                } else {
+                    (bytes_per_decade * (n as f64).log10())
+                        .floor()
+                        .min(max_byte as f64) as u8
+                }
+            })
+            .collect();
+        Quantiser {
+            bytes_per_decade,
+            max_byte,
+            table,
+        }
+    }
+
+    /// The byte for power `p` (linear units).
+    #[inline]
+    pub fn byte(&self, p: f32) -> u8 {
+        if p < TABLE_LEN as f32 {
+            if p < 2.0 {
+                0
+            } else {
+                self.table[p as usize]
+            }
+        } else {
+            (self.bytes_per_decade as f32 * p.log10())
+                .min(self.max_byte as f32)
+                .floor() as u8
+        }
+    }
+
+    /// The power whose byte is `b` (the inverse, for levels given in bytes).
+    pub fn power_of_byte(&self, b: f64) -> f64 {
+        10f64.powf(b / self.bytes_per_decade)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn speckle_has_unit_mean_and_exponential_spread() {
+        let bank = SpeckleBank::new(1 << 16, 6.0, 1);
+        let v: Vec<f32> = bank.slice(3, 1 << 16).collect();
+        let mean = v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64;
+        let below = v.iter().filter(|&&x| x < 1.0).count() as f64 / v.len() as f64;
+        assert!((mean - 1.0).abs() < 0.05, "mean {mean}");
+        // exponential: P(X < 1) = 1 - 1/e = 0.632
+        assert!((below - 0.632).abs() < 0.03, "P(X<1) {below}");
+        // correlated at 1 bin, decorrelated at 20
+        let corr = |lag: usize| {
+            let m = mean as f32;
+            let num: f64 = (0..v.len() - lag)
+                .map(|i| ((v[i] - m) * (v[i + lag] - m)) as f64)
+                .sum();
+            let den: f64 = v.iter().map(|&x| ((x - m) * (x - m)) as f64).sum();
+            num / den
+        };
+        assert!(corr(1) > 0.8 && corr(20).abs() < 0.1);
+    }
+
+    #[test]
+    fn quantiser_matches_the_real_sensor_levels() {
+        let q = Quantiser::new(20.3, 136);
+        let levels: Vec<u8> = (1..12).map(|n| q.byte(n as f32 + 0.5)).collect();
+        assert_eq!(levels, vec![0, 6, 9, 12, 14, 15, 17, 18, 19, 20, 21]);
+        assert_eq!(q.byte(1e12), 136);
+        assert_eq!(q.byte(0.0), 0);
+        assert!((q.power_of_byte(20.3) - 10.0).abs() < 1e-9);
+    }
+}

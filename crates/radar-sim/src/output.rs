@@ -1,0 +1,229 @@
+//! Writing a simulated traversal in the Oxford layout.
+//!
+//! ```text
+//! <out>/radar/<first-row-ts>.png     polar scans (radar-io codec)
+//! <out>/radar.timestamps             "<ts> 1" per scan
+//! <out>/gt/radar_odometry.csv        T_{k-1,k} with the Oxford timestamps
+//! <out>/sim.json                     config (seed included), absolute poses, route, counts
+//! <out>/labels/<ts>.png              optional: 0 noise / 1 static / 2 moving per bin
+//! ```
+
+use radar_io::{Pose2, TimestampUs};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use crate::config::SimConfig;
+use crate::error::{Result, SimError};
+use crate::route::{Route, RouteKind, TrajectorySample};
+use crate::simulator::{SimScan, Simulator};
+
+/// What a simulation run produced.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SimSummary {
+    /// The dataset folder.
+    pub out_dir: PathBuf,
+    /// Scans written.
+    pub scans: usize,
+    /// Time span from the first scan's first row to the last scan's last row, seconds.
+    pub duration_s: f64,
+    /// Distance driven between the first and last scan mid-times, metres.
+    pub distance_m: f64,
+    /// Static surfaces and point reflectors in the world.
+    pub world_surfaces: usize,
+    /// Point reflectors (poles, signs, trunks).
+    pub world_points: usize,
+    /// Moving vehicles.
+    pub vehicles: usize,
+    /// Wall-clock time of the generation, seconds.
+    pub elapsed_s: f64,
+    /// Generation speed, scans per second.
+    pub scans_per_second: f64,
+}
+
+/// One scan's entry in `sim.json`: the absolute pose at its mid-time.
+#[derive(Debug, Clone, Serialize)]
+struct ScanRecord {
+    radar_timestamp: TimestampUs,
+    timestamp: TimestampUs,
+    /// `T_world_scan` (x, y metres, yaw radians).
+    world: [f64; 3],
+    /// `T_0_k`: the pose in scan 0's frame (the gt chain composed).
+    from_first: [f64; 3],
+}
+
+#[derive(Serialize)]
+struct SimJson<'a> {
+    format: &'static str,
+    conventions: &'static str,
+    config: &'a SimConfig,
+    summary: &'a SimSummary,
+    route: RouteJson<'a>,
+    scans: Vec<ScanRecord>,
+}
+
+#[derive(Serialize)]
+struct RouteJson<'a> {
+    kind: &'a RouteKind,
+    start_time_us: TimestampUs,
+    closed: bool,
+    path_length_m: f64,
+    /// Trajectory samples (t seconds since start_time_us, world x, y, unwrapped yaw, s).
+    samples: &'a [TrajectorySample],
+}
+
+/// Simulates `config` into `out_dir` (created if needed) in the Oxford layout.
+pub fn simulate(config: &SimConfig, out_dir: &Path) -> Result<SimSummary> {
+    let sim = Simulator::new(config.clone())?;
+    write_dataset(&sim, out_dir, &|_, _| {})
+}
+
+/// Writes every scan of `sim` into `out_dir`; `progress(done, total)` is called after each
+/// batch of scans (from the calling thread).
+pub fn write_dataset(
+    sim: &Simulator,
+    out_dir: &Path,
+    progress: &dyn Fn(usize, usize),
+) -> Result<SimSummary> {
+    let started = Instant::now();
+    let radar_dir = out_dir.join("radar");
+    let gt_dir = out_dir.join("gt");
+    for d in [&radar_dir, &gt_dir] {
+        std::fs::create_dir_all(d).map_err(|e| SimError::file(d, e))?;
+    }
+    let labels_dir = out_dir.join("labels");
+    if sim.config().write_labels {
+        std::fs::create_dir_all(&labels_dir).map_err(|e| SimError::file(&labels_dir, e))?;
+    }
+    let n = sim.len();
+    let batch = (rayon::current_num_threads() * 2).max(2);
+    let mut records = Vec::with_capacity(n);
+    let mut first_pose: Option<Pose2> = None;
+    let mut k = 0;
+    while k < n {
+        let end = (k + batch).min(n);
+        let done: Vec<Result<(TimestampUs, TimestampUs, Pose2)>> = (k..end)
+            .into_par_iter()
+            .map(|i| write_scan(&sim.scan(i), &radar_dir, &labels_dir))
+            .collect();
+        for r in done {
+            let (radar_ts, mid, pose) = r?;
+            let p0 = *first_pose.get_or_insert(pose);
+            records.push(ScanRecord {
+                radar_timestamp: radar_ts,
+                timestamp: mid,
+                world: xyyaw(&pose),
+                from_first: xyyaw(&(p0.inverse() * pose)),
+            });
+        }
+        k = end;
+        progress(k, n);
+    }
+    // radar.timestamps
+    let mut text = String::with_capacity(n * 20);
+    for r in &records {
+        text.push_str(&format!("{} 1\n", r.radar_timestamp));
+    }
+    radar_io::polar::write_atomically(&out_dir.join("radar.timestamps"), text.as_bytes())?;
+    // ground truth
+    let gt = sim.ground_truth();
+    radar_io::gt::write_odometry_csv(gt_dir.join("radar_odometry.csv"), &gt, false)?;
+    let distance_m = gt.iter().map(|r| r.pose.translation.vector.norm()).sum();
+    let elapsed_s = started.elapsed().as_secs_f64();
+    let first = records.first().map_or(0, |r| r.radar_timestamp);
+    let last_rows = sim.row_timestamps(n - 1);
+    let summary = SimSummary {
+        out_dir: out_dir.to_path_buf(),
+        scans: n,
+        duration_s: (last_rows[last_rows.len() - 1] - first) as f64 * 1e-6,
+        distance_m,
+        world_surfaces: sim.world().surfaces().len(),
+        world_points: sim.world().points().len(),
+        vehicles: sim.traffic().vehicles.len(),
+        elapsed_s,
+        scans_per_second: n as f64 / elapsed_s.max(1e-9),
+    };
+    write_sim_json(sim, out_dir, &summary, records)?;
+    Ok(summary)
+}
+
+fn write_scan(
+    s: &SimScan,
+    radar_dir: &Path,
+    labels_dir: &Path,
+) -> Result<(TimestampUs, TimestampUs, Pose2)> {
+    let ts = s.scan.first_timestamp();
+    s.scan.write_png(radar_dir.join(format!("{ts}.png")))?;
+    if let Some(labels) = &s.labels {
+        write_labels_png(
+            &labels_dir.join(format!("{ts}.png")),
+            labels,
+            s.scan.bins,
+            s.scan.rows(),
+        )?;
+    }
+    Ok((ts, s.scan.mid_timestamp(), s.pose))
+}
+
+fn write_labels_png(path: &Path, labels: &[u8], width: usize, height: usize) -> Result<()> {
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, width as u32, height as u32);
+        enc.set_color(png::ColorType::Grayscale);
+        enc.set_depth(png::BitDepth::Eight);
+        enc.set_compression(png::Compression::Fast);
+        let mut w = enc
+            .write_header()
+            .map_err(|e| SimError::file(path, std::io::Error::other(e.to_string())))?;
+        w.write_image_data(labels)
+            .map_err(|e| SimError::file(path, std::io::Error::other(e.to_string())))?;
+    }
+    radar_io::polar::write_atomically(path, &out)?;
+    Ok(())
+}
+
+fn xyyaw(p: &Pose2) -> [f64; 3] {
+    [
+        p.translation.vector.x,
+        p.translation.vector.y,
+        p.rotation.angle(),
+    ]
+}
+
+fn write_sim_json(
+    sim: &Simulator,
+    out_dir: &Path,
+    summary: &SimSummary,
+    scans: Vec<ScanRecord>,
+) -> Result<()> {
+    let route: &Route = sim.route();
+    let doc = SimJson {
+        format: "radar-sim/1",
+        conventions: "x forward, y right, yaw positive = right turn; world poses T_world_scan at scan mid-times; \
+                      gt/radar_odometry.csv rows are T_{k-1,k} = inv(T_world_{k-1}) * T_world_k",
+        config: sim.config(),
+        summary,
+        route: RouteJson {
+            kind: &route.kind,
+            start_time_us: route.start_time_us,
+            closed: route.closed,
+            path_length_m: route.path.length(),
+            samples: &route.samples,
+        },
+        scans,
+    };
+    let path = out_dir.join("sim.json");
+    let text = serde_json::to_string(&doc).map_err(|e| SimError::Json {
+        path: path.clone(),
+        reason: e.to_string(),
+    })?;
+    let mut bytes = Vec::with_capacity(text.len() + 1);
+    bytes
+        .write_all(text.as_bytes())
+        .map_err(|e| SimError::file(&path, e))?;
+    bytes.push(b'\n');
+    radar_io::polar::write_atomically(&path, &bytes)?;
+    Ok(())
+}

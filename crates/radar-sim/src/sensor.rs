@@ -1,0 +1,636 @@
+//! The radar sensor model: rays, beam pattern, returns, artefacts and the uint8 output.
+//!
+//! For a scan, every azimuth row (and a margin of rows before and after, at the times the
+//! antenna pointed there) casts `rays_per_azimuth` rays from the sensor pose at that row's
+//! time, so motion during the sweep distorts the scan as on the real sensor. Each ray
+//! collects the surfaces it meets until they are opaque (vegetation, fences and glass let
+//! some power through), with power from the material, the incidence angle and the range
+//! law, spread over the range footprint of the ray on the surface. A row's return is the
+//! beam-pattern weighted sum of the rays around it (1.8 deg main lobe plus azimuth
+//! sidelobes); point reflectors (poles, signs, trunks) are added with the exact pattern.
+//! Strong returns add range sidelobes and multipath ghosts (the mirror path off a wall).
+//! Then speckle, the noise floor, the housing band, rare interference streaks and dropped
+//! rows are applied and power is quantised to bytes.
+
+use rand::Rng;
+use rand_distr::StandardNormal;
+use rayon::prelude::*;
+
+use crate::config::{ArtefactConfig, SensorConfig};
+use crate::noise::{Quantiser, SpeckleBank};
+use crate::rng;
+use crate::route::Route;
+use crate::traffic::Traffic;
+use crate::world::{Material, World};
+
+/// What a scan is synthesised from.
+pub(crate) struct ScanFrame<'a> {
+    pub seed: u64,
+    pub scan_index: usize,
+    pub route: &'a Route,
+    pub world: &'a World,
+    pub traffic: &'a Traffic,
+    /// Route time of the scan mid-time, seconds.
+    pub mid_time_s: f64,
+    pub labels: bool,
+}
+
+/// The synthesised rows of a scan.
+pub(crate) struct ScanOutput {
+    pub power: Vec<u8>,
+    pub valid: Vec<u8>,
+    pub labels: Option<Vec<u8>>,
+}
+
+/// One return along a ray.
+#[derive(Debug, Clone, Copy)]
+struct Hit {
+    /// Range, metres.
+    range: f32,
+    /// Peak power (linear) before beam weighting.
+    energy: f32,
+    /// Range extent of the footprint, bins (0 = point-like).
+    extent: f32,
+    moving: bool,
+}
+
+/// Precomputed constants of the sensor model.
+pub(crate) struct SensorModel {
+    sensor: SensorConfig,
+    artefacts: ArtefactConfig,
+    quant: Quantiser,
+    bank: SpeckleBank,
+    /// Housing band power per bin.
+    housing: Vec<f32>,
+    /// Gaussian range PSF taps for 16 sub-bin phases.
+    psf: Vec<Vec<f32>>,
+    psf_half: usize,
+    /// Integral of the PSF over bins (for footprint spreading).
+    psf_area: f32,
+    /// Power of a normal-incidence concrete wall at 10 m.
+    p_ref: f64,
+    /// Azimuth step between rows, radians.
+    daz: f64,
+    /// Beam FWHM, radians.
+    fwhm: f64,
+    main_half_rows: usize,
+    margin_rows: usize,
+    side_level: f64,
+    side_extent: f64,
+    range_side: f32,
+    ghost_gain: f64,
+}
+
+const PHASES: usize = 16;
+
+impl SensorModel {
+    pub(crate) fn new(
+        sensor: &SensorConfig,
+        artefacts: &ArtefactConfig,
+        quant: Quantiser,
+        bank: SpeckleBank,
+    ) -> Self {
+        let daz = std::f64::consts::TAU / sensor.azimuths as f64;
+        let fwhm = sensor.beam_width_deg.to_radians();
+        let main_half_rows = ((1.6 * fwhm) / daz).ceil() as usize;
+        let side_extent = artefacts.azimuth_sidelobe_extent_deg.to_radians();
+        let side_level = if artefacts.azimuth_sidelobe_db > 0.0 {
+            10f64.powf(-artefacts.azimuth_sidelobe_db / 10.0)
+        } else {
+            0.0
+        };
+        let margin_rows = if side_level > 0.0 {
+            main_half_rows.max((side_extent / daz).ceil() as usize)
+        } else {
+            main_half_rows
+        };
+        let sigma = sensor.range_psf_fwhm_bins / (2.0 * (2.0f64 * 2.0f64.ln()).sqrt());
+        let psf_half = (3.0 * sigma).ceil() as usize;
+        let psf = (0..=PHASES)
+            .map(|ph| {
+                let frac = ph as f64 / PHASES as f64;
+                (0..=2 * psf_half)
+                    .map(|k| {
+                        let d = k as f64 - psf_half as f64 - frac;
+                        (-d * d / (2.0 * sigma * sigma)).exp() as f32
+                    })
+                    .collect()
+            })
+            .collect();
+        let psf_area = (sigma * (std::f64::consts::TAU).sqrt()) as f32;
+        let peak = artefacts.housing_peak_byte / 47.0;
+        let housing = (0..sensor.bins)
+            .map(|k| {
+                let b = housing_byte(k as f64) * peak;
+                if b > 1.0 {
+                    quant.power_of_byte(b) as f32
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let p_ref = quant.power_of_byte(sensor.reference_wall_byte);
+        let range_side = if artefacts.range_sidelobe_db > 0.0 {
+            10f32.powf(-(artefacts.range_sidelobe_db as f32) / 10.0)
+        } else {
+            0.0
+        };
+        let ghost_gain = if artefacts.ghost_loss_db > 0.0 {
+            10f64.powf(-artefacts.ghost_loss_db / 10.0)
+        } else {
+            0.0
+        };
+        SensorModel {
+            sensor: sensor.clone(),
+            artefacts: artefacts.clone(),
+            quant,
+            bank,
+            housing,
+            psf,
+            psf_half,
+            psf_area,
+            p_ref,
+            daz,
+            fwhm,
+            main_half_rows,
+            margin_rows,
+            side_level,
+            side_extent,
+            range_side,
+            ghost_gain,
+        }
+    }
+
+    /// Azimuth (sensor frame, radians) of row `i` (any integer: margins extend the pattern).
+    fn azimuth(&self, i: isize) -> f64 {
+        let s = &self.sensor;
+        (s.first_encoder as f64 + i as f64 * s.encoder_step() as f64) / s.encoder_size as f64
+            * std::f64::consts::TAU
+    }
+
+    /// Two-way beam power pattern at angle `d` (radians) off boresight: Gaussian main
+    /// lobe plus a sidelobe envelope, `max` of the two; 1 at boresight.
+    fn pattern(&self, d: f64) -> f64 {
+        let x = d / self.fwhm;
+        let main = (-4.0 * std::f64::consts::LN_2 * x * x).exp();
+        if self.side_level > 0.0 && d.abs() <= self.side_extent && d.abs() >= self.fwhm {
+            main.max(self.side_level / (x * x))
+        } else {
+            main
+        }
+    }
+
+    /// Power of a return at `range` metres with relative reflectivity `gain`.
+    fn range_power(&self, range: f64, gain: f64) -> f64 {
+        self.p_ref * gain * (10.0 / range.max(0.5)).powf(self.sensor.range_exponent)
+    }
+
+    pub(crate) fn synthesise(
+        &self,
+        f: &ScanFrame<'_>,
+        pose_time: &(dyn Fn(isize) -> f64 + Sync),
+    ) -> ScanOutput {
+        let s = &self.sensor;
+        let rows = s.azimuths;
+        let m = self.margin_rows as isize;
+        let k_rays = s.rays_per_azimuth;
+        let n_virtual = rows + 2 * self.margin_rows;
+        // sensor poses of the (virtual) rows
+        let poses: Vec<([f64; 3], f64)> = (0..n_virtual)
+            .map(|j| {
+                let t = pose_time(j as isize - m);
+                (f.route.state_at(t), t)
+            })
+            .collect();
+        let max_range = s.max_range_m();
+        let mid = f.route.state_at(f.mid_time_s);
+        let vehicles = f
+            .traffic
+            .near(f.route, f.mid_time_s, [mid[0], mid[1]], max_range + 20.0);
+        let rays: Vec<Vec<Hit>> = (0..n_virtual * k_rays)
+            .into_par_iter()
+            .map(|r| {
+                let (j, q) = (r / k_rays, r % k_rays);
+                let (p, t) = poses[j];
+                let angle = self.azimuth(j as isize - m) + self.ray_offset(q);
+                self.cast_ray(f, &vehicles, [p[0], p[1]], p[2] + angle, t)
+            })
+            .collect();
+        let points = self.point_returns(f, &poses, &vehicles);
+        let row_out: Vec<(Vec<u8>, Option<Vec<u8>>, bool)> = (0..rows)
+            .into_par_iter()
+            .map(|i| self.row(f, i, &rays, &points[i]))
+            .collect();
+        let bins = s.bins;
+        let mut power = Vec::with_capacity(rows * bins);
+        let mut valid = Vec::with_capacity(rows);
+        let mut labels = f.labels.then(|| Vec::with_capacity(rows * bins));
+        let mut dropped = Vec::new();
+        for (i, (p, l, drop)) in row_out.into_iter().enumerate() {
+            power.extend_from_slice(&p);
+            valid.push(if drop { 0 } else { 255 });
+            if drop {
+                dropped.push(i);
+            }
+            if let (Some(all), Some(l)) = (labels.as_mut(), l) {
+                all.extend_from_slice(&l);
+            }
+        }
+        // dropped rows: interpolated from the neighbours, as the driver does
+        for &i in &dropped {
+            let (a, b) = ((i + rows - 1) % rows, (i + 1) % rows);
+            for k in 0..bins {
+                let v = (power[a * bins + k] as u16 + power[b * bins + k] as u16).div_ceil(2);
+                power[i * bins + k] = v as u8;
+            }
+        }
+        ScanOutput {
+            power,
+            valid,
+            labels,
+        }
+    }
+
+    /// Offset of ray `q` from its row's azimuth, radians (rays tile the azimuth step).
+    fn ray_offset(&self, q: usize) -> f64 {
+        let k = self.sensor.rays_per_azimuth as f64;
+        ((q as f64 + 0.5) / k - 0.5) * self.daz
+    }
+
+    fn cast_ray(
+        &self,
+        f: &ScanFrame<'_>,
+        vehicles: &[usize],
+        o: [f64; 2],
+        heading: f64,
+        t: f64,
+    ) -> Vec<Hit> {
+        let s = &self.sensor;
+        let d = [heading.cos(), heading.sin()];
+        let max_range = s.max_range_m();
+        let res = s.range_resolution_m;
+        let dtheta = self.daz / s.rays_per_azimuth as f64;
+        // nearest vehicle along the ray (opaque metal boxes)
+        let mut vehicle: Option<(f64, f64)> = None;
+        for &vi in vehicles {
+            if let Some(c) = f.traffic.vehicles[vi].outline_at(f.route, t) {
+                for e in 0..4 {
+                    if let Some((tt, cos)) = ray_segment(o, d, c[e], c[(e + 1) % 4]) {
+                        if tt >= s.min_range_m && vehicle.is_none_or(|(vt, _)| tt < vt) {
+                            vehicle = Some((tt, cos));
+                        }
+                    }
+                }
+            }
+        }
+        let t_max = vehicle.map_or(max_range, |(vt, _)| vt.min(max_range));
+        let footprint = |r: f64, cos: f64| -> f32 {
+            let c = cos.clamp(0.02, 1.0);
+            let tan = (1.0 - c * c).sqrt() / c;
+            ((r * dtheta * tan) / res).min(600.0) as f32
+        };
+        let mut hits = Vec::new();
+        let mut tr = 1.0f64;
+        let mut ghost_done = self.ghost_gain <= 0.0;
+        let noise = self.artefacts.noise_power;
+        f.world.cast(o, d, s.min_range_m, t_max, |h, surf| {
+            let props = surf.material.props();
+            let e = tr
+                * self.range_power(
+                    h.t,
+                    props.reflectivity * surf.material.incidence_gain(h.cos_incidence),
+                );
+            hits.push(Hit {
+                range: h.t as f32,
+                energy: e as f32,
+                extent: footprint(h.t, h.cos_incidence),
+                moving: false,
+            });
+            if !ghost_done && props.specular >= 0.3 && e * self.ghost_gain > 20.0 * noise {
+                ghost_done = true;
+                let dn = d[0] * h.normal[0] + d[1] * h.normal[1];
+                let md = [d[0] - 2.0 * dn * h.normal[0], d[1] - 2.0 * dn * h.normal[1]];
+                let hp = [o[0] + h.t * d[0], o[1] + h.t * d[1]];
+                let remaining = max_range - h.t;
+                let mut first: Option<(f64, f64, Material)> = None;
+                f.world.cast(hp, md, 0.05, remaining, |h2, s2| {
+                    if h2.surface != h.surface {
+                        first = Some((h2.t, h2.cos_incidence, s2.material));
+                        false
+                    } else {
+                        true
+                    }
+                });
+                if let Some((d2, c2, m2)) = first {
+                    let r = h.t + d2;
+                    let eg = e
+                        * self.ghost_gain
+                        * m2.props().reflectivity
+                        * m2.incidence_gain(c2)
+                        * (h.t / r).powf(s.range_exponent);
+                    if r < max_range && eg > 0.3 * noise {
+                        hits.push(Hit {
+                            range: r as f32,
+                            energy: eg as f32,
+                            extent: 1.0,
+                            moving: false,
+                        });
+                    }
+                }
+            }
+            tr *= props.transmission * props.transmission;
+            tr > 1e-4
+        });
+        if let Some((vt, cos)) = vehicle {
+            if tr > 1e-4 && vt < max_range {
+                let e = tr
+                    * self.range_power(
+                        vt,
+                        Material::Metal.props().reflectivity * Material::Metal.incidence_gain(cos),
+                    );
+                hits.push(Hit {
+                    range: vt as f32,
+                    energy: e as f32,
+                    extent: footprint(vt, cos),
+                    moving: true,
+                });
+            }
+        }
+        hits
+    }
+
+    /// Point-reflector returns per row: (range m, power after beam pattern).
+    fn point_returns(
+        &self,
+        f: &ScanFrame<'_>,
+        poses: &[([f64; 3], f64)],
+        vehicles: &[usize],
+    ) -> Vec<Vec<(f32, f32)>> {
+        let s = &self.sensor;
+        let rows = s.azimuths;
+        let m = self.margin_rows as isize;
+        let max_range = s.max_range_m();
+        let mid = f.route.state_at(f.mid_time_s);
+        let mut out = vec![Vec::new(); rows];
+        let window = self.side_extent.max(1.6 * self.fwhm);
+        let half_rows = (window / self.daz).ceil() as isize + 2;
+        for pt in f.world.points() {
+            let dx = pt.position[0] - mid[0];
+            let dy = pt.position[1] - mid[1];
+            let dist = dx.hypot(dy);
+            if dist > max_range + 5.0 || dist < s.min_range_m {
+                continue;
+            }
+            let dir = [dx / dist, dy / dist];
+            let mut tr = f
+                .world
+                .transmission([mid[0], mid[1]], dir, s.min_range_m, dist - 0.3);
+            if tr <= 0.0 {
+                continue;
+            }
+            for &vi in vehicles {
+                if let Some(c) = f.traffic.vehicles[vi].outline_at(f.route, f.mid_time_s) {
+                    if (0..4).any(|e| {
+                        ray_segment([mid[0], mid[1]], dir, c[e], c[(e + 1) % 4])
+                            .is_some_and(|(t, _)| t < dist)
+                    }) {
+                        tr = 0.0;
+                    }
+                }
+            }
+            if tr <= 0.0 {
+                continue;
+            }
+            let bearing = dy.atan2(dx) - mid[2];
+            let centre = ((bearing - self.azimuth(0)) / self.daz).round() as isize;
+            for di in -half_rows..=half_rows {
+                let i = (centre + di).rem_euclid(rows as isize) as usize;
+                let (p, _) = poses[i + m as usize];
+                let (ex, ey) = (pt.position[0] - p[0], pt.position[1] - p[1]);
+                let r = ex.hypot(ey);
+                if r > max_range || r < s.min_range_m {
+                    continue;
+                }
+                let b = ey.atan2(ex) - p[2];
+                let mut delta = b - self.azimuth(i as isize);
+                delta -= std::f64::consts::TAU * (delta / std::f64::consts::TAU).round();
+                let g = self.pattern(delta);
+                if g < 1e-6 {
+                    continue;
+                }
+                let e = tr * self.range_power(r, pt.rcs) * g;
+                if e > 0.2 * self.artefacts.noise_power {
+                    out[i].push((r as f32, e as f32));
+                }
+            }
+        }
+        out
+    }
+
+    fn row(
+        &self,
+        f: &ScanFrame<'_>,
+        i: usize,
+        rays: &[Vec<Hit>],
+        points: &[(f32, f32)],
+    ) -> (Vec<u8>, Option<Vec<u8>>, bool) {
+        let s = &self.sensor;
+        let a = &self.artefacts;
+        let bins = s.bins;
+        let res = s.range_resolution_m as f32;
+        let k_rays = s.rays_per_azimuth;
+        let m = self.margin_rows;
+        let mut ext = vec![0f32; bins];
+        let mut pt = vec![0f32; bins];
+        let mut boxes = vec![0f32; bins + 1];
+        let mut mv = f.labels.then(|| vec![0f32; bins]);
+        let mut mv_boxes = f.labels.then(|| vec![0f32; bins + 1]);
+        let mut strong: Vec<(f32, f32)> = Vec::new();
+        let az = self.azimuth(i as isize);
+        let norm = (self.daz / k_rays as f64) / (self.fwhm * 1.0645);
+        let noise = a.noise_power as f32;
+        let strong_level = self.quant.power_of_byte(92.0) as f32;
+        let j_centre = i + m;
+        for j in (j_centre - m)..=(j_centre + m) {
+            let main = j.abs_diff(j_centre) <= self.main_half_rows;
+            for q in 0..k_rays {
+                let delta = self.azimuth(j as isize - m as isize) + self.ray_offset(q) - az;
+                let w = (self.pattern(delta) * norm) as f32;
+                if w <= 0.0 {
+                    continue;
+                }
+                for h in &rays[j * k_rays + q] {
+                    let e = h.energy * w;
+                    if !main && e < 0.3 * noise {
+                        continue;
+                    }
+                    let pos = h.range / res - 0.5;
+                    if h.extent > 3.0 {
+                        let height = e * self.psf_area / h.extent;
+                        deposit_box(&mut boxes, pos, h.extent, height);
+                        if let (true, Some(mb)) = (h.moving, mv_boxes.as_mut()) {
+                            deposit_box(mb, pos, h.extent, height);
+                        }
+                    } else {
+                        self.deposit(&mut ext, pos, e);
+                        if let (true, Some(mvb)) = (h.moving, mv.as_mut()) {
+                            self.deposit(mvb, pos, e);
+                        }
+                    }
+                    if e > strong_level {
+                        strong.push((pos, e));
+                    }
+                }
+            }
+        }
+        for &(r, e) in points {
+            let pos = r / res - 0.5;
+            self.deposit(&mut pt, pos, e);
+            if e > strong_level {
+                strong.push((pos, e));
+            }
+        }
+        integrate_boxes(&boxes, &mut ext);
+        if let (Some(mb), Some(mvb)) = (mv_boxes.as_ref(), mv.as_mut()) {
+            integrate_boxes(mb, mvb);
+        }
+        // range sidelobes of the strongest returns
+        if self.range_side > 0.0 && !strong.is_empty() {
+            strong.sort_by(|x, y| y.1.total_cmp(&x.1));
+            strong.truncate(6);
+            for &(pos, e) in &strong {
+                let level = e * self.range_side;
+                let c = pos.round() as isize;
+                for d in 8..400isize {
+                    let v = level * (8.0 / d as f32).powf(1.5);
+                    if v < 0.05 * noise {
+                        break;
+                    }
+                    for k in [c - d, c + d] {
+                        if k >= 0 && (k as usize) < bins {
+                            ext[k as usize] += v;
+                        }
+                    }
+                }
+            }
+        }
+        // per-row randomness
+        let mut rng = rng::stream(
+            f.seed,
+            rng::tag::ROW,
+            (f.scan_index * s.azimuths + i) as u64,
+        );
+        let g: f64 = rng.sample(StandardNormal);
+        let sig = a.noise_row_sigma;
+        let n_row = (a.noise_power * (sig * g - 0.5 * sig * sig).exp()) as f32;
+        let key: u64 = rng.gen();
+        let saturated = rng.gen::<f64>() < a.saturated_row_probability;
+        let dropped = rng.gen::<f64>() < a.dropped_row_probability;
+        let (b0, b1) = (rng.gen_range(70.0..92.0f64), rng.gen_range(25.0..45.0f64));
+        let mut out = vec![0u8; bins];
+        for (k, x) in self.bank.slice(key, bins).enumerate() {
+            let mut p = (ext[k] + n_row) * x + pt[k] + self.housing[k] * (0.6 + 0.4 * x);
+            if saturated {
+                let b = b0 + (b1 - b0) * k as f64 / bins as f64;
+                p += self.quant.power_of_byte(b) as f32 * x;
+            }
+            out[k] = self.quant.byte(p);
+        }
+        let labels = mv.map(|mvb| {
+            (0..bins)
+                .map(|k| {
+                    let sig = ext[k] + pt[k];
+                    if sig < n_row {
+                        0
+                    } else if mvb[k] > 0.5 * sig {
+                        2
+                    } else {
+                        1
+                    }
+                })
+                .collect()
+        });
+        (out, labels, dropped)
+    }
+
+    /// Adds a Gaussian range response of peak `e` centred at fractional bin `pos`.
+    fn deposit(&self, buf: &mut [f32], pos: f32, e: f32) {
+        let k0 = pos.floor();
+        let frac = pos - k0;
+        let phase = ((frac * PHASES as f32).round() as usize).min(PHASES);
+        let taps = &self.psf[phase];
+        let start = k0 as isize - self.psf_half as isize;
+        for (t, &w) in taps.iter().enumerate() {
+            let k = start + t as isize;
+            if k >= 0 && (k as usize) < buf.len() {
+                buf[k as usize] += e * w;
+            }
+        }
+    }
+}
+
+/// Adds a box of `height` over `[pos, pos + len]` bins to a difference array.
+fn deposit_box(diff: &mut [f32], pos: f32, len: f32, height: f32) {
+    let n = diff.len() - 1;
+    let a = pos.round().max(0.0) as usize;
+    let b = ((pos + len).round().max(0.0) as usize).min(n);
+    if a < b {
+        diff[a] += height;
+        diff[b] -= height;
+    }
+}
+
+fn integrate_boxes(diff: &[f32], out: &mut [f32]) {
+    let mut acc = 0f32;
+    for (k, o) in out.iter_mut().enumerate() {
+        acc += diff[k];
+        *o += acc.max(0.0);
+    }
+}
+
+/// Ray (unit `d`) / segment intersection: (t, |cos incidence|).
+fn ray_segment(o: [f64; 2], d: [f64; 2], a: [f64; 2], b: [f64; 2]) -> Option<(f64, f64)> {
+    let e = [b[0] - a[0], b[1] - a[1]];
+    let denom = d[0] * e[1] - d[1] * e[0];
+    if denom.abs() < 1e-12 {
+        return None;
+    }
+    let w = [a[0] - o[0], a[1] - o[1]];
+    let t = (w[0] * e[1] - w[1] * e[0]) / denom;
+    let u = (w[0] * d[1] - w[1] * d[0]) / denom;
+    if t <= 0.0 || !(0.0..=1.0).contains(&u) {
+        return None;
+    }
+    let len = e[0].hypot(e[1]);
+    Some((t, (denom / len).abs()))
+}
+
+/// Brightness (bytes) of the near-range housing band at bin `k`, for a 47-byte peak:
+/// a piecewise-linear profile of the sensor's own reflections (bins 0 to ~70).
+fn housing_byte(k: f64) -> f64 {
+    const PROFILE: [(f64, f64); 13] = [
+        (0.0, 30.0),
+        (5.0, 31.0),
+        (10.0, 40.0),
+        (16.0, 47.0),
+        (24.0, 43.0),
+        (29.0, 38.0),
+        (34.0, 22.0),
+        (40.0, 19.0),
+        (50.0, 20.0),
+        (54.0, 15.0),
+        (60.0, 10.0),
+        (66.0, 5.0),
+        (72.0, 0.0),
+    ];
+    if k >= PROFILE[PROFILE.len() - 1].0 {
+        return 0.0;
+    }
+    for w in PROFILE.windows(2) {
+        let ((k0, b0), (k1, b1)) = (w[0], w[1]);
+        if k >= k0 && k < k1 {
+            return b0 + (b1 - b0) * (k - k0) / (k1 - k0);
+        }
+    }
+    0.0
+}

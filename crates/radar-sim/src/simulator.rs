@@ -1,0 +1,246 @@
+//! The streaming simulator: scans with exact ground truth, generated on demand.
+//!
+//! [`Simulator::scan`] synthesises scan `k` from scratch (random access, deterministic), so
+//! scans can be generated in any order or in parallel and tests can run without a disk.
+
+use radar_io::{mid_timestamp, PolarScan, Pose2, RelativePose, TimestampUs};
+use rayon::prelude::*;
+
+use crate::config::{DistortionTime, RouteSource, SimConfig};
+use crate::error::{Result, SimError};
+use crate::noise::{Quantiser, SpeckleBank};
+use crate::route::Route;
+use crate::sensor::{self, SensorModel};
+use crate::timing;
+use crate::traffic::Traffic;
+use crate::world::World;
+use crate::worldgen;
+
+/// One simulated scan with its ground truth.
+#[derive(Debug, Clone)]
+pub struct SimScan {
+    /// Scan index (0-based).
+    pub index: usize,
+    /// The polar scan exactly as it is written to `radar/<ts>.png`.
+    pub scan: PolarScan,
+    /// `T_world_scan`: the sensor's world pose at the scan mid-time
+    /// `ceil((first + last) / 2)`, the frame the ground truth refers to.
+    pub pose: Pose2,
+    /// Per-bin labels (rows x bins, row-major) when requested: 0 = noise, 1 = static
+    /// return, 2 = moving (traffic) return.
+    pub labels: Option<Vec<u8>>,
+}
+
+/// A configured simulation: route, world, traffic and sensor model.
+pub struct Simulator {
+    config: SimConfig,
+    route: Route,
+    world: World,
+    traffic: Traffic,
+    model: SensorModel,
+    scans: usize,
+}
+
+impl Simulator {
+    /// Builds the route, world and traffic described by `config`.
+    pub fn new(config: SimConfig) -> Result<Self> {
+        config.validate()?;
+        let route = match &config.route.source {
+            RouteSource::Loop => {
+                let one =
+                    Route::procedural_loop(&config.route, config.seed, config.start_time_us, 1)?;
+                match config.duration_s {
+                    Some(d) if d > one.duration_s() => {
+                        let laps = (d / one.duration_s()).ceil() as usize;
+                        Route::procedural_loop(
+                            &config.route,
+                            config.seed,
+                            config.start_time_us,
+                            laps,
+                        )?
+                    }
+                    _ => one,
+                }
+            }
+            RouteSource::GroundTruth(path) => Route::from_ground_truth_csv(path)?,
+        };
+        let duration = config
+            .duration_s
+            .unwrap_or(f64::INFINITY)
+            .min(route.duration_s());
+        let world = worldgen::generate(&config.world, &route, config.seed);
+        let traffic = Traffic::generate(&config.traffic, &route, duration, config.seed);
+        Self::from_parts(config, route, world, traffic)
+    }
+
+    /// A simulator over a given route, world and traffic (e.g. a hand-made test scene).
+    /// The duration is `config.duration_s` (at most the route's).
+    pub fn from_parts(
+        config: SimConfig,
+        route: Route,
+        world: World,
+        traffic: Traffic,
+    ) -> Result<Self> {
+        config.validate()?;
+        let duration = config
+            .duration_s
+            .unwrap_or(f64::INFINITY)
+            .min(route.duration_s());
+        let period = config.sensor.rotation_period_us as f64;
+        // the last scan's rows (and the azimuth margin after them) stay inside the route
+        let usable = duration * 1e6 - 0.2 * period;
+        let scans = (usable / period).floor().max(0.0) as usize;
+        if scans < 2 {
+            return Err(SimError::Config(format!(
+                "duration {duration:.3} s gives {scans} scans: need at least 2 (>= {:.2} s)",
+                2.2 * period * 1e-6
+            )));
+        }
+        let quant = Quantiser::new(config.sensor.bytes_per_decade, config.sensor.max_byte);
+        let bank = SpeckleBank::new(1 << 20, config.sensor.range_psf_fwhm_bins, config.seed);
+        let model = SensorModel::new(&config.sensor, &config.artefacts, quant, bank);
+        Ok(Simulator {
+            config,
+            route,
+            world,
+            traffic,
+            model,
+            scans,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+
+    /// The route driven.
+    pub fn route(&self) -> &Route {
+        &self.route
+    }
+
+    /// The static world.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The moving vehicles.
+    pub fn traffic(&self) -> &Traffic {
+        &self.traffic
+    }
+
+    /// Number of scans.
+    pub fn len(&self) -> usize {
+        self.scans
+    }
+
+    /// Whether there are no scans (never true for a constructed simulator).
+    pub fn is_empty(&self) -> bool {
+        self.scans == 0
+    }
+
+    /// Row timestamps of scan `k` (UNIX us).
+    pub fn row_timestamps(&self, k: usize) -> Vec<TimestampUs> {
+        timing::row_timestamps(
+            &self.config.sensor,
+            self.config.seed,
+            self.route.start_time_us,
+            k,
+        )
+    }
+
+    /// (first-row, mid) timestamps of scan `k`: the PNG name and the gt time.
+    pub fn scan_times(&self, k: usize) -> (TimestampUs, TimestampUs) {
+        let ts = self.row_timestamps(k);
+        let (first, last) = (ts[0], ts[ts.len() - 1]);
+        (first, mid_timestamp(first, last))
+    }
+
+    /// `T_world_scan` of scan `k`: the world pose at its mid-time.
+    pub fn scan_pose(&self, k: usize) -> Pose2 {
+        self.route.pose_at(self.scan_times(k).1)
+    }
+
+    /// Ground truth between scans `k - 1` and `k` (`k >= 1`): `T_{k-1,k}` with the Oxford
+    /// timestamps (source = the later scan).
+    pub fn relative_pose(&self, k: usize) -> RelativePose {
+        let (f0, m0) = self.scan_times(k - 1);
+        let (f1, m1) = self.scan_times(k);
+        let pose = self.route.pose_at(m0).inverse() * self.route.pose_at(m1);
+        RelativePose {
+            source_timestamp: m1,
+            destination_timestamp: m0,
+            source_radar_timestamp: f1,
+            destination_radar_timestamp: f0,
+            pose,
+            covariance: None,
+        }
+    }
+
+    /// The whole ground truth (`len() - 1` relative poses in time order).
+    pub fn ground_truth(&self) -> Vec<RelativePose> {
+        (1..self.scans).map(|k| self.relative_pose(k)).collect()
+    }
+
+    /// Synthesises scan `k` (deterministic; parallel over azimuths).
+    pub fn scan(&self, k: usize) -> SimScan {
+        let s = &self.config.sensor;
+        let ts = self.row_timestamps(k);
+        let rows = s.azimuths;
+        let (first, last) = (ts[0], ts[rows - 1]);
+        let mid = mid_timestamp(first, last);
+        let row_us = s.rotation_period_us as f64 / rows as f64;
+        let pose_time = |i: isize| -> f64 {
+            let t_us = if i < 0 {
+                first as f64 + i as f64 * row_us
+            } else if i as usize >= rows {
+                last as f64 + (i as f64 - (rows - 1) as f64) * row_us
+            } else {
+                match s.distortion_time {
+                    DistortionTime::RowTimestamp => ts[i as usize] as f64,
+                    DistortionTime::UniformRotation => {
+                        first as f64 + (last - first) as f64 * i as f64 / (rows - 1) as f64
+                    }
+                }
+            };
+            (t_us - self.route.start_time_us as f64) * 1e-6
+        };
+        let frame = sensor::ScanFrame {
+            seed: self.config.seed,
+            scan_index: k,
+            route: &self.route,
+            world: &self.world,
+            traffic: &self.traffic,
+            mid_time_s: (mid - self.route.start_time_us) as f64 * 1e-6,
+            labels: self.config.write_labels,
+        };
+        let out = self.model.synthesise(&frame, &pose_time);
+        let encoders: Vec<u16> = (0..rows)
+            .map(|i| s.first_encoder + (i as u16) * s.encoder_step())
+            .collect();
+        let scan = PolarScan {
+            timestamps: ts,
+            encoders,
+            valid_bytes: out.valid,
+            power: out.power,
+            bins: s.bins,
+            range_resolution: s.range_resolution_m,
+        };
+        SimScan {
+            index: k,
+            scan,
+            pose: self.route.pose_at(mid),
+            labels: out.labels,
+        }
+    }
+
+    /// Scans `0..len()` in order.
+    pub fn iter(&self) -> impl Iterator<Item = SimScan> + '_ {
+        (0..self.scans).map(move |k| self.scan(k))
+    }
+
+    /// Scans `range` synthesised in parallel (one scan per worker), in order.
+    pub fn scans_parallel(&self, range: std::ops::Range<usize>) -> Vec<SimScan> {
+        range.into_par_iter().map(|k| self.scan(k)).collect()
+    }
+}

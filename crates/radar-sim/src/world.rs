@@ -1,0 +1,310 @@
+//! The static world: surfaces (segments and small round objects) with radar materials,
+//! point reflectors (poles, signs, trunks), and a uniform grid for fast ray casting.
+//!
+//! Coordinates are world metres, in the route's frame. A world is a pure function of its
+//! config, the route's roads and the seed, so every revisit sees the same structure.
+
+use serde::{Deserialize, Serialize};
+
+use crate::grid::SegmentGrid;
+
+/// Radar materials of surfaces.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Material {
+    /// Concrete facades and walls: strong, partly specular.
+    Concrete,
+    /// Brick facades: a little weaker and rougher than concrete.
+    Brick,
+    /// Glass frontages: mostly specular, partly transparent.
+    Glass,
+    /// Vehicle bodies, railings, containers: very strong and specular.
+    Metal,
+    /// Wooden fences: weak, partly transparent.
+    Wood,
+    /// Hedges and tree canopies: weak diffuse clutter, mostly transparent.
+    Vegetation,
+    /// Kerbs, bins, bollards, grass tufts: very weak diffuse clutter.
+    Clutter,
+}
+
+/// Radar properties of a [`Material`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MaterialProps {
+    /// Backscatter relative to concrete at normal incidence (linear power).
+    pub reflectivity: f64,
+    /// Fraction of the backscatter that is specular (narrow around normal incidence).
+    pub specular: f64,
+    /// One-way power transmission through the surface (0 = opaque).
+    pub transmission: f64,
+}
+
+impl Material {
+    /// The radar properties of this material.
+    pub fn props(self) -> MaterialProps {
+        let (reflectivity, specular, transmission) = match self {
+            Material::Concrete => (1.0, 0.4, 0.0),
+            Material::Brick => (0.7, 0.3, 0.0),
+            Material::Glass => (0.5, 0.85, 0.25),
+            Material::Metal => (2.5, 0.8, 0.0),
+            Material::Wood => (0.25, 0.2, 0.35),
+            Material::Vegetation => (0.03, 0.0, 0.8),
+            Material::Clutter => (0.02, 0.0, 0.95),
+        };
+        MaterialProps {
+            reflectivity,
+            specular,
+            transmission,
+        }
+    }
+
+    /// Backscatter gain at incidence angle with cosine `cos_inc` (1 at normal incidence):
+    /// a diffuse `cos` term plus a specular `cos^12` term.
+    pub fn incidence_gain(self, cos_inc: f64) -> f64 {
+        let p = self.props();
+        let c = cos_inc.clamp(0.0, 1.0);
+        (1.0 - p.specular) * c + p.specular * c.powi(12)
+    }
+}
+
+/// A surface shape in world metres.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Shape {
+    /// A straight wall from `a` to `b`.
+    Segment {
+        /// One end (x, y).
+        a: [f64; 2],
+        /// The other end (x, y).
+        b: [f64; 2],
+    },
+    /// A round object (a bush, a canopy clump, a bin).
+    Circle {
+        /// Centre (x, y).
+        centre: [f64; 2],
+        /// Radius, metres.
+        radius: f64,
+    },
+}
+
+/// A surface of the world.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Surface {
+    /// Geometry.
+    pub shape: Shape,
+    /// Radar material.
+    pub material: Material,
+}
+
+/// A point-like reflector (lamp post, sign, tree trunk): seen with the full beam pattern at
+/// any range, never occluding.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PointReflector {
+    /// Position (x, y), metres.
+    pub position: [f64; 2],
+    /// Radar cross-section relative to 1 m of concrete wall at normal incidence (linear).
+    pub rcs: f64,
+}
+
+/// The static world with its ray-casting acceleration grid.
+#[derive(Debug, Clone)]
+pub struct World {
+    surfaces: Vec<Surface>,
+    points: Vec<PointReflector>,
+    grid: SegmentGrid,
+}
+
+/// A ray intersection with a surface.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurfaceHit {
+    /// Distance along the (unit) ray, metres.
+    pub t: f64,
+    /// |cos| of the incidence angle (1 = normal incidence).
+    pub cos_incidence: f64,
+    /// Index of the surface in [`World::surfaces`].
+    pub surface: u32,
+    /// Unit surface normal (x, y), facing the ray origin.
+    pub normal: [f64; 2],
+}
+
+impl World {
+    /// A world made of the given surfaces and point reflectors (e.g. a hand-made test
+    /// scene). `cell_m` is the ray-casting grid cell size (metres, e.g. 4).
+    pub fn from_parts(surfaces: Vec<Surface>, points: Vec<PointReflector>, cell_m: f64) -> Self {
+        let grid = SegmentGrid::build(&surfaces, cell_m.max(0.5), 200.0);
+        World {
+            surfaces,
+            points,
+            grid,
+        }
+    }
+
+    /// The surfaces.
+    pub fn surfaces(&self) -> &[Surface] {
+        &self.surfaces
+    }
+
+    /// The point reflectors.
+    pub fn points(&self) -> &[PointReflector] {
+        &self.points
+    }
+
+    /// Intersections of the ray `origin + t * dir` (`dir` unit length) with surfaces for
+    /// `t` in `[t_min, t_max]`, in increasing `t`, passed to `visit` until it returns false.
+    pub fn cast(
+        &self,
+        origin: [f64; 2],
+        dir: [f64; 2],
+        t_min: f64,
+        t_max: f64,
+        mut visit: impl FnMut(&SurfaceHit, &Surface) -> bool,
+    ) {
+        let surfaces = &self.surfaces;
+        self.grid
+            .traverse(origin, dir, t_min, t_max, |ids, lo, hi, buf| {
+                buf.clear();
+                for &id in ids {
+                    if let Some(h) = intersect(&surfaces[id as usize], id, origin, dir) {
+                        if h.t >= lo && h.t < hi {
+                            buf.push(h);
+                        }
+                    }
+                }
+                buf.sort_by(|a, b| a.t.total_cmp(&b.t));
+                for h in buf.iter() {
+                    if !visit(h, &surfaces[h.surface as usize]) {
+                        return false;
+                    }
+                }
+                true
+            });
+    }
+
+    /// Two-way power transmission along the ray up to `t_max` (1 = clear line of sight).
+    pub fn transmission(&self, origin: [f64; 2], dir: [f64; 2], t_min: f64, t_max: f64) -> f64 {
+        let mut tr = 1.0;
+        self.cast(origin, dir, t_min, t_max, |_, s| {
+            let one_way = s.material.props().transmission;
+            tr *= one_way * one_way;
+            tr > 1e-4
+        });
+        if tr > 1e-4 {
+            tr
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Ray / surface intersection (`dir` unit length), nearest positive `t`.
+pub(crate) fn intersect(s: &Surface, id: u32, o: [f64; 2], d: [f64; 2]) -> Option<SurfaceHit> {
+    match s.shape {
+        Shape::Segment { a, b } => {
+            let e = [b[0] - a[0], b[1] - a[1]];
+            let denom = d[0] * e[1] - d[1] * e[0];
+            if denom.abs() < 1e-12 {
+                return None;
+            }
+            let w = [a[0] - o[0], a[1] - o[1]];
+            let t = (w[0] * e[1] - w[1] * e[0]) / denom;
+            let u = (w[0] * d[1] - w[1] * d[0]) / denom;
+            if t <= 1e-9 || !(0.0..=1.0).contains(&u) {
+                return None;
+            }
+            let len = e[0].hypot(e[1]);
+            let mut n = [-e[1] / len, e[0] / len];
+            let c = n[0] * d[0] + n[1] * d[1];
+            if c > 0.0 {
+                n = [-n[0], -n[1]];
+            }
+            Some(SurfaceHit {
+                t,
+                cos_incidence: c.abs(),
+                surface: id,
+                normal: n,
+            })
+        }
+        Shape::Circle { centre, radius } => {
+            let w = [o[0] - centre[0], o[1] - centre[1]];
+            let b = w[0] * d[0] + w[1] * d[1];
+            let c = w[0] * w[0] + w[1] * w[1] - radius * radius;
+            let disc = b * b - c;
+            if disc < 0.0 {
+                return None;
+            }
+            let sq = disc.sqrt();
+            let t = if -b - sq > 1e-9 { -b - sq } else { -b + sq };
+            if t <= 1e-9 {
+                return None;
+            }
+            let p = [o[0] + t * d[0] - centre[0], o[1] + t * d[1] - centre[1]];
+            let n = [p[0] / radius, p[1] / radius];
+            Some(SurfaceHit {
+                t,
+                cos_incidence: (n[0] * d[0] + n[1] * d[1]).abs(),
+                surface: id,
+                normal: n,
+            })
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wall(a: [f64; 2], b: [f64; 2]) -> Surface {
+        Surface {
+            shape: Shape::Segment { a, b },
+            material: Material::Concrete,
+        }
+    }
+
+    #[test]
+    fn cast_finds_hits_in_order_and_stops() {
+        let w = World::from_parts(
+            vec![
+                wall([20.0, -5.0], [20.0, 5.0]),
+                wall([10.0, -5.0], [10.0, 5.0]),
+                Surface {
+                    shape: Shape::Circle {
+                        centre: [5.0, 0.0],
+                        radius: 0.5,
+                    },
+                    material: Material::Vegetation,
+                },
+            ],
+            vec![],
+            4.0,
+        );
+        let mut ts = Vec::new();
+        w.cast([0.0, 0.0], [1.0, 0.0], 0.0, 100.0, |h, _| {
+            ts.push(h.t);
+            true
+        });
+        assert_eq!(ts.len(), 3);
+        assert!(
+            (ts[0] - 4.5).abs() < 1e-9
+                && (ts[1] - 10.0).abs() < 1e-9
+                && (ts[2] - 20.0).abs() < 1e-9
+        );
+        let tr = w.transmission([0.0, 0.0], [1.0, 0.0], 0.0, 8.0);
+        assert!((tr - 0.64).abs() < 1e-9, "{tr}");
+        assert_eq!(w.transmission([0.0, 0.0], [1.0, 0.0], 0.0, 15.0), 0.0);
+        // a ray missing everything
+        let mut n = 0;
+        w.cast([0.0, 0.0], [0.0, 1.0], 0.0, 100.0, |_, _| {
+            n += 1;
+            true
+        });
+        assert_eq!(n, 0);
+    }
+
+    #[test]
+    fn incidence_gain_is_one_at_normal_and_falls_off() {
+        for m in [Material::Concrete, Material::Metal, Material::Vegetation] {
+            assert!((m.incidence_gain(1.0) - 1.0).abs() < 1e-12);
+            assert!(m.incidence_gain(0.3) < m.incidence_gain(0.9));
+        }
+    }
+}

@@ -1,0 +1,532 @@
+//! Procedural generation of the static world along a route's roads.
+//!
+//! Along each side of every road, stretches of frontage alternate between urban facades
+//! (buildings with driveway gaps, side walls visible through the gaps), residential plots
+//! (fences or hedges in front, houses behind, trees), and open land (parks, car parks:
+//! little structure). Poles and signs line the kerbs, parked cars fill some kerbs, weak
+//! clutter is scattered near the road, and background buildings fill the blocks behind.
+//! Nothing is placed within the road corridor of any road (so junctions and crossings stay
+//! open), and nothing overlaps what is already there (so a re-driven street keeps its
+//! structure): the world is consistent on every revisit.
+
+use rand::Rng;
+use std::collections::{HashMap, HashSet};
+
+use crate::config::WorldConfig;
+use crate::rng;
+use crate::route::{Polyline, Route};
+use crate::world::{Material, PointReflector, Shape, Surface, World};
+
+/// Half-width of the road corridor kept free of static structure, metres (room for the
+/// oncoming lane at +3.5 m and the cars parked at 5.4 m outside it).
+pub const ROAD_CLEARANCE_M: f64 = 4.4;
+
+/// Generates the world for `route` (deterministic in `seed`).
+pub fn generate(config: &WorldConfig, route: &Route, seed: u64) -> World {
+    let mut g = Generator {
+        cfg: config,
+        roads: RoadIndex::new(route),
+        occupied: HashSet::new(),
+        surfaces: Vec::new(),
+        points: Vec::new(),
+    };
+    for (ri, road) in route.roads.iter().enumerate() {
+        for (si, side) in [1.0f64, -1.0].into_iter().enumerate() {
+            let mut rng = rng::stream(seed, rng::tag::WORLD, (ri * 2 + si) as u64);
+            g.frontage(road, side, &mut rng);
+        }
+    }
+    let mut rng = rng::stream(seed, rng::tag::WORLD, 1_000_000);
+    g.background(route, &mut rng);
+    World::from_parts(g.surfaces, g.points, config.grid_cell_m)
+}
+
+/// Road centre-line points in a hash of 10 m cells, for clearance queries.
+struct RoadIndex {
+    cells: HashMap<(i32, i32), Vec<[f64; 2]>>,
+}
+
+const ROAD_CELL: f64 = 10.0;
+
+impl RoadIndex {
+    fn new(route: &Route) -> Self {
+        let mut cells: HashMap<(i32, i32), Vec<[f64; 2]>> = HashMap::new();
+        let mut add = |line: &Polyline| {
+            for (p, _) in line.resample(1.0) {
+                let key = (
+                    (p[0] / ROAD_CELL).floor() as i32,
+                    (p[1] / ROAD_CELL).floor() as i32,
+                );
+                cells.entry(key).or_default().push(p);
+            }
+        };
+        for r in &route.roads {
+            add(r);
+        }
+        add(&route.path);
+        RoadIndex { cells }
+    }
+
+    /// Whether `p` is at least `clearance` metres (<= 10) from every road point.
+    fn clear(&self, p: [f64; 2], clearance: f64) -> bool {
+        let (cx, cy) = (
+            (p[0] / ROAD_CELL).floor() as i32,
+            (p[1] / ROAD_CELL).floor() as i32,
+        );
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                if let Some(v) = self.cells.get(&(cx + dx, cy + dy)) {
+                    if v.iter()
+                        .any(|q| (q[0] - p[0]).hypot(q[1] - p[1]) < clearance)
+                    {
+                        return false;
+                    }
+                }
+            }
+        }
+        true
+    }
+}
+
+struct Generator<'a> {
+    cfg: &'a WorldConfig,
+    roads: RoadIndex,
+    occupied: HashSet<(i32, i32)>,
+    surfaces: Vec<Surface>,
+    points: Vec<PointReflector>,
+}
+
+/// A structure proposed for placement: surfaces, point reflectors, the footprint to test.
+#[derive(Default)]
+struct Proposal {
+    surfaces: Vec<Surface>,
+    points: Vec<PointReflector>,
+    /// Footprint sample points (outline and interior), metres.
+    footprint: Vec<[f64; 2]>,
+}
+
+const OCC_CELL: f64 = 1.0;
+
+fn occ_key(p: [f64; 2]) -> (i32, i32) {
+    (
+        (p[0] / OCC_CELL).floor() as i32,
+        (p[1] / OCC_CELL).floor() as i32,
+    )
+}
+
+impl Proposal {
+    fn segment(&mut self, a: [f64; 2], b: [f64; 2], material: Material) {
+        self.surfaces.push(Surface {
+            shape: Shape::Segment { a, b },
+            material,
+        });
+        let n = ((b[0] - a[0]).hypot(b[1] - a[1]) / 0.5).ceil().max(1.0) as usize;
+        for k in 0..=n {
+            let u = k as f64 / n as f64;
+            self.footprint
+                .push([a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])]);
+        }
+    }
+
+    fn circle(&mut self, centre: [f64; 2], radius: f64, material: Material) {
+        self.surfaces.push(Surface {
+            shape: Shape::Circle { centre, radius },
+            material,
+        });
+        self.footprint.push(centre);
+    }
+
+    /// A closed box with corners in order; the interior joins the footprint.
+    fn closed_box(&mut self, c: [[f64; 2]; 4], front: Material, sides: Material) {
+        for k in 0..4 {
+            let m = if k == 0 { front } else { sides };
+            self.segment(c[k], c[(k + 1) % 4], m);
+        }
+        let (e1, e2) = (
+            [c[1][0] - c[0][0], c[1][1] - c[0][1]],
+            [c[3][0] - c[0][0], c[3][1] - c[0][1]],
+        );
+        let n1 = (e1[0].hypot(e1[1]) / 0.8).ceil() as usize;
+        let n2 = (e2[0].hypot(e2[1]) / 0.8).ceil() as usize;
+        for i in 0..=n1 {
+            for j in 0..=n2 {
+                let (u, v) = (i as f64 / n1.max(1) as f64, j as f64 / n2.max(1) as f64);
+                self.footprint.push([
+                    c[0][0] + u * e1[0] + v * e2[0],
+                    c[0][1] + u * e1[1] + v * e2[1],
+                ]);
+            }
+        }
+    }
+}
+
+/// Position at arc length `s` and lateral offset `off` (along the side normal) of a road.
+fn local(road: &Polyline, s: f64, off: f64, side: f64) -> [f64; 2] {
+    let (p, h) = road.at(s);
+    let n = [-h.sin() * side, h.cos() * side];
+    [p[0] + off * n[0], p[1] + off * n[1]]
+}
+
+/// Oriented box corners: centre, heading, length (along heading), width.
+fn box_corners(c: [f64; 2], h: f64, len: f64, wid: f64) -> [[f64; 2]; 4] {
+    let (u, v) = ([h.cos(), h.sin()], [-h.sin(), h.cos()]);
+    let (a, b) = (0.5 * len, 0.5 * wid);
+    [
+        [c[0] + a * u[0] - b * v[0], c[1] + a * u[1] - b * v[1]],
+        [c[0] + a * u[0] + b * v[0], c[1] + a * u[1] + b * v[1]],
+        [c[0] - a * u[0] + b * v[0], c[1] - a * u[1] + b * v[1]],
+        [c[0] - a * u[0] - b * v[0], c[1] - a * u[1] - b * v[1]],
+    ]
+}
+
+enum Zone {
+    Urban,
+    Residential,
+    Open,
+}
+
+impl Generator<'_> {
+    /// Places `p` if its footprint is clear of roads and of everything placed before.
+    fn place(&mut self, p: Proposal, clearance: f64, exclusive: bool) -> bool {
+        if p.footprint.iter().any(|&q| !self.roads.clear(q, clearance)) {
+            return false;
+        }
+        if p.footprint
+            .iter()
+            .any(|&q| self.occupied.contains(&occ_key(q)))
+        {
+            return false;
+        }
+        if exclusive {
+            for &q in &p.footprint {
+                let (kx, ky) = occ_key(q);
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        self.occupied.insert((kx + dx, ky + dy));
+                    }
+                }
+            }
+        }
+        self.surfaces.extend(p.surfaces);
+        self.points.extend(p.points);
+        true
+    }
+
+    fn frontage(&mut self, road: &Polyline, side: f64, rng: &mut impl Rng) {
+        let len = road.length();
+        let cfg = self.cfg;
+        let mut s = 0.0;
+        while s < len {
+            let zone_len = rng.gen_range(25.0..90.0f64).min(len - s);
+            let u: f64 = rng.gen();
+            let zone = if u < cfg.facade_fraction {
+                Zone::Urban
+            } else if u < cfg.facade_fraction + cfg.open_fraction {
+                Zone::Open
+            } else {
+                Zone::Residential
+            };
+            match zone {
+                Zone::Urban => self.urban(road, side, s, s + zone_len, rng),
+                Zone::Residential => self.residential(road, side, s, s + zone_len, rng),
+                Zone::Open => self.open(road, side, s, s + zone_len, rng),
+            }
+            if !matches!(zone, Zone::Open) && rng.gen::<f64>() < cfg.parked_car_fraction {
+                self.parked_cars(road, side, s, s + zone_len, rng);
+            }
+            self.clutter(road, side, s, s + zone_len, rng);
+            s += zone_len;
+        }
+        // poles and signs along the kerb
+        let mut s = rng.gen_range(0.0..cfg.pole_spacing_m);
+        while s < len {
+            let off = rng.gen_range(5.0..6.5);
+            let pos = local(road, s, off, side);
+            let sign = rng.gen::<f64>() < 0.25;
+            let rcs = if sign {
+                rng.gen_range(1.5..4.0)
+            } else {
+                rng.gen_range(0.6..1.8)
+            };
+            let mut p = Proposal::default();
+            p.points.push(PointReflector { position: pos, rcs });
+            p.footprint.push(pos);
+            self.place(p, ROAD_CLEARANCE_M, false);
+            s += cfg.pole_spacing_m * rng.gen_range(0.5..1.5);
+        }
+    }
+
+    fn urban(&mut self, road: &Polyline, side: f64, s0: f64, s1: f64, rng: &mut impl Rng) {
+        let [dmin, dmax] = self.cfg.facade_setback_m;
+        let mut s = s0;
+        let base = rng.gen_range(dmin..=dmax);
+        while s < s1 - 4.0 {
+            let w = rng.gen_range(8.0..28.0f64).min(s1 - s);
+            let d = (base + rng.gen_range(-1.5..1.5f64)).max(dmin);
+            let depth = rng.gen_range(10.0..22.0);
+            let front = match rng.gen_range(0..10) {
+                0..=3 => Material::Brick,
+                4..=7 => Material::Concrete,
+                _ => Material::Glass,
+            };
+            let sides = if front == Material::Glass {
+                Material::Concrete
+            } else {
+                front
+            };
+            let mut p = Proposal::default();
+            // front facade in 1-3 pieces with small protrusions, joined by short stubs
+            let pieces = rng.gen_range(1..=3usize);
+            let mut prev: Option<[f64; 2]> = None;
+            let mut first = [0.0; 2];
+            for k in 0..pieces {
+                let sa = s + w * k as f64 / pieces as f64;
+                let sb = s + w * (k + 1) as f64 / pieces as f64;
+                let dk = d + rng.gen_range(-0.5..0.5);
+                let a = local(road, sa, dk, side);
+                let b = local(road, sb, dk, side);
+                if let Some(q) = prev {
+                    p.segment(q, a, sides);
+                } else {
+                    first = a;
+                }
+                p.segment(a, b, front);
+                prev = Some(b);
+            }
+            let last = prev.unwrap_or(first);
+            let back_a = local(road, s, d + depth, side);
+            let back_b = local(road, s + w, d + depth, side);
+            p.segment(last, back_b, sides);
+            p.segment(back_b, back_a, sides);
+            p.segment(back_a, first, sides);
+            // interior footprint
+            for i in 0..=((w / 1.0) as usize) {
+                for j in 0..=((depth / 1.0) as usize) {
+                    p.footprint
+                        .push(local(road, s + i as f64, d + 0.5 + j as f64, side));
+                }
+            }
+            self.place(p, ROAD_CLEARANCE_M + 1.0, true);
+            s += w;
+            // driveway or alley gap
+            if rng.gen::<f64>() < 0.35 {
+                s += rng.gen_range(3.0..8.0);
+            } else {
+                s += rng.gen_range(0.0..0.6);
+            }
+        }
+    }
+
+    fn residential(&mut self, road: &Polyline, side: f64, s0: f64, s1: f64, rng: &mut impl Rng) {
+        // front boundary: fence, hedge or low wall, with gates
+        let kind = rng.gen_range(0..3);
+        let off = rng.gen_range(5.6..7.0);
+        let mut s = s0;
+        while s < s1 - 2.0 {
+            let run = rng.gen_range(6.0..18.0f64).min(s1 - s);
+            let mut p = Proposal::default();
+            match kind {
+                0 | 1 => {
+                    let m = if kind == 0 {
+                        Material::Wood
+                    } else {
+                        Material::Brick
+                    };
+                    let n = (run / 3.0).ceil() as usize;
+                    for k in 0..n {
+                        let a = local(road, s + run * k as f64 / n as f64, off, side);
+                        let b = local(road, s + run * (k + 1) as f64 / n as f64, off, side);
+                        p.segment(a, b, m);
+                    }
+                }
+                _ => {
+                    let mut t = s;
+                    while t < s + run {
+                        let c = local(road, t, off + rng.gen_range(0.0..0.8), side);
+                        p.circle(c, rng.gen_range(0.4..0.7), Material::Vegetation);
+                        t += rng.gen_range(0.5..0.9);
+                    }
+                }
+            }
+            self.place(p, ROAD_CLEARANCE_M, true);
+            s += run + rng.gen_range(2.5..4.0); // gate / driveway
+        }
+        // houses behind
+        let mut s = s0 + rng.gen_range(0.0..4.0);
+        while s < s1 - 6.0 {
+            let w = rng.gen_range(7.0..12.0f64).min(s1 - s);
+            let d = rng.gen_range(11.0..17.0);
+            let depth = rng.gen_range(7.0..11.0);
+            let (c, h) = {
+                let (_, h) = road.at(s + 0.5 * w);
+                (local(road, s + 0.5 * w, d + 0.5 * depth, side), h)
+            };
+            let m = if rng.gen::<bool>() {
+                Material::Brick
+            } else {
+                Material::Concrete
+            };
+            let mut p = Proposal::default();
+            p.closed_box(box_corners(c, h, w, depth), m, m);
+            self.place(p, ROAD_CLEARANCE_M + 1.0, true);
+            s += w + rng.gen_range(2.0..7.0);
+        }
+        self.trees(road, side, s0, s1, self.cfg.tree_spacing_m, rng);
+    }
+
+    fn open(&mut self, road: &Polyline, side: f64, s0: f64, s1: f64, rng: &mut impl Rng) {
+        self.trees(road, side, s0, s1, 2.5 * self.cfg.tree_spacing_m, rng);
+        if rng.gen::<f64>() < 0.4 {
+            // a railing along the park
+            let off = rng.gen_range(5.5..7.0);
+            let mut p = Proposal::default();
+            let n = ((s1 - s0) / 4.0).ceil().max(1.0) as usize;
+            for k in 0..n {
+                let a = local(road, s0 + (s1 - s0) * k as f64 / n as f64, off, side);
+                let b = local(road, s0 + (s1 - s0) * (k + 1) as f64 / n as f64, off, side);
+                p.surfaces.push(Surface {
+                    shape: Shape::Segment { a, b },
+                    material: Material::Wood,
+                });
+                p.footprint.push(a);
+            }
+            self.place(p, ROAD_CLEARANCE_M, true);
+        }
+    }
+
+    fn trees(
+        &mut self,
+        road: &Polyline,
+        side: f64,
+        s0: f64,
+        s1: f64,
+        spacing: f64,
+        rng: &mut impl Rng,
+    ) {
+        let mut s = s0 + rng.gen_range(0.0..spacing);
+        while s < s1 {
+            let off = rng.gen_range(6.5..9.0);
+            let c = local(road, s, off, side);
+            let mut p = Proposal::default();
+            p.points.push(PointReflector {
+                position: c,
+                rcs: rng.gen_range(0.15..0.5),
+            });
+            let radius = rng.gen_range(1.5..3.0);
+            let n = rng.gen_range(10..22);
+            for _ in 0..n {
+                let a = rng.gen_range(0.0..std::f64::consts::TAU);
+                let r = radius * rng.gen::<f64>().sqrt();
+                p.circle(
+                    [c[0] + r * a.cos(), c[1] + r * a.sin()],
+                    rng.gen_range(0.25..0.55),
+                    Material::Vegetation,
+                );
+            }
+            p.footprint.clear();
+            p.footprint.push(c);
+            // canopies may overhang the corridor edge: test the trunk only
+            self.place(p, ROAD_CLEARANCE_M + 0.5, true);
+            s += spacing * rng.gen_range(0.6..1.4);
+        }
+    }
+
+    fn parked_cars(&mut self, road: &Polyline, side: f64, s0: f64, s1: f64, rng: &mut impl Rng) {
+        let mut s = s0 + rng.gen_range(0.0..5.0);
+        while s < s1 - 4.5 {
+            if rng.gen::<f64>() < 0.75 {
+                let (_, h) = road.at(s + 2.2);
+                let c = local(road, s + 2.2, 5.4, side);
+                let mut p = Proposal::default();
+                p.closed_box(
+                    box_corners(c, h, 4.4, 1.8),
+                    Material::Metal,
+                    Material::Metal,
+                );
+                self.place(p, ROAD_CLEARANCE_M, true);
+            }
+            s += 4.4 + rng.gen_range(0.8..3.0);
+        }
+    }
+
+    fn clutter(&mut self, road: &Polyline, side: f64, s0: f64, s1: f64, rng: &mut impl Rng) {
+        let area = (s1 - s0) * 20.0;
+        let expected = self.cfg.clutter_density * area / 100.0;
+        let n = (expected + rng.gen::<f64>()).floor() as usize;
+        for _ in 0..n {
+            let c = local(road, rng.gen_range(s0..s1), rng.gen_range(4.8..25.0), side);
+            let mut p = Proposal::default();
+            p.circle(c, rng.gen_range(0.1..0.35), Material::Clutter);
+            self.place(p, ROAD_CLEARANCE_M, false);
+        }
+    }
+
+    fn background(&mut self, route: &Route, rng: &mut impl Rng) {
+        let (lo, hi) = route.bounds();
+        let margin = 120.0;
+        let (x0, x1, y0, y1) = (
+            lo[0] - margin,
+            hi[0] + margin,
+            lo[1] - margin,
+            hi[1] + margin,
+        );
+        let hectares = (x1 - x0) * (y1 - y0) / 1e4;
+        let n = (self.cfg.background_density * hectares).round() as usize;
+        for _ in 0..n {
+            let c = [rng.gen_range(x0..x1), rng.gen_range(y0..y1)];
+            // only within ~200 m of the route (beyond, nothing is ever seen)
+            let near = route
+                .path
+                .resample(20.0)
+                .iter()
+                .any(|(q, _)| (q[0] - c[0]).hypot(q[1] - c[1]) < 200.0);
+            if !near {
+                continue;
+            }
+            let h = rng.gen_range(0.0..std::f64::consts::PI);
+            let len = rng.gen_range(10.0..40.0);
+            let wid = rng.gen_range(8.0..25.0);
+            let m = if rng.gen::<bool>() {
+                Material::Concrete
+            } else {
+                Material::Brick
+            };
+            let mut p = Proposal::default();
+            p.closed_box(box_corners(c, h, len, wid), m, m);
+            self.place(p, 10.0, true);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::RouteConfig;
+
+    #[test]
+    fn world_is_deterministic_and_keeps_roads_clear() {
+        let route = Route::procedural_loop(&RouteConfig::default(), 5, 0, 1).unwrap();
+        let a = generate(&WorldConfig::default(), &route, 9);
+        let b = generate(&WorldConfig::default(), &route, 9);
+        assert_eq!(a.surfaces(), b.surfaces());
+        assert_eq!(a.points(), b.points());
+        assert!(a.surfaces().len() > 500, "{} surfaces", a.surfaces().len());
+        assert!(a.points().len() > 50, "{} points", a.points().len());
+        // no surface crosses the driven path's corridor (sampled)
+        let samples = route.path.resample(2.0);
+        for s in a.surfaces() {
+            if let Shape::Segment { a: p, b: q } = s.shape {
+                for (c, _) in samples
+                    .iter()
+                    .filter(|(c, _)| (c[0] - p[0]).hypot(c[1] - p[1]) < 60.0)
+                {
+                    let d = crate::grid::point_segment_distance(*c, p, q);
+                    assert!(
+                        d > ROAD_CLEARANCE_M - 0.8,
+                        "segment {p:?}-{q:?} is {d} m from the road"
+                    );
+                }
+            }
+        }
+    }
+}
