@@ -20,6 +20,9 @@ use rayon::prelude::*;
 use crate::error::{IoError, Result};
 use crate::polar::PolarScan;
 
+/// Largest accepted image width, pixels (the sample map takes 24 bytes per pixel: 400 MB).
+pub const MAX_WIDTH_PX: usize = 4096;
+
 /// Output pixels above which conversion is split over threads.
 const PARALLEL_MIN_PIXELS: usize = 32 * 1024;
 
@@ -108,9 +111,9 @@ impl CartesianGrid {
                 config.resolution_m
             ));
         }
-        if config.width_px == 0 || config.width_px > 16384 {
+        if config.width_px == 0 || config.width_px > MAX_WIDTH_PX {
             return bad(format!(
-                "Cartesian width {} px is outside 1..=16384",
+                "Cartesian width {} px is outside 1..={MAX_WIDTH_PX}",
                 config.width_px
             ));
         }
