@@ -17,6 +17,12 @@ fn main() {
             "--gn" => config.algorithm = Algorithm::GaussNewton,
             "--chordal" => config.initialisation = Initialisation::Chordal,
             "--json" => json = true,
+            "--marquardt" => config.lm.diagonal_damping = true,
+            "--tolerance" => {
+                let t = args.next().and_then(|v| v.parse().ok()).unwrap_or(1e-5);
+                config.relative_tolerance = t;
+                config.absolute_tolerance = t;
+            }
             "--method" => {
                 if args.next().as_deref() == Some("gn") {
                     config.algorithm = Algorithm::GaussNewton;

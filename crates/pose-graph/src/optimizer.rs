@@ -35,11 +35,12 @@ pub enum Initialisation {
     /// Start from the current poses (the file's vertices, odometry, or the last solution).
     #[default]
     Current,
-    /// Chordal relaxation (Carlone et al., ICRA 2015): rotations from the linear least-squares
-    /// problem `min sum w_ij |z_j - z_i e^{i theta_ij}|^2` over unit complex numbers `z`
-    /// (relaxed to R^2, weights = yaw information, then normalised), then translations from the
-    /// linear problem with rotations fixed. Reaches the global minimum on graphs with large
-    /// rotation noise (M3500a/b/c, MITb) where a local method started from odometry does not.
+    /// Chordal relaxation (Carlone et al., ICRA 2015) in SE(2): rotations from the joint linear
+    /// relaxation over translations and rotations relaxed to R^2, refined by Gauss-Newton on
+    /// the rotation-only problem, then translations by linear least squares with rotations
+    /// fixed. Ignores the current poses (except the fixed node's). Reaches the best-known
+    /// minima on graphs with large rotation noise (M3500a/b/c, MITb) where a local method
+    /// started from odometry does not, and cuts iterations everywhere else.
     Chordal,
 }
 
@@ -53,6 +54,9 @@ pub struct LmConfig {
     pub max_lambda: f64,
     /// Smallest damping. Default 1e-12.
     pub min_lambda: f64,
+    /// Marquardt's scaling: damp with `lambda diag(H)` instead of `lambda I`, which is
+    /// invariant to the units of the information matrices. Default false.
+    pub diagonal_damping: bool,
 }
 
 impl Default for LmConfig {
@@ -61,6 +65,7 @@ impl Default for LmConfig {
             initial_lambda: 1e-5,
             max_lambda: 1e10,
             min_lambda: 1e-12,
+            diagonal_damping: false,
         }
     }
 }

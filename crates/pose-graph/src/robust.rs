@@ -100,7 +100,7 @@ impl PoseGraph {
             self.staged_robust_initialisation(&robust_config, rejection.stages)?;
         }
         let mut rejected: Vec<EdgeId> = Vec::new();
-        let mut round_config = OptimizerConfig {
+        let round_config = OptimizerConfig {
             initialisation: Initialisation::Current,
             ..robust_config
         };

@@ -451,6 +451,8 @@ fn iterate(
     let mut b = vec![0.0; n];
     let mut delta = vec![0.0; n];
     let mut diag = vec![0.0; n];
+    let mut scale = vec![0.0; n];
+    let marquardt = config.lm.diagonal_damping;
     let mut x_new = Vec::with_capacity(x.len());
     let lm = config.algorithm == Algorithm::LevenbergMarquardt;
     let mut lambda = if lm { config.lm.initial_lambda } else { 0.0 };
@@ -467,8 +469,13 @@ fn iterate(
             *d = vals[k];
         }
         let new_cost = loop {
-            for (d, &k) in diag.iter().zip(&diag_idx) {
-                vals[k] = d + lambda;
+            for ((d, s), &k) in diag.iter().zip(&mut scale).zip(&diag_idx) {
+                *s = if marquardt {
+                    lambda * d.max(1e-9)
+                } else {
+                    lambda
+                };
+                vals[k] = d + *s;
             }
             factorisations += 1;
             let ok = cache.chol.factor(pattern, &vals);
@@ -497,7 +504,8 @@ fn iterate(
                 * delta
                     .iter()
                     .zip(&b)
-                    .map(|(d, g)| d * (lambda * d - g))
+                    .zip(&scale)
+                    .map(|((d, g), s)| d * (s * d - g))
                     .sum::<f64>();
             let rho = (cost_now - trial) / predicted;
             if ok && trial < cost_now && rho > 0.0 {
