@@ -102,6 +102,9 @@ impl RobustConfig {
 /// How good a fitted pose is, so callers can reject bad solutions.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct FitQuality {
+    /// Source keypoints offered for matching (set by [`crate::register`]; equals
+    /// `matches` when the fit is used directly).
+    pub source_points: usize,
     /// Number of matches offered.
     pub matches: usize,
     /// Matches whose residual is under the inlier threshold.
@@ -223,6 +226,7 @@ pub fn robust_fit(matches: &[SoftMatch], config: &RobustConfig) -> Result<Robust
         }
     }
     let quality = FitQuality {
+        source_points: n,
         matches: n,
         inliers: count,
         inlier_weight: wi / total,

@@ -27,6 +27,8 @@ pub struct RegistrationConfig {
     pub min_inlier_weight: f64,
     /// ... and an inlier RMS residual at most this (metres). Default 0.5.
     pub max_residual_m: f64,
+    /// ... and at least this share of the source keypoints as inliers. Default 0.2.
+    pub min_inlier_fraction: f64,
     /// Factor on the least-squares covariance (soft matches are correlated). Default 4.0.
     pub covariance_inflation: f64,
 }
@@ -40,6 +42,7 @@ impl Default for RegistrationConfig {
             min_inliers: 30,
             min_inlier_weight: 0.25,
             max_residual_m: 0.5,
+            min_inlier_fraction: 0.2,
             covariance_inflation: 4.0,
         }
     }
@@ -74,9 +77,11 @@ impl RegistrationConfig {
         self.robust.validate()
     }
 
-    /// Whether a fit passes the quality checks (inlier count, weight share, residual).
+    /// Whether a fit passes the quality checks (inlier count, weight share, residual,
+    /// inlier share of the source keypoints).
     pub fn accepts(&self, q: &FitQuality) -> bool {
         q.inliers >= self.min_inliers
+            && q.inliers as f64 >= self.min_inlier_fraction * q.source_points as f64
             && q.inlier_weight >= self.min_inlier_weight
             && q.residual_m <= self.max_residual_m
     }
@@ -124,7 +129,8 @@ pub fn register(
             },
             config.temperature,
         );
-        let fit = robust_fit(&matches, &config.robust)?;
+        let mut fit = robust_fit(&matches, &config.robust)?;
+        fit.quality.source_points = source.keypoints().len();
         pose = fit.pose;
         last = Some((matches, fit));
     }

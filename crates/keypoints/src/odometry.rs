@@ -1,0 +1,231 @@
+//! Keypoint odometry: each scan becomes a [`Frame`] and is registered into the previous one,
+//! giving `T_{k-1,k}` (pose of the later scan in the earlier scan's frame, the gt convention).
+
+use std::path::PathBuf;
+
+use nalgebra::{Matrix3, Vector3};
+use radar_io::cartesian::CartesianGrid;
+use radar_io::{PolarScan, Pose2, RelativePose, TimestampUs};
+use serde::{Deserialize, Serialize};
+
+use crate::classical::{ClassicalConfig, ClassicalFrontEnd};
+use crate::error::{KeypointError, Result};
+use crate::frame::Frame;
+use crate::grid::CartesianGeometry;
+use crate::learned::LearnedDetector;
+use crate::pose::FitQuality;
+use crate::register::{register, Registration, RegistrationConfig};
+
+/// Settings of [`KeypointOdometry`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct KeypointOdometryConfig {
+    /// Cartesian image resolution, metres per pixel (classical front end). Default 0.25.
+    pub resolution_m: f64,
+    /// Cartesian image width, pixels (classical front end). Default 401 (+-50 m).
+    pub width_px: usize,
+    /// Classical detector and descriptor settings.
+    pub classical: ClassicalConfig,
+    /// A keypoint ONNX model; when set, the learned front end replaces the classical one and
+    /// the model's metadata fixes resolution and width. Default none.
+    pub model: Option<PathBuf>,
+    /// Keypoints kept per scan by the learned front end (highest score first). Default 400.
+    pub learned_max_keypoints: usize,
+    /// Matching, outlier rejection and acceptance settings.
+    pub registration: RegistrationConfig,
+    /// Start each registration from the previous relative pose (constant velocity) instead
+    /// of identity. Default true.
+    pub constant_velocity_prior: bool,
+    /// When a registration fails its quality checks, retry once from identity with this
+    /// first search radius (metres). Default 8.0.
+    pub retry_radius_m: f64,
+}
+
+impl Default for KeypointOdometryConfig {
+    fn default() -> Self {
+        Self {
+            resolution_m: 0.25,
+            width_px: 401,
+            classical: ClassicalConfig::default(),
+            model: None,
+            learned_max_keypoints: 400,
+            registration: RegistrationConfig::default(),
+            constant_velocity_prior: true,
+            retry_radius_m: 8.0,
+        }
+    }
+}
+
+/// The front end in use.
+#[derive(Debug)]
+enum FrontEnd {
+    Classical(ClassicalFrontEnd),
+    Learned(LearnedDetector),
+}
+
+impl FrontEnd {
+    fn geometry(&self, config: &KeypointOdometryConfig) -> CartesianGeometry {
+        match self {
+            FrontEnd::Classical(_) => CartesianGeometry {
+                resolution_m: config.resolution_m,
+                width_px: config.width_px,
+            },
+            FrontEnd::Learned(l) => l.geometry(),
+        }
+    }
+
+    fn process(&self, image: &ndarray::Array2<f32>) -> Result<Frame> {
+        match self {
+            FrontEnd::Classical(c) => c.process(image),
+            FrontEnd::Learned(l) => l.process(image),
+        }
+    }
+}
+
+/// Counters of what happened so far.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct OdometryStats {
+    /// Scans processed.
+    pub scans: usize,
+    /// Registrations that needed the identity retry.
+    pub retries: usize,
+    /// Registrations that failed even after the retry: the motion prior was returned, with
+    /// a large covariance.
+    pub failures: usize,
+}
+
+/// The previous scan, kept as the next registration's destination.
+#[derive(Debug)]
+struct Previous {
+    frame: Frame,
+    timestamp: TimestampUs,
+    radar_timestamp: TimestampUs,
+}
+
+/// Keypoint odometry over a stream of scans.
+#[derive(Debug)]
+pub struct KeypointOdometry {
+    config: KeypointOdometryConfig,
+    front: FrontEnd,
+    grid: Option<CartesianGrid>,
+    previous: Option<Previous>,
+    velocity: Pose2,
+    last_quality: Option<FitQuality>,
+    stats: OdometryStats,
+}
+
+impl KeypointOdometry {
+    /// Validates the configuration and loads the model when one is configured.
+    pub fn new(config: KeypointOdometryConfig) -> Result<Self> {
+        config.registration.validate()?;
+        if !(config.retry_radius_m.is_finite() && config.retry_radius_m > 0.0) {
+            return Err(KeypointError::InvalidConfig(format!(
+                "retry_radius_m must be positive, got {}",
+                config.retry_radius_m
+            )));
+        }
+        let front = match &config.model {
+            Some(path) => FrontEnd::Learned(LearnedDetector::load(
+                path,
+                Some(config.learned_max_keypoints),
+            )?),
+            None => FrontEnd::Classical(ClassicalFrontEnd::new(
+                CartesianGeometry {
+                    resolution_m: config.resolution_m,
+                    width_px: config.width_px,
+                },
+                config.classical.clone(),
+            )?),
+        };
+        Ok(Self {
+            config,
+            front,
+            grid: None,
+            previous: None,
+            velocity: Pose2::identity(),
+            last_quality: None,
+            stats: OdometryStats::default(),
+        })
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &KeypointOdometryConfig {
+        &self.config
+    }
+
+    /// Quality of the last registration (`None` before the second scan).
+    pub fn last_quality(&self) -> Option<FitQuality> {
+        self.last_quality
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> OdometryStats {
+        self.stats
+    }
+
+    /// Prepares a scan: Cartesian image (the sample map is rebuilt when the azimuth layout
+    /// changes) and front end.
+    pub fn frame(&mut self, scan: &PolarScan) -> Result<Frame> {
+        let geometry = self.front.geometry(&self.config);
+        if !self.grid.as_ref().is_some_and(|g| g.fits(scan)) {
+            self.grid = Some(CartesianGrid::for_scan(geometry.cartesian_config(), scan)?);
+        }
+        let grid = self.grid.as_ref().expect("grid just built");
+        self.front.process(&grid.convert(scan))
+    }
+
+    /// Processes the next scan: `Ok(None)` for the first, then `T_{k-1,k}` with covariance.
+    ///
+    /// A registration that fails its quality checks is retried from identity with a wider
+    /// search; if that fails too, the motion prior is returned with a covariance of 1 m and
+    /// 0.3 rad standard deviation (counted in [`stats`](Self::stats)).
+    pub fn process(&mut self, scan: &PolarScan) -> Result<Option<RelativePose>> {
+        scan.validate(std::path::Path::new("<keypoint odometry input>"))?;
+        let frame = self.frame(scan)?;
+        self.stats.scans += 1;
+        let current = Previous {
+            frame,
+            timestamp: scan.mid_timestamp(),
+            radar_timestamp: scan.first_timestamp(),
+        };
+        let Some(previous) = self.previous.replace(current) else {
+            return Ok(None);
+        };
+        let current = self.previous.as_ref().expect("just stored");
+        let prior = if self.config.constant_velocity_prior {
+            self.velocity
+        } else {
+            Pose2::identity()
+        };
+        let cfg = &self.config.registration;
+        let mut reg = register(&current.frame, &previous.frame, &prior, cfg)?;
+        if !reg.accepted {
+            self.stats.retries += 1;
+            let mut wide = cfg.clone();
+            wide.search_radii_m.insert(0, self.config.retry_radius_m);
+            let retry = register(&current.frame, &previous.frame, &Pose2::identity(), &wide)?;
+            if retry.accepted || retry.quality.inlier_weight > reg.quality.inlier_weight {
+                reg = retry;
+            }
+        }
+        if !reg.accepted {
+            self.stats.failures += 1;
+            reg = Registration {
+                pose: prior,
+                covariance: Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 0.09)),
+                quality: reg.quality,
+                accepted: false,
+            };
+        }
+        self.last_quality = Some(reg.quality);
+        self.velocity = reg.pose;
+        Ok(Some(RelativePose {
+            source_timestamp: current.timestamp,
+            destination_timestamp: previous.timestamp,
+            source_radar_timestamp: current.radar_timestamp,
+            destination_radar_timestamp: previous.radar_timestamp,
+            pose: reg.pose,
+            covariance: Some(reg.covariance),
+        }))
+    }
+}

@@ -1,0 +1,218 @@
+//! Place embeddings for loop-closure search.
+//!
+//! - **Classical** ([`RingSectorDescriptor`], [`place_embedding`]): a polar ring-sector
+//!   grid (Scan Context for radar) of the power above each azimuth's mean; the embedding
+//!   is made rotation-invariant by keeping, per ring, the ring mean (ring key) and the
+//!   magnitudes of the first Fourier harmonics of the sector profile; centred and
+//!   L2-normalised so cosine similarity is a correlation. The grid itself also gives the
+//!   coarse relative yaw of two scans from its best circular shift ([`RingSectorDescriptor::yaw_to`]).
+//! - **Learned** ([`max_pooled_embedding`]): per-channel max over the dense descriptor map,
+//!   L2-normalised.
+
+use radar_io::PolarScan;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{KeypointError, Result};
+use crate::frame::{l2_normalise, Frame};
+
+/// Settings of the ring-sector descriptor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct RingSectorConfig {
+    /// Number of range rings between 0 and `max_range_m`. Default 20.
+    pub rings: usize,
+    /// Number of azimuth sectors over the full turn. Default 60 (6 degrees each).
+    pub sectors: usize,
+    /// Outer radius, metres. Default 80.
+    pub max_range_m: f64,
+    /// Fourier harmonics of the sector profile kept per ring (excluding the mean). Default 6.
+    pub harmonics: usize,
+}
+
+impl Default for RingSectorConfig {
+    fn default() -> Self {
+        Self {
+            rings: 20,
+            sectors: 60,
+            max_range_m: 80.0,
+            harmonics: 6,
+        }
+    }
+}
+
+impl RingSectorConfig {
+    /// Checks every field; the error names the field and value.
+    pub fn validate(&self) -> Result<()> {
+        if self.rings == 0 || self.sectors < 4 {
+            return Err(KeypointError::InvalidConfig(format!(
+                "ring-sector grid needs rings >= 1 and sectors >= 4, got {} x {}",
+                self.rings, self.sectors
+            )));
+        }
+        if !(self.max_range_m.is_finite() && self.max_range_m > 0.0) {
+            return Err(KeypointError::InvalidConfig(format!(
+                "max_range_m must be positive, got {}",
+                self.max_range_m
+            )));
+        }
+        if self.harmonics >= self.sectors / 2 {
+            return Err(KeypointError::InvalidConfig(format!(
+                "harmonics must be below sectors / 2 = {}, got {}",
+                self.sectors / 2,
+                self.harmonics
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// A polar ring-sector grid of one scan: mean power above the azimuth's mean (power / 255)
+/// per (ring, sector); sector s covers azimuths `[s, s + 1) * 2 pi / sectors`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RingSectorDescriptor {
+    config: RingSectorConfig,
+    /// Ring-major `rings x sectors` values.
+    cells: Vec<f32>,
+}
+
+impl RingSectorDescriptor {
+    /// Builds the grid from a polar scan.
+    pub fn from_scan(scan: &PolarScan, config: &RingSectorConfig) -> Result<Self> {
+        config.validate()?;
+        scan.validate(std::path::Path::new("<place embedding input>"))?;
+        let (nr, ns) = (config.rings, config.sectors);
+        let mut sum = vec![0.0f64; nr * ns];
+        let mut count = vec![0u32; nr * ns];
+        let ring_of_bin: Vec<Option<usize>> = (0..scan.bins)
+            .map(|k| {
+                let r = scan.bin_range(k);
+                (r < config.max_range_m).then(|| ((r / config.max_range_m) * nr as f64) as usize)
+            })
+            .collect();
+        let two_pi = 2.0 * std::f64::consts::PI;
+        for (i, az) in scan.azimuths().into_iter().enumerate() {
+            let s = (((az / two_pi) * ns as f64) as usize).min(ns - 1);
+            let row = scan.row(i);
+            let mean = row.iter().map(|&p| p as f64).sum::<f64>() / row.len().max(1) as f64;
+            for (k, &p) in row.iter().enumerate() {
+                if let Some(r) = ring_of_bin[k] {
+                    sum[r * ns + s] += (p as f64 - mean).max(0.0) / 255.0;
+                    count[r * ns + s] += 1;
+                }
+            }
+        }
+        let cells = sum
+            .iter()
+            .zip(&count)
+            .map(|(&s, &c)| if c > 0 { (s / c as f64) as f32 } else { 0.0 })
+            .collect();
+        Ok(Self {
+            config: config.clone(),
+            cells,
+        })
+    }
+
+    /// The grid values, ring-major `rings x sectors`.
+    pub fn cells(&self) -> &[f32] {
+        &self.cells
+    }
+
+    /// The rotation-invariant embedding: per ring the mean and the magnitudes of harmonics
+    /// `1..=harmonics` of the sector profile; centred and L2-normalised.
+    pub fn embedding(&self) -> Vec<f32> {
+        let (nr, ns, nh) = (
+            self.config.rings,
+            self.config.sectors,
+            self.config.harmonics,
+        );
+        let mut out = Vec::with_capacity(nr * (nh + 1));
+        for r in 0..nr {
+            let ring = &self.cells[r * ns..(r + 1) * ns];
+            out.push(ring.iter().sum::<f32>() / ns as f32);
+            for h in 1..=nh {
+                let (mut re, mut im) = (0.0f64, 0.0f64);
+                for (s, &v) in ring.iter().enumerate() {
+                    let a = 2.0 * std::f64::consts::PI * (h * s) as f64 / ns as f64;
+                    re += v as f64 * a.cos();
+                    im -= v as f64 * a.sin();
+                }
+                out.push(((re * re + im * im).sqrt() / ns as f64) as f32);
+            }
+        }
+        let mean = out.iter().sum::<f32>() / out.len() as f32;
+        out.iter_mut().for_each(|v| *v -= mean);
+        l2_normalise(&mut out);
+        out
+    }
+
+    /// Coarse yaw of `other`'s frame in this scan's frame (the yaw of `T_self_other`),
+    /// radians in `(-pi, pi]`, from the best circular sector shift (parabolic sub-sector
+    /// refinement), with the normalised correlation at that shift. `None` when the grids
+    /// have different shapes.
+    pub fn yaw_to(&self, other: &RingSectorDescriptor) -> Option<(f64, f64)> {
+        let (nr, ns) = (self.config.rings, self.config.sectors);
+        if other.config.rings != nr || other.config.sectors != ns {
+            return None;
+        }
+        let centred = |cells: &[f32]| -> Vec<f64> {
+            let mut v = Vec::with_capacity(cells.len());
+            for r in 0..nr {
+                let ring = &cells[r * ns..(r + 1) * ns];
+                let m = ring.iter().map(|&x| x as f64).sum::<f64>() / ns as f64;
+                v.extend(ring.iter().map(|&x| x as f64 - m));
+            }
+            v
+        };
+        let (a, b) = (centred(&self.cells), centred(&other.cells));
+        let norm = (a.iter().map(|x| x * x).sum::<f64>() * b.iter().map(|x| x * x).sum::<f64>())
+            .sqrt()
+            .max(1e-12);
+        // A point at sector s in `other` appears at sector s + k here: C(k) = sum a[s] b[s - k].
+        let corr: Vec<f64> = (0..ns)
+            .map(|k| {
+                let mut c = 0.0;
+                for r in 0..nr {
+                    for s in 0..ns {
+                        c += a[r * ns + s] * b[r * ns + (s + ns - k) % ns];
+                    }
+                }
+                c / norm
+            })
+            .collect();
+        let (k, &best) = corr.iter().enumerate().max_by(|x, y| x.1.total_cmp(y.1))?;
+        let (l, r) = (corr[(k + ns - 1) % ns], corr[(k + 1) % ns]);
+        let den = l - 2.0 * best + r;
+        let frac = if den < 0.0 {
+            (0.5 * (l - r) / den).clamp(-0.5, 0.5)
+        } else {
+            0.0
+        };
+        let mut yaw = (k as f64 + frac) * 2.0 * std::f64::consts::PI / ns as f64;
+        if yaw > std::f64::consts::PI {
+            yaw -= 2.0 * std::f64::consts::PI;
+        }
+        Some((yaw, best))
+    }
+}
+
+/// The classical place embedding of a scan (ring-sector, rotation-invariant, L2-normalised).
+pub fn place_embedding(scan: &PolarScan, config: &RingSectorConfig) -> Result<Vec<f32>> {
+    Ok(RingSectorDescriptor::from_scan(scan, config)?.embedding())
+}
+
+/// The learned place embedding: per-channel max of a frame's dense descriptors, L2-normalised.
+pub fn max_pooled_embedding(frame: &Frame) -> Vec<f32> {
+    let d = frame.dim();
+    let mut out = vec![f32::NEG_INFINITY; d];
+    let flat = frame.descriptors().as_slice().expect("standard layout");
+    for px in flat.chunks_exact(d) {
+        out.iter_mut().zip(px).for_each(|(o, &v)| *o = o.max(v));
+    }
+    l2_normalise(&mut out);
+    out
+}
+
+/// Cosine similarity of two embeddings (both L2-normalised: their dot product).
+pub fn cosine(a: &[f32], b: &[f32]) -> f32 {
+    crate::matching::dot(a, b)
+}
