@@ -20,6 +20,7 @@ mod fft2;
 pub mod fourier_mellin;
 pub mod mask;
 pub mod matcher;
+pub mod motion;
 pub mod odometry;
 mod rotate;
 pub mod volume;
