@@ -296,6 +296,34 @@ pub(crate) fn linearize(
     (cost, chi2)
 }
 
+/// After an iteration that lowered the cost by less than this fraction, the next one first
+/// tries the previous factorisation with the new gradient.
+const LAZY_STEP_FRACTION: f64 = 1e-3;
+
+/// The gradient `b = sum J^T W e` at `x` (no Hessian); returns the robust cost.
+pub(crate) fn gradient(problem: &Problem, x: &[State], form: ResidualForm, b: &mut [f64]) -> f64 {
+    b.fill(0.0);
+    let mut cost = 0.0;
+    for f in &problem.factors {
+        let xi = f.fixed_i.as_ref().unwrap_or(&x[f.i]);
+        let (e, ji, jj) = evaluate(form, f, xi, &x[f.j], true);
+        let oe = f.info * e;
+        let (rho, w) = f.kernel.evaluate(e.dot(&oe));
+        cost += rho;
+        let woe = oe * w;
+        for (v, j) in [(f.vi, &ji), (f.vj, &jj)] {
+            if v != FIXED {
+                let g = j.transpose() * woe;
+                let o = v as usize * 3;
+                for k in 0..3 {
+                    b[o + k] += g[k];
+                }
+            }
+        }
+    }
+    cost
+}
+
 /// `x (+) delta`: additive on `(x, y, yaw)` with the yaw wrapped.
 pub(crate) fn retract(problem: &Problem, x: &[State], delta: &[f64], out: &mut Vec<State>) {
     out.clear();
@@ -392,7 +420,7 @@ impl PoseGraph {
         self.check_connected()?;
         let mut problem = Problem::new(self, config.odometry_kernel, config.loop_closure_kernel);
         let mut x = states_of(self);
-        let (cost0, chi2_before) = cost(&problem, &x, config.residual);
+        let (_, chi2_before) = cost(&problem, &x, config.residual);
         if !chi2_before.is_finite() {
             return Err(PoseGraphError::NonFinite {
                 what: "initial chi2".into(),
@@ -409,7 +437,6 @@ impl PoseGraph {
         let (iterations, factorisations, stop_reason, initial) = result?;
         write_states(self, &x);
         let (final_cost, final_chi2) = cost(&problem, &x, config.residual);
-        let _ = cost0;
         Ok(OptimizationReport {
             initial_chi2: initial,
             final_chi2,
@@ -460,64 +487,89 @@ fn iterate(
     let (mut cost_now, initial_chi2) = linearize(problem, x, form, pattern, &mut vals, &mut b);
     let mut iterations = 0;
     let mut factorisations = 0;
+    // False after a small step: `b` is the gradient at `x` but the factor is the previous one.
+    let mut fresh_hessian = true;
     let stop = loop {
         if iterations >= config.max_iterations {
             break StopReason::MaxIterations;
         }
         iterations += 1;
-        for (d, &k) in diag.iter_mut().zip(&diag_idx) {
-            *d = vals[k];
-        }
-        let new_cost = loop {
-            for ((d, s), &k) in diag.iter().zip(&mut scale).zip(&diag_idx) {
-                *s = if marquardt {
-                    lambda * d.max(1e-9)
-                } else {
-                    lambda
-                };
-                vals[k] = d + *s;
+        let mut lazy_cost = None;
+        if !fresh_hessian {
+            // Lazy step: the previous factorisation with the new gradient (a chord step; near
+            // the minimum it is as good as a fresh Gauss-Newton step and skips the factorisation).
+            for (dk, bk) in delta.iter_mut().zip(&b) {
+                *dk = -bk;
             }
-            factorisations += 1;
-            let ok = cache.chol.factor(pattern, &vals);
-            if ok {
-                for (dk, bk) in delta.iter_mut().zip(&b) {
-                    *dk = -bk;
-                }
-                cache.chol.solve_in_place(&mut delta, 1);
-                retract(problem, x, &delta, &mut x_new);
-            }
-            let trial = if ok {
-                cost(problem, &x_new, form).0
+            cache.chol.solve_in_place(&mut delta, 1);
+            retract(problem, x, &delta, &mut x_new);
+            let trial = cost(problem, &x_new, form).0;
+            if trial < cost_now {
+                lazy_cost = Some(trial);
             } else {
-                f64::NAN
-            };
-            if !lm {
-                if !ok {
-                    return Err(PoseGraphError::Factorisation(
+                cost_now = linearize(problem, x, form, pattern, &mut vals, &mut b).0;
+            }
+            fresh_hessian = true;
+        }
+        if lazy_cost.is_none() {
+            for (d, &k) in diag.iter_mut().zip(&diag_idx) {
+                *d = vals[k];
+            }
+        }
+        let new_cost = if let Some(c) = lazy_cost {
+            c
+        } else {
+            loop {
+                for ((d, s), &k) in diag.iter().zip(&mut scale).zip(&diag_idx) {
+                    *s = if marquardt {
+                        lambda * d.max(1e-9)
+                    } else {
+                        lambda
+                    };
+                    vals[k] = d + *s;
+                }
+                factorisations += 1;
+                let ok = cache.chol.factor(pattern, &vals);
+                if ok {
+                    for (dk, bk) in delta.iter_mut().zip(&b) {
+                        *dk = -bk;
+                    }
+                    cache.chol.solve_in_place(&mut delta, 1);
+                    retract(problem, x, &delta, &mut x_new);
+                }
+                let trial = if ok {
+                    cost(problem, &x_new, form).0
+                } else {
+                    f64::NAN
+                };
+                if !lm {
+                    if !ok {
+                        return Err(PoseGraphError::Factorisation(
                         "the normal equations are not positive definite (try Levenberg-Marquardt)"
                             .into(),
                     ));
+                    }
+                    break trial;
                 }
-                break trial;
-            }
-            let predicted: f64 = 0.5
-                * delta
-                    .iter()
-                    .zip(&b)
-                    .zip(&scale)
-                    .map(|((d, g), s)| d * (s * d - g))
-                    .sum::<f64>();
-            let rho = (cost_now - trial) / predicted;
-            if ok && trial < cost_now && rho > 0.0 {
-                let f = 1.0 - (2.0 * rho - 1.0).powi(3);
-                lambda = (lambda * f.max(1.0 / 3.0)).max(config.lm.min_lambda);
-                nu = 2.0;
-                break trial;
-            }
-            lambda *= nu;
-            nu *= 2.0;
-            if lambda > config.lm.max_lambda {
-                break f64::NAN;
+                let predicted: f64 = 0.5
+                    * delta
+                        .iter()
+                        .zip(&b)
+                        .zip(&scale)
+                        .map(|((d, g), s)| d * (s * d - g))
+                        .sum::<f64>();
+                let rho = (cost_now - trial) / predicted;
+                if ok && trial < cost_now && rho > 0.0 {
+                    let f = 1.0 - (2.0 * rho - 1.0).powi(3);
+                    lambda = (lambda * f.max(1.0 / 3.0)).max(config.lm.min_lambda);
+                    nu = 2.0;
+                    break trial;
+                }
+                lambda *= nu;
+                nu *= 2.0;
+                if lambda > config.lm.max_lambda {
+                    break f64::NAN;
+                }
             }
         };
         if new_cost.is_nan() {
@@ -536,7 +588,12 @@ fn iterate(
         if decrease < config.absolute_tolerance || decrease < config.relative_tolerance * old {
             break StopReason::CostConverged;
         }
-        cost_now = linearize(problem, x, form, pattern, &mut vals, &mut b).0;
+        if decrease < LAZY_STEP_FRACTION * old {
+            cost_now = gradient(problem, x, form, &mut b);
+            fresh_hessian = false;
+        } else {
+            cost_now = linearize(problem, x, form, pattern, &mut vals, &mut b).0;
+        }
     };
     Ok((iterations, factorisations, stop, initial_chi2))
 }
