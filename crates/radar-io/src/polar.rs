@@ -190,6 +190,15 @@ impl PolarScan {
                 "image is {width} columns wide: needs more than the {METADATA_COLUMNS} metadata columns"
             )));
         }
+        // Deflate cannot expand data more than ~1032:1: a header declaring far more pixels
+        // than the file could hold is truncated, and allocating for it would waste memory.
+        let raw_size = (width as u64 + 1) * height as u64;
+        if raw_size > bytes.len() as u64 * 1100 + 65536 {
+            return Err(png_err(format!(
+                "truncated: the header declares {width} x {height} pixels but the file has only {} bytes",
+                bytes.len()
+            )));
+        }
         let mut pixels = vec![0u8; reader.output_buffer_size()];
         let frame = reader
             .next_frame(&mut pixels)
@@ -200,7 +209,10 @@ impl PolarScan {
                 "unexpected line size {line} for width {width}"
             )));
         }
-        Self::from_pixels(&pixels[..width * height], width, height, source)
+        let pixels = pixels
+            .get(..width * height)
+            .ok_or_else(|| bad(format!("decoded image is smaller than {width} x {height}")))?;
+        Self::from_pixels(pixels, width, height, source)
     }
 
     /// Builds a scan from raw Oxford PNG pixel data (`height` rows of `width` bytes).

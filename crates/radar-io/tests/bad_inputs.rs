@@ -321,3 +321,17 @@ fn unlisted_and_invalid_listed_scans_are_warnings_and_other_files_notes() {
     let msg = Dataset::open(dir.path()).unwrap_err().to_string();
     assert!(msg.contains("radar.timestamps:1"), "{msg}");
 }
+
+#[test]
+fn header_declaring_more_pixels_than_the_file_holds_is_truncated_without_allocating() {
+    let dir = tempfile::tempdir().unwrap();
+    // a 3779 x 20000 all-zero scan compresses to ~75 kB; keep only its first 300 bytes
+    let full = png_bytes(3779, 20000, png::ColorType::Grayscale, png::BitDepth::Eight);
+    let err = read_err(dir.path(), "huge.png", &full[..300]);
+    let msg = err.to_string();
+    assert!(
+        matches!(err, IoError::Png { .. }) && msg.contains("truncated"),
+        "{msg}"
+    );
+    assert!(msg.contains("3779 x 20000"), "{msg}");
+}
