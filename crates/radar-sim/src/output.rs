@@ -59,7 +59,9 @@ struct SimJson<'a> {
     format: &'static str,
     conventions: &'static str,
     config: &'a SimConfig,
-    summary: &'a SimSummary,
+    /// The summary without run-dependent values (folder, timings): datasets stay
+    /// byte-identical for the same config.
+    summary: serde_json::Value,
     route: RouteJson<'a>,
     scans: Vec<ScanRecord>,
 }
@@ -121,12 +123,8 @@ pub fn write_dataset(
         k = end;
         progress(k, n);
     }
-    // radar.timestamps
-    let mut text = String::with_capacity(n * 20);
-    for r in &records {
-        text.push_str(&format!("{} 1\n", r.radar_timestamp));
-    }
-    radar_io::polar::write_atomically(&out_dir.join("radar.timestamps"), text.as_bytes())?;
+    let stamps: Vec<TimestampUs> = records.iter().map(|r| r.radar_timestamp).collect();
+    radar_io::dataset::write_radar_timestamps(&out_dir.join("radar.timestamps"), &stamps)?;
     // ground truth
     let gt = sim.ground_truth();
     radar_io::gt::write_odometry_csv(gt_dir.join("radar_odometry.csv"), &gt, false)?;
@@ -199,12 +197,21 @@ fn write_sim_json(
     scans: Vec<ScanRecord>,
 ) -> Result<()> {
     let route: &Route = sim.route();
+    let mut summary_value = serde_json::to_value(summary).map_err(|e| SimError::Json {
+        path: out_dir.join("sim.json"),
+        reason: e.to_string(),
+    })?;
+    if let Some(m) = summary_value.as_object_mut() {
+        for key in ["out_dir", "elapsed_s", "scans_per_second"] {
+            m.remove(key);
+        }
+    }
     let doc = SimJson {
         format: "radar-sim/1",
         conventions: "x forward, y right, yaw positive = right turn; world poses T_world_scan at scan mid-times; \
                       gt/radar_odometry.csv rows are T_{k-1,k} = inv(T_world_{k-1}) * T_world_k",
         config: sim.config(),
-        summary,
+        summary: summary_value,
         route: RouteJson {
             kind: &route.kind,
             start_time_us: route.start_time_us,
