@@ -214,11 +214,8 @@ impl SparseCholesky {
             CholeskySymbolicParams::default(),
         )
         .map_err(|e| PoseGraphError::Factorisation(format!("symbolic analysis: {e:?}")))?;
-        let par = if std::env::var_os("PGO_PAR").is_some() {
-            Par::rayon(0)
-        } else {
-            Par::Seq
-        };
+        // Sequential: rayon measured no faster on the shared 2-core machine.
+        let par = Par::Seq;
         let req = StackReq::any_of(&[
             symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
             symbolic.solve_in_place_scratch::<f64>(d, par),
