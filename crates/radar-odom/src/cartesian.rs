@@ -75,7 +75,7 @@ impl PolarToCartesian {
         let pool = ((resolution_m / rr).round() as usize).max(1);
         let prr = pool as f64 * rr;
         let c = (width / 2) as f64;
-        let max_range = c * resolution_m * std::f64::consts::SQRT_2 + 2.0 * prr;
+        let max_range = c * resolution_m + 2.0 * prr;
         let pooled_bins = ((max_range / prr).ceil() as usize + 2).min(scan.bins.div_ceil(pool));
         let used_bins = pooled_bins * pool;
         let mut taps = Vec::new();

@@ -9,6 +9,7 @@ use std::path::PathBuf;
 
 use ndarray::Array2;
 use radar_io::PolarScan;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::OdomError;
@@ -89,14 +90,13 @@ pub trait ImageMask: Send {
 
 /// Writes the masked power (`power / 255`, or 0 where masked out) of bins
 /// `first_bin..first_bin + out_bins` of every azimuth of `scan` into `out`
-/// (row-major `rows x out_bins`; bins beyond the scan are 0). `prefix` is reused scratch.
+/// (row-major `rows x out_bins`; bins beyond the scan are 0). Rows run in parallel.
 pub(crate) fn apply_polar_mask(
     config: &MaskConfig,
     scan: &PolarScan,
     first_bin: usize,
     out_bins: usize,
     out: &mut [f32],
-    prefix: &mut Vec<u32>,
 ) -> Result<(), OdomError> {
     let rows = scan.rows();
     if out.len() != rows * out_bins {
@@ -106,69 +106,83 @@ pub(crate) fn apply_polar_mask(
         )));
     }
     let end = (first_bin + out_bins).min(scan.bins);
-    for (i, dst) in out.chunks_exact_mut(out_bins).enumerate() {
-        dst.fill(0.0);
-        if first_bin >= end {
-            continue;
-        }
-        let src = &scan.row(i)[first_bin..end];
-        match config {
-            MaskConfig::Raw | MaskConfig::Learned { .. } => {
-                for (d, &p) in dst.iter_mut().zip(src) {
-                    *d = p as f32 * (1.0 / 255.0);
-                }
+    out.par_chunks_mut(out_bins)
+        .enumerate()
+        .for_each(|(i, dst)| {
+            dst.fill(0.0);
+            if first_bin >= end {
+                return;
             }
-            MaskConfig::Classical(c) => classical_row(c, src, dst, prefix),
-        }
-    }
+            let src = &scan.row(i)[first_bin..end];
+            match config {
+                MaskConfig::Raw | MaskConfig::Learned { .. } => {
+                    for (d, &p) in dst.iter_mut().zip(src) {
+                        *d = p as f32 * (1.0 / 255.0);
+                    }
+                }
+                MaskConfig::Classical(c) => classical_row(c, src, &mut dst[..src.len()]),
+            }
+        });
     Ok(())
 }
 
 /// Classical mask of one azimuth: CFAR (optional) then k-strongest among the survivors.
-/// `prefix` is scratch space for the CFAR's running sums (resized as needed).
-fn classical_row(c: &ClassicalMaskConfig, src: &[u8], dst: &mut [f32], prefix: &mut Vec<u32>) {
-    if c.cfar.is_some() {
-        prefix.clear();
-        prefix.push(0);
-        let mut acc = 0u32;
-        for &p in src {
-            acc += p as u32;
-            prefix.push(acc);
-        }
-    }
+/// `dst` (same length as `src`) receives `power / 255` of the kept bins, 0 elsewhere.
+fn classical_row(c: &ClassicalMaskConfig, src: &[u8], dst: &mut [f32]) {
     let n = src.len();
-    let candidate = |k: usize, p: u8| -> bool {
-        if p <= c.min_power {
-            return false;
-        }
-        let Some(cf) = c.cfar else { return true };
-        let (g, t) = (cf.guard_bins, cf.train_bins);
-        let lo = (k.saturating_sub(g + t), k.saturating_sub(g));
-        let hi = ((k + g + 1).min(n), (k + g + 1 + t).min(n));
-        let sum = prefix[lo.1] - prefix[lo.0] + prefix[hi.1] - prefix[hi.0];
-        let count = (lo.1 - lo.0 + hi.1 - hi.0) as f32;
-        count == 0.0 || p as f32 * count > cf.scale * sum as f32
-    };
-    if c.k_strongest == 0 {
-        for (k, &p) in src.iter().enumerate() {
-            if candidate(k, p) {
-                dst[k] = p as f32 / 255.0;
-            }
-        }
-        return;
-    }
-    // histogram of candidate powers -> the threshold that keeps k bins
+    // pass 1: candidates (above min_power and the CFAR threshold) into dst, and their
+    // histogram; the CFAR training sums slide along with k
     let mut hist = [0u32; 256];
     let mut total = 0usize;
-    for (k, &p) in src.iter().enumerate() {
-        if candidate(k, p) {
+    let (g, t) = c
+        .cfar
+        .map(|cf| (cf.guard_bins, cf.train_bins))
+        .unwrap_or((0, 0));
+    let sum_range = |a: usize, b: usize| -> u32 { src[a..b].iter().map(|&p| p as u32).sum() };
+    let (mut lo_a, mut lo_b) = (0usize, 0usize);
+    let (mut hi_a, mut hi_b) = ((g + 1).min(n), (g + 1 + t).min(n));
+    let (mut lo_sum, mut hi_sum) = (0u32, sum_range(hi_a, hi_b));
+    for k in 0..n {
+        if c.cfar.is_some() {
+            // windows [k-g-t, k-g) and [k+g+1, k+g+1+t), clipped to the row
+            let (na, nb) = (k.saturating_sub(g + t), k.saturating_sub(g));
+            while lo_b < nb {
+                lo_sum += src[lo_b] as u32;
+                lo_b += 1;
+            }
+            while lo_a < na {
+                lo_sum -= src[lo_a] as u32;
+                lo_a += 1;
+            }
+            let (na, nb) = ((k + g + 1).min(n), (k + g + 1 + t).min(n));
+            while hi_b < nb {
+                hi_sum += src[hi_b] as u32;
+                hi_b += 1;
+            }
+            while hi_a < na {
+                hi_sum -= src[hi_a] as u32;
+                hi_a += 1;
+            }
+        }
+        let p = src[k];
+        let keep = p > c.min_power
+            && match c.cfar {
+                None => true,
+                Some(cf) => {
+                    let count = (lo_b - lo_a + hi_b - hi_a) as f32;
+                    count == 0.0 || p as f32 * count > cf.scale * (lo_sum + hi_sum) as f32
+                }
+            };
+        dst[k] = if keep { p as f32 / 255.0 } else { 0.0 };
+        if keep {
             hist[p as usize] += 1;
             total += 1;
         }
     }
-    if total == 0 {
+    if c.k_strongest == 0 || total <= c.k_strongest {
         return;
     }
+    // the threshold that keeps k bins
     let mut kept = 0usize;
     let mut thr = 255usize;
     loop {
@@ -178,21 +192,19 @@ fn classical_row(c: &ClassicalMaskConfig, src: &[u8], dst: &mut [f32], prefix: &
         }
         thr -= 1;
     }
-    // bins strictly above thr are all kept; ties at thr fill up to k, nearest first
+    // pass 2: bins strictly above thr stay; ties at thr fill up to k, nearest first
     let above = kept - hist[thr] as usize;
     let mut ties_left = c.k_strongest.saturating_sub(above);
-    for (k, &p) in src.iter().enumerate() {
-        let pu = p as usize;
-        if pu < thr || !candidate(k, p) {
+    for (d, &p) in dst.iter_mut().zip(src) {
+        if *d == 0.0 {
             continue;
         }
-        if pu == thr {
-            if ties_left == 0 {
-                continue;
-            }
+        let pu = p as usize;
+        if pu < thr || (pu == thr && ties_left == 0) {
+            *d = 0.0;
+        } else if pu == thr {
             ties_left -= 1;
         }
-        dst[k] = p as f32 / 255.0;
     }
 }
 
@@ -209,7 +221,7 @@ mod tests {
         };
         let src = [5u8, 9, 1, 7, 7, 7, 0, 9];
         let mut dst = [0.0f32; 8];
-        classical_row(&c, &src, &mut dst, &mut Vec::new());
+        classical_row(&c, &src, &mut dst);
         let kept: Vec<usize> = (0..8).filter(|&k| dst[k] > 0.0).collect();
         assert_eq!(kept, vec![1, 3, 7]);
         assert!((dst[1] - 9.0 / 255.0).abs() < 1e-7);
@@ -229,7 +241,7 @@ mod tests {
         let mut src = [10u8; 32];
         src[16] = 60;
         let mut dst = [0.0f32; 32];
-        classical_row(&c, &src, &mut dst, &mut Vec::new());
+        classical_row(&c, &src, &mut dst);
         let kept: Vec<usize> = (0..32).filter(|&k| dst[k] > 0.0).collect();
         assert_eq!(kept, vec![16]);
     }
@@ -240,7 +252,7 @@ mod tests {
         let src = [0u8; 100];
         let mut dst = [1.0f32; 100];
         dst.fill(0.0);
-        classical_row(&c, &src, &mut dst, &mut Vec::new());
+        classical_row(&c, &src, &mut dst);
         assert!(dst.iter().all(|&v| v == 0.0));
     }
 }

@@ -8,7 +8,7 @@
 
 use std::sync::Mutex;
 
-use nalgebra::{Matrix3, Vector2, Vector3};
+use nalgebra::{Matrix3, Vector2};
 use ndarray::Array2;
 use radar_io::Pose2;
 use rayon::prelude::*;
@@ -458,7 +458,7 @@ impl DenseMatcher {
                     self.config.theta_step_rad,
                 ];
                 for a in 0..3 {
-                    if spread[(a, a)].sqrt() < cells[a] && (r[a] - p[a]).abs() < cells[a] {
+                    if spread[(a, a)].max(0.0).sqrt() < cells[a] && (r[a] - p[a]).abs() < cells[a] {
                         p[a] = r[a];
                     }
                 }
@@ -509,7 +509,7 @@ impl DenseMatcher {
         self.volume
             .planes_mut()
             .filter(|(k, _)| selected[*k])
-            .try_for_each(|(k, (plane, pmax))| {
+            .try_for_each(|(k, (plane, (pmax, parg)))| {
                 let slot = rayon::current_thread_index()
                     .map(|i| i.min(workspaces.len() - 1))
                     .unwrap_or(workspaces.len() - 1);
@@ -530,12 +530,16 @@ impl DenseMatcher {
                     } else {
                         0.0
                     };
-                    let mut m = f32::NEG_INFINITY;
-                    for v in plane.iter_mut() {
+                    let (mut m, mut arg) = (f32::NEG_INFINITY, 0usize);
+                    for (i, v) in plane.iter_mut().enumerate() {
                         *v *= s;
-                        m = m.max(*v);
+                        if *v > m {
+                            m = *v;
+                            arg = i;
+                        }
                     }
                     *pmax = m;
+                    *parg = arg as u32;
                 }
                 Ok::<(), OdomError>(())
             })?;
@@ -546,11 +550,6 @@ impl DenseMatcher {
         }
         Ok(())
     }
-}
-
-/// `(x, y, yaw)` of a pose.
-pub(crate) fn xyyaw(p: &Pose2) -> Vector3<f64> {
-    Vector3::new(p.translation.x, p.translation.y, p.rotation.angle())
 }
 
 /// Separable Gaussian blur of a square image (zero outside), truncated at 3 sigma.
@@ -617,5 +616,71 @@ impl GaussianBlur {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod timing {
+    use super::*;
+
+    #[test]
+    #[ignore]
+    fn stage_timing() {
+        let n = 256;
+        let fft = Fft2::new(n);
+        let mut work = fft.workspace();
+        let w = 251;
+        let img: Vec<f32> = (0..w * w)
+            .map(|i| ((i * 7919) % 97) as f32 / 97.0)
+            .collect();
+        let disk = Disk::new(w);
+        let mut buf = vec![0.0f32; n * n];
+        let mut spec = vec![Complex32::new(0.0, 0.0); fft.spectrum_len()];
+        let reps = 200;
+        let t = std::time::Instant::now();
+        for i in 0..reps {
+            disk.rotate_into(&img, 0.01 * i as f64, &mut buf, n);
+        }
+        println!(
+            "rotate {:.3} ms",
+            t.elapsed().as_secs_f64() * 1e3 / reps as f64
+        );
+        let t = std::time::Instant::now();
+        for _ in 0..reps {
+            fft.forward(&buf, &mut work, &mut spec).unwrap();
+        }
+        println!(
+            "forward {:.3} ms",
+            t.elapsed().as_secs_f64() * 1e3 / reps as f64
+        );
+        let t = std::time::Instant::now();
+        for _ in 0..reps {
+            fft.inverse(&mut spec, &mut work, &mut buf).unwrap();
+        }
+        println!(
+            "inverse {:.3} ms",
+            t.elapsed().as_secs_f64() * 1e3 / reps as f64
+        );
+        let mut vol = CorrelationVolume::new(n, 0.4, vec![0.0; 5]);
+        for k in 0..5 {
+            vol.mark_evaluated(k);
+        }
+        vol.plane_max.fill(1.0);
+        let t = std::time::Instant::now();
+        for _ in 0..20 {
+            vol.softmax_moments(100.0, None);
+        }
+        println!(
+            "softmax exact per plane {:.3} ms",
+            t.elapsed().as_secs_f64() * 1e3 / 100.0
+        );
+        let t = std::time::Instant::now();
+        for _ in 0..20 {
+            vol.softmax_moments(100.0, Some(30.0));
+        }
+        println!(
+            "softmax gated per plane {:.3} ms",
+            t.elapsed().as_secs_f64() * 1e3 / 100.0
+        );
     }
 }

@@ -89,7 +89,6 @@ pub struct DenseOdometry {
     grid: Option<PolarToCartesian>,
     image_mask: Option<Box<dyn ImageMask>>,
     polar: Vec<f32>,
-    prefix: Vec<u32>,
     image: Array2<f32>,
     previous: Option<Stamp>,
     last_motion: Option<(Pose2, TimestampUs)>,
@@ -131,7 +130,6 @@ impl DenseOdometry {
             grid: None,
             image_mask,
             polar: Vec::new(),
-            prefix: Vec::new(),
             image: Array2::zeros((w, w)),
             previous: None,
             last_motion: None,
@@ -180,14 +178,7 @@ impl DenseOdometry {
             return Err(OdomError::InvalidInput("no Cartesian grid".into()));
         };
         let used = grid.used_bins();
-        apply_polar_mask(
-            &self.config.mask,
-            scan,
-            0,
-            used,
-            &mut self.polar,
-            &mut self.prefix,
-        )?;
+        apply_polar_mask(&self.config.mask, scan, 0, used, &mut self.polar)?;
         let near = ((self.config.min_range_m / scan.range_resolution).ceil() as usize).min(used);
         if near > 0 {
             for row in self.polar.chunks_exact_mut(used) {

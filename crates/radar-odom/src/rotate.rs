@@ -35,11 +35,6 @@ impl Disk {
         self.w
     }
 
-    /// Inclusive column span of row `i` inside the disk.
-    pub(crate) fn span(&self, i: usize) -> (usize, usize) {
-        self.spans[i]
-    }
-
     /// Copies the disk of the `w x w` `src` into the top-left of the row-major `n x n` `dst`
     /// (whose other pixels must already be zero); returns the sum of squares copied.
     pub(crate) fn copy_into(&self, src: &[f32], dst: &mut [f32], n: usize) -> f64 {
@@ -67,7 +62,7 @@ impl Disk {
         let c = (w / 2) as f64;
         let (s, co) = theta.sin_cos();
         let mut energy = 0.0f64;
-        let wi = w as isize;
+        let limit = (w - 1) as f32;
         for i in 0..w {
             let (lo, hi) = self.spans[i];
             if lo > hi {
@@ -76,41 +71,52 @@ impl Disk {
             let qx = c - i as f64;
             // source pixel of (i, j): i' = c - (cos qx + sin qy), j' = c + (-sin qx + cos qy)
             let qy0 = lo as f64 - c;
-            let mut si = c - (co * qx + s * qy0);
-            let mut sj = c + (-s * qx + co * qy0);
-            let out = &mut dst[i * n..i * n + w];
+            let si0 = (c - (co * qx + s * qy0)) as f32;
+            let sj0 = (c + (-s * qx + co * qy0)) as f32;
+            let (ds, dc) = (s as f32, co as f32);
+            let out = &mut dst[i * n + lo..=i * n + hi];
             let mut row_energy = 0.0f32;
-            for o in &mut out[lo..=hi] {
-                let fi = si.floor();
-                let fj = sj.floor();
-                let (i0, j0) = (fi as isize, fj as isize);
-                let (ti, tj) = ((si - fi) as f32, (sj - fj) as f32);
-                let v = if i0 >= 0 && j0 >= 0 && i0 + 1 < wi && j0 + 1 < wi {
-                    let b = i0 as usize * w + j0 as usize;
-                    let top = src[b] + (src[b + 1] - src[b]) * tj;
-                    let bot = src[b + w] + (src[b + w + 1] - src[b + w]) * tj;
+            for (jj, o) in out.iter_mut().enumerate() {
+                let t = jj as f32;
+                let si = si0 - ds * t;
+                let sj = sj0 + dc * t;
+                let v = if si >= 0.0 && sj >= 0.0 && si < limit && sj < limit {
+                    // interior: all four taps inside (truncation = floor for si, sj >= 0)
+                    let (i0, j0) = (si as usize, sj as usize);
+                    let (ti, tj) = (si - i0 as f32, sj - j0 as f32);
+                    let b = i0 * w + j0;
+                    let (p00, p01, p10, p11) = (src[b], src[b + 1], src[b + w], src[b + w + 1]);
+                    let top = p00 + (p01 - p00) * tj;
+                    let bot = p10 + (p11 - p10) * tj;
                     top + (bot - top) * ti
                 } else {
-                    let at = |ii: isize, jj: isize| -> f32 {
-                        if ii >= 0 && jj >= 0 && ii < wi && jj < wi {
-                            src[ii as usize * w + jj as usize]
-                        } else {
-                            0.0
-                        }
-                    };
-                    let top = at(i0, j0) * (1.0 - tj) + at(i0, j0 + 1) * tj;
-                    let bot = at(i0 + 1, j0) * (1.0 - tj) + at(i0 + 1, j0 + 1) * tj;
-                    top * (1.0 - ti) + bot * ti
+                    bilinear_clamped(src, w, si, sj)
                 };
                 *o = v;
                 row_energy += v * v;
-                si -= s;
-                sj += co;
             }
             energy += row_energy as f64;
         }
         energy
     }
+}
+
+/// Bilinear sample at `(si, sj)` with zero outside the `w x w` image.
+fn bilinear_clamped(src: &[f32], w: usize, si: f32, sj: f32) -> f32 {
+    let (fi, fj) = (si.floor(), sj.floor());
+    let (i0, j0) = (fi as isize, fj as isize);
+    let (ti, tj) = (si - fi, sj - fj);
+    let wi = w as isize;
+    let at = |ii: isize, jj: isize| -> f32 {
+        if ii >= 0 && jj >= 0 && ii < wi && jj < wi {
+            src[ii as usize * w + jj as usize]
+        } else {
+            0.0
+        }
+    };
+    let top = at(i0, j0) * (1.0 - tj) + at(i0, j0 + 1) * tj;
+    let bot = at(i0 + 1, j0) * (1.0 - tj) + at(i0 + 1, j0 + 1) * tj;
+    top * (1.0 - ti) + bot * ti
 }
 
 #[cfg(test)]

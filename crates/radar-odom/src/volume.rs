@@ -23,7 +23,8 @@ pub struct CorrelationVolume {
     thetas: Vec<f64>,
     data: Vec<f32>,
     evaluated: Vec<bool>,
-    plane_max: Vec<f32>,
+    pub(crate) plane_max: Vec<f32>,
+    plane_argmax: Vec<u32>,
 }
 
 /// Softmax-weighted moments of the candidate poses `(x, y, yaw)` for one temperature.
@@ -57,6 +58,7 @@ impl CorrelationVolume {
             data: vec![0.0; k * n * n],
             evaluated: vec![false; k],
             plane_max: vec![f32::NEG_INFINITY; k],
+            plane_argmax: vec![0; k],
             thetas,
         }
     }
@@ -110,48 +112,73 @@ impl CorrelationVolume {
             .max_by(|a, b| a.0.total_cmp(&b.0))
     }
 
-    /// The volume's peak refined to sub-cell precision: the best cell, moved along each axis
-    /// to the vertex of the parabola through it and its two neighbours (yaw: through the
-    /// neighbouring planes' maxima, when evaluated; offsets clamped to half a cell).
-    /// Returns `(x, y, yaw)`, metres and radians.
+    /// The volume's peak refined to sub-cell precision, `(x, y, yaw)` in metres and radians.
+    ///
+    /// Yaw: the vertex of the parabola through the best plane's maximum and its neighbours'
+    /// (the profile over translation). Translation: in each of those planes, the vertex of
+    /// the 2D quadratic (with cross term) through the 3 x 3 cells about its maximum, then
+    /// interpolated quadratically to the refined yaw. Offsets are clamped to half a cell.
     pub fn refined_peak(&self) -> Option<Vector3<f64>> {
         let (_, k) = self.max()?;
-        let n = self.n;
-        let nn = n * n;
-        let plane = &self.data[k * nn..(k + 1) * nn];
-        let (best, _) = plane.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))?;
-        let (u, v) = (best / n, best % n);
-        let vertex = |m: f32, c: f32, p: f32| -> f64 {
-            let (m, c, p) = (m as f64, c as f64, p as f64);
-            let den = m - 2.0 * c + p;
-            if den < 0.0 {
-                (0.5 * (m - p) / den).clamp(-0.5, 0.5)
-            } else {
-                0.0
-            }
-        };
-        let at = |uu: usize, vv: usize| plane[(uu % n) * n + vv % n];
-        let c0 = plane[best];
-        let du = vertex(at(u + n - 1, v), c0, at(u + 1, v));
-        let dv = vertex(at(u, v + n - 1), c0, at(u, v + 1));
-        let dk =
-            if k > 0 && k + 1 < self.thetas.len() && self.evaluated[k - 1] && self.evaluated[k + 1]
-            {
-                vertex(self.plane_max[k - 1], c0, self.plane_max[k + 1])
-            } else {
-                0.0
-            };
-        let (x, y) = self.translation_of(u, v);
-        let step = if self.thetas.len() > 1 {
+        let kk = self.thetas.len();
+        let has = |j: usize| j < kk && self.evaluated[j];
+        let step = if kk > 1 {
             self.thetas[1] - self.thetas[0]
         } else {
             0.0
         };
-        Some(Vector3::new(
-            x - du * self.resolution_m,
-            y + dv * self.resolution_m,
-            self.thetas[k] + dk * step,
-        ))
+        let (t0, c0) = self.plane_vertex(k);
+        let (dk, t) = if k > 0 && has(k - 1) && has(k + 1) {
+            let (tm, cm) = self.plane_vertex(k - 1);
+            let (tp, cp) = self.plane_vertex(k + 1);
+            let dk = parabola_vertex(cm as f32, c0 as f32, cp as f32);
+            // linear between the best plane and the neighbour on the side of the vertex
+            let t1 = if dk > 0.0 { tp } else { tm };
+            (dk, t0 + (t1 - t0) * dk.abs())
+        } else {
+            (0.0, t0)
+        };
+        Some(Vector3::new(t.x, t.y, self.thetas[k] + dk * step))
+    }
+
+    /// Sub-cell translation `(x, y)` of plane `k`'s maximum (2D quadratic through the 3 x 3
+    /// cells about it; the vertex is used when the fit is a proper maximum).
+    fn plane_vertex(&self, k: usize) -> (nalgebra::Vector2<f64>, f64) {
+        let n = self.n;
+        let nn = n * n;
+        let plane = &self.data[k * nn..(k + 1) * nn];
+        let best = self.plane_argmax[k] as usize;
+        let (u, v) = (best / n, best % n);
+        let at = |du: i64, dv: i64| -> f64 {
+            let uu = (u as i64 + du).rem_euclid(n as i64) as usize;
+            let vv = (v as i64 + dv).rem_euclid(n as i64) as usize;
+            plane[uu * n + vv] as f64
+        };
+        let c = at(0, 0);
+        let gu = 0.5 * (at(1, 0) - at(-1, 0));
+        let gv = 0.5 * (at(0, 1) - at(0, -1));
+        let huu = at(1, 0) - 2.0 * c + at(-1, 0);
+        let hvv = at(0, 1) - 2.0 * c + at(0, -1);
+        let huv = 0.25 * (at(1, 1) - at(1, -1) - at(-1, 1) + at(-1, -1));
+        let det = huu * hvv - huv * huv;
+        let (du, dv) = if huu < 0.0 && det > 0.0 {
+            // vertex: -H^-1 g
+            (
+                (-(hvv * gu - huv * gv) / det).clamp(-0.5, 0.5),
+                (-(-huv * gu + huu * gv) / det).clamp(-0.5, 0.5),
+            )
+        } else {
+            (
+                parabola_vertex(at(-1, 0) as f32, c as f32, at(1, 0) as f32),
+                parabola_vertex(at(0, -1) as f32, c as f32, at(0, 1) as f32),
+            )
+        };
+        let (x, y) = self.translation_of(u, v);
+        let peak = c + 0.5 * (gu * du + gv * dv);
+        (
+            nalgebra::Vector2::new(x - du * self.resolution_m, y + dv * self.resolution_m),
+            peak,
+        )
     }
 
     /// Translation `(x, y)` in metres of FFT index `(u, v)`.
@@ -173,11 +200,15 @@ impl CorrelationVolume {
     /// Mutable planes with their indices and max slots, for the matcher to fill.
     pub(crate) fn planes_mut(
         &mut self,
-    ) -> impl IndexedParallelIterator<Item = (usize, (&mut [f32], &mut f32))> {
+    ) -> impl IndexedParallelIterator<Item = (usize, (&mut [f32], (&mut f32, &mut u32)))> {
         let nn = self.n * self.n;
         self.data
             .par_chunks_mut(nn)
-            .zip(self.plane_max.par_iter_mut())
+            .zip(
+                self.plane_max
+                    .par_iter_mut()
+                    .zip(self.plane_argmax.par_iter_mut()),
+            )
             .enumerate()
     }
 
@@ -309,6 +340,18 @@ impl CorrelationVolume {
             }
         }
         out
+    }
+}
+
+/// Offset in `[-0.5, 0.5]` cells of the vertex of the parabola through `(-1, m)`, `(0, c)`,
+/// `(1, p)`; 0 when the parabola is not a maximum.
+fn parabola_vertex(m: f32, c: f32, p: f32) -> f64 {
+    let (m, c, p) = (m as f64, c as f64, p as f64);
+    let den = m - 2.0 * c + p;
+    if den < 0.0 {
+        (0.5 * (m - p) / den).clamp(-0.5, 0.5)
+    } else {
+        0.0
     }
 }
 
