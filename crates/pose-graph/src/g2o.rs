@@ -106,7 +106,7 @@ pub fn parse(text: &str, path: &Path) -> Result<(PoseGraph, Vec<i64>)> {
                 let measurement = Isometry2::new(Vector2::new(m[0], m[1]), m[2]);
                 let information =
                     Matrix3::new(m[3], m[4], m[5], m[4], m[6], m[7], m[5], m[7], m[8]);
-                check_information(&information, || String::new())
+                check_information(&information, String::new)
                     .map_err(|_| err(line, "information matrix is not positive definite".into()))?;
                 edges.push(RawEdge {
                     line,

@@ -575,7 +575,7 @@ fn iterate(
         if new_cost.is_nan() {
             break StopReason::LambdaLimit;
         }
-        if !lm && !(new_cost <= cost_now) {
+        if !lm && (new_cost > cost_now || new_cost.is_nan()) {
             break StopReason::CostIncreased;
         }
         let decrease = cost_now - new_cost;
