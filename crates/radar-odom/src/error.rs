@@ -18,6 +18,9 @@ pub enum OdomError {
     /// A feature that is configured but not available in this build.
     #[error("unsupported: {0}")]
     Unsupported(String),
+    /// A learned mask could not be loaded or run (runtime missing, model does not fit).
+    #[error("mask model: {0}")]
+    Mask(String),
     /// Calibration could not be carried out (too few frames, no ground truth...).
     #[error("calibration failed: {0}")]
     Calibration(String),

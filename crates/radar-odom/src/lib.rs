@@ -18,6 +18,7 @@ mod cartesian;
 pub mod error;
 mod fft2;
 pub mod fourier_mellin;
+pub mod learned;
 pub mod mask;
 pub mod matcher;
 pub mod motion;
@@ -29,6 +30,7 @@ pub use calibration::{
     calibrate_beta_cov, mahalanobis_squared, CalibrationFrame, CalibrationReport,
 };
 pub use error::OdomError;
+pub use learned::LearnedMask;
 pub use mask::{CfarConfig, ClassicalMaskConfig, ImageMask, MaskConfig};
 pub use matcher::{DenseMatcher, FastModeConfig, MatchMode, MatchResult, MatcherConfig};
 pub use odometry::{DenseOdometry, DenseOdometryConfig};

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::cartesian::PolarToCartesian;
 use crate::error::OdomError;
+use crate::learned::LearnedMask;
 use crate::mask::{apply_polar_mask, ImageMask, MaskConfig};
 use crate::matcher::{DenseMatcher, MatchResult, MatcherConfig};
 
@@ -96,14 +97,14 @@ pub struct DenseOdometry {
 }
 
 impl DenseOdometry {
-    /// Builds the matcher for `config`. A `learned` mask needs [`Self::with_image_mask`].
+    /// Builds the matcher for `config`; a `learned` mask loads its ONNX model (which must
+    /// be a single-input Cartesian model on the matcher's grid).
     pub fn new(config: DenseOdometryConfig) -> Result<Self, OdomError> {
         if let MaskConfig::Learned { model } = &config.mask {
-            return Err(OdomError::Unsupported(format!(
-                "learned mask {}: build the odometry with DenseOdometry::with_image_mask and a \
-                 loaded mask model",
-                model.display()
-            )));
+            config.validate()?;
+            let m = &config.matcher;
+            let mask = LearnedMask::load(model, m.resolution_m, m.width_px())?;
+            return Self::build(config, Some(Box::new(mask)));
         }
         Self::build(config, None)
     }
