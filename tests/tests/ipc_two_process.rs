@@ -205,6 +205,7 @@ fn killing_and_restarting_a_subscriber_does_not_disturb_the_publisher() {
         history: 8,
         subscriber_buffer: 32,
         max_subscribers: 4,
+        ..ChannelConfig::default()
     };
     let publisher = PosePublisher::with_config(&service, &config).unwrap();
     let publish_for = |duration: Duration, from: u64| -> (u64, Duration) {

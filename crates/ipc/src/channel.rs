@@ -16,6 +16,19 @@ use iceoryx2::service::port_factory::PortFactory as _;
 use crate::error::{IpcError, Result};
 use crate::node::{create_node, service_name, Flavour};
 
+/// What happens when a subscriber's buffer is full.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Overflow {
+    /// The subscriber loses its oldest message; the publisher never waits (the default, for
+    /// poses and live sensors).
+    #[default]
+    DropOldest,
+    /// The publisher waits until every subscriber has room (for replaying a recording as fast
+    /// as the consumer goes: nothing is dropped, the slowest subscriber sets the pace; a
+    /// subscriber that stops reading without exiting stalls the publisher).
+    Block,
+}
+
 /// How a publisher creates its service.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ChannelConfig {
@@ -27,6 +40,8 @@ pub struct ChannelConfig {
     pub subscriber_buffer: usize,
     /// Subscribers that can be connected at once. Default 8.
     pub max_subscribers: usize,
+    /// Full-buffer policy. Default [`Overflow::DropOldest`].
+    pub overflow: Overflow,
 }
 
 impl Default for ChannelConfig {
@@ -35,12 +50,20 @@ impl Default for ChannelConfig {
             history: 64,
             subscriber_buffer: 256,
             max_subscribers: 8,
+            overflow: Overflow::DropOldest,
         }
     }
 }
 
+/// Message types whose all-zero bit pattern is a valid value (integers, floats, byte
+/// arrays), so a shared-memory sample can be zeroed and then filled in place.
+///
+/// # Safety
+/// Every field must accept all-zero bytes.
+pub(crate) unsafe trait ZeroValid {}
+
 /// The sending end. Dropping it removes the service once no subscriber holds it.
-pub(crate) struct ChannelPublisher<M: Debug + Copy + ZeroCopySend + 'static> {
+pub(crate) struct ChannelPublisher<M: Debug + ZeroCopySend + 'static> {
     // Field order is drop order: the port before its service, the service before its node.
     publisher: Publisher<Flavour, M, ()>,
     service: PortFactory<Flavour, M, ()>,
@@ -48,10 +71,12 @@ pub(crate) struct ChannelPublisher<M: Debug + Copy + ZeroCopySend + 'static> {
     name: String,
 }
 
-impl<M: Debug + Copy + ZeroCopySend + 'static> ChannelPublisher<M> {
-    /// Opens or creates `service` with `config`. Overflow is "safe": a full subscriber buffer
-    /// loses its oldest message, so a slow, stalled or dead subscriber never blocks `send`.
+impl<M: Debug + ZeroCopySend + 'static> ChannelPublisher<M> {
+    /// Opens or creates `service` with `config`. With [`Overflow::DropOldest`] a full
+    /// subscriber buffer loses its oldest message, so a slow, stalled or dead subscriber never
+    /// blocks `send`; with [`Overflow::Block`] `send` waits for room.
     pub(crate) fn new(service: &str, config: &ChannelConfig) -> Result<Self> {
+        let drop_oldest = config.overflow == Overflow::DropOldest;
         let name = service_name(service)?;
         let node = create_node(service)?;
         let failed = |reason: String| IpcError::Service {
@@ -61,7 +86,7 @@ impl<M: Debug + Copy + ZeroCopySend + 'static> ChannelPublisher<M> {
         let factory = node
             .service_builder(&name)
             .publish_subscribe::<M>()
-            .enable_safe_overflow(true)
+            .enable_safe_overflow(drop_oldest)
             .history_size(config.history)
             .subscriber_max_buffer_size(config.subscriber_buffer.max(config.history).max(1))
             .max_subscribers(config.max_subscribers.max(1))
@@ -70,7 +95,11 @@ impl<M: Debug + Copy + ZeroCopySend + 'static> ChannelPublisher<M> {
             .map_err(|e| failed(format!("{e:?}")))?;
         let publisher = factory
             .publisher_builder()
-            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .backpressure_strategy(if drop_oldest {
+                BackpressureStrategy::DiscardData
+            } else {
+                BackpressureStrategy::RetryUntilDelivered
+            })
             .create()
             .map_err(|e| IpcError::Port {
                 service: service.to_string(),
@@ -86,13 +115,41 @@ impl<M: Debug + Copy + ZeroCopySend + 'static> ChannelPublisher<M> {
 
     /// Copies `message` into shared memory and delivers it to every connected subscriber;
     /// returns how many received it. Never waits for a subscriber.
-    pub(crate) fn send(&self, message: M) -> Result<usize> {
+    pub(crate) fn send(&self, message: M) -> Result<usize>
+    where
+        M: Copy,
+    {
         self.publisher
             .send_copy(message)
             .map_err(|e| IpcError::Send {
                 service: self.name.clone(),
                 reason: format!("{e:?}"),
             })
+    }
+
+    /// Zeroes a sample in shared memory, lets `fill` write it in place (no copy of a large
+    /// message through the stack) and delivers it; returns how many subscribers received it.
+    pub(crate) fn send_with(&self, fill: impl FnOnce(&mut M)) -> Result<usize>
+    where
+        M: ZeroValid,
+    {
+        let failed = |reason: String| IpcError::Send {
+            service: self.name.clone(),
+            reason,
+        };
+        let mut sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| failed(format!("{e:?}")))?;
+        let payload = sample.payload_mut().as_mut_ptr();
+        // SAFETY: `payload` points to one writable, aligned `M` in shared memory; all-zero
+        // bytes are a valid `M` (`ZeroValid`), so after `write_bytes` it is initialised.
+        let sample = unsafe {
+            std::ptr::write_bytes(payload, 0, 1);
+            fill(&mut *payload);
+            sample.assume_init()
+        };
+        sample.send().map_err(|e| failed(format!("{e:?}")))
     }
 
     /// Connects subscribers that joined since the last send and hands them the history.
@@ -136,7 +193,7 @@ impl Default for ReceiveConfig {
 }
 
 /// The receiving end.
-pub(crate) struct ChannelSubscriber<M: Debug + Copy + ZeroCopySend + 'static> {
+pub(crate) struct ChannelSubscriber<M: Debug + ZeroCopySend + 'static> {
     subscriber: Subscriber<Flavour, M, ()>,
     service: PortFactory<Flavour, M, ()>,
     _node: Node<Flavour>,
@@ -144,7 +201,7 @@ pub(crate) struct ChannelSubscriber<M: Debug + Copy + ZeroCopySend + 'static> {
     poll_interval: Duration,
 }
 
-impl<M: Debug + Copy + ZeroCopySend + 'static> ChannelSubscriber<M> {
+impl<M: Debug + ZeroCopySend + 'static> ChannelSubscriber<M> {
     /// Connects to an existing `service` (created by its publisher).
     pub(crate) fn new(service: &str, config: &ReceiveConfig) -> Result<Self> {
         let name = service_name(service)?;
@@ -180,9 +237,17 @@ impl<M: Debug + Copy + ZeroCopySend + 'static> ChannelSubscriber<M> {
     }
 
     /// The next buffered message, if any; never waits.
-    pub(crate) fn try_recv(&self) -> Result<Option<M>> {
+    pub(crate) fn try_recv(&self) -> Result<Option<M>>
+    where
+        M: Copy,
+    {
+        self.try_recv_with(|m| *m)
+    }
+
+    /// Reads the next buffered message in place in shared memory, if any; never waits.
+    pub(crate) fn try_recv_with<R>(&self, read: impl FnOnce(&M) -> R) -> Result<Option<R>> {
         match self.subscriber.receive() {
-            Ok(Some(sample)) => Ok(Some(*sample.payload())),
+            Ok(Some(sample)) => Ok(Some(read(sample.payload()))),
             Ok(None) => Ok(None),
             Err(e) => Err(IpcError::Receive {
                 service: self.name.clone(),
@@ -192,10 +257,22 @@ impl<M: Debug + Copy + ZeroCopySend + 'static> ChannelSubscriber<M> {
     }
 
     /// The next message, polling until `timeout` has passed (`None` then).
-    pub(crate) fn recv_timeout(&self, timeout: Duration) -> Result<Option<M>> {
+    pub(crate) fn recv_timeout(&self, timeout: Duration) -> Result<Option<M>>
+    where
+        M: Copy,
+    {
+        self.recv_timeout_with(timeout, |m| *m)
+    }
+
+    /// Reads the next message in place, polling until `timeout` has passed (`None` then).
+    pub(crate) fn recv_timeout_with<R>(
+        &self,
+        timeout: Duration,
+        mut read: impl FnMut(&M) -> R,
+    ) -> Result<Option<R>> {
         let start = Instant::now();
         loop {
-            if let Some(message) = self.try_recv()? {
+            if let Some(message) = self.try_recv_with(&mut read)? {
                 return Ok(Some(message));
             }
             let elapsed = start.elapsed();

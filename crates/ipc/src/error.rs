@@ -66,6 +66,20 @@ pub enum IpcError {
         /// What is too large and the limit.
         reason: String,
     },
+    /// A scan to replay could not be read.
+    #[error("{}: {reason}", path.display())]
+    Read {
+        /// The file or folder.
+        path: std::path::PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+    /// Nobody subscribed within the time allowed.
+    #[error("no subscriber connected within {waited:?}")]
+    NoSubscriber {
+        /// How long it waited.
+        waited: std::time::Duration,
+    },
     /// A received message holds a value outside its documented range.
     #[error("malformed message: {reason}")]
     Malformed {

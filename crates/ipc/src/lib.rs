@@ -6,6 +6,10 @@
 //! - [`PoseSubscriber`]: what `radar-slam listen <service>` and
 //!   `crates/ipc/examples/subscriber.rs` use.
 //! - [`PoseMessage`]: the `#[repr(C)]` message, iceoryx2 type name [`POSE_MESSAGE_TYPE`].
+//! - [`ScanPublisher`] / [`ScanSubscriber`]: polar scans in ([`ScanMessage`], up to
+//!   [`MAX_ROWS`] x [`MAX_BINS`]), for `radar-slam run --scans-from <service>`; a live
+//!   source drops the oldest scans of a slow consumer, a replay ([`Overflow::Block`]) waits.
+//!   `crates/ipc/examples/replay.rs` replays a dataset folder.
 //!
 //! Needs a writable `/dev/shm`. iceoryx2's "no config file" warning is silenced (a config file
 //! is still honoured); `IOX2_LOG_LEVEL` sets its log level (default: warnings).
@@ -15,11 +19,16 @@ mod error;
 mod message;
 mod node;
 mod pose;
+pub mod replay;
+mod scan;
 
-pub use channel::{ChannelConfig, ReceiveConfig};
+pub use channel::{ChannelConfig, Overflow, ReceiveConfig};
 pub use error::{IpcError, Result};
 pub use message::{
     PoseKind, PoseMessage, FLAG_HAS_COVARIANCE, FRAME_ID_LEN, ODOMETRY_FRAME, OPTIMISED_FRAME,
     POSE_MESSAGE_TYPE,
 };
 pub use pose::{PosePublisher, PoseSubscriber};
+pub use scan::{
+    ScanMessage, ScanPublisher, ScanSubscriber, MAX_BINS, MAX_ROWS, SCAN_BUFFER, SCAN_MESSAGE_TYPE,
+};

@@ -251,6 +251,7 @@ mod tests {
             history: 0,
             subscriber_buffer: 16,
             max_subscribers: 2,
+            ..ChannelConfig::default()
         };
         let publisher = PosePublisher::with_config(&service, &config).unwrap();
         let stalled = PoseSubscriber::new(&service).unwrap();

@@ -1,0 +1,120 @@
+//! Replaying a dataset folder into a scan service at real time or faster (issue 8).
+
+use std::time::{Duration, Instant};
+
+use radar_io::Dataset;
+
+use crate::error::{IpcError, Result};
+use crate::scan::ScanPublisher;
+
+/// How to replay.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReplayOptions {
+    /// Multiple of real time (scan k is sent `(t_k - t_0) / speed` after the first, from the
+    /// radar timestamps); `f64::INFINITY` sends as fast as the consumer takes them. Default 1.
+    pub speed: f64,
+    /// Wait up to this long for a consumer before the first scan, so none is lost; `None`
+    /// starts at once. Default 10 s.
+    pub wait_for_subscriber: Option<Duration>,
+}
+
+impl Default for ReplayOptions {
+    fn default() -> Self {
+        Self {
+            speed: 1.0,
+            wait_for_subscriber: Some(Duration::from_secs(10)),
+        }
+    }
+}
+
+/// What a replay did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReplayReport {
+    /// Scans published.
+    pub scans: usize,
+    /// Wall-clock time from the first scan to the last, seconds.
+    pub wall_s: f64,
+    /// Recording time covered (last minus first radar timestamp), seconds.
+    pub recording_s: f64,
+    /// Scans whose send started later than their due time by more than one scan period
+    /// (the consumer or the decoder could not keep up with `speed`).
+    pub late: usize,
+}
+
+impl ReplayReport {
+    /// Achieved multiple of real time.
+    pub fn speed(&self) -> f64 {
+        if self.wall_s > 0.0 {
+            self.recording_s / self.wall_s
+        } else {
+            f64::INFINITY
+        }
+    }
+}
+
+/// Publishes every scan of `dataset` in time order, paced by `options.speed`.
+///
+/// # Errors
+/// [`IpcError::Read`] when a scan cannot be read (the replay stops there),
+/// [`IpcError::NoSubscriber`] when nobody connected in time, and publishing errors.
+pub fn replay_dataset(
+    dataset: &Dataset,
+    publisher: &mut ScanPublisher,
+    options: &ReplayOptions,
+) -> Result<ReplayReport> {
+    if options.speed.is_nan() || options.speed <= 0.0 {
+        return Err(IpcError::Read {
+            path: dataset.root().to_path_buf(),
+            reason: format!("replay speed must be positive, got {}", options.speed),
+        });
+    }
+    if let Some(limit) = options.wait_for_subscriber {
+        let start = Instant::now();
+        while publisher.subscribers() == 0 {
+            if start.elapsed() >= limit {
+                return Err(IpcError::NoSubscriber { waited: limit });
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        publisher.update_connections()?;
+    }
+    let entries = dataset.scans();
+    let Some(first) = entries.first() else {
+        return Ok(ReplayReport {
+            scans: 0,
+            wall_s: 0.0,
+            recording_s: 0.0,
+            late: 0,
+        });
+    };
+    let t0 = first.radar_timestamp;
+    let start = Instant::now();
+    let mut late = 0;
+    for (i, entry) in entries.iter().enumerate() {
+        let scan = dataset.read_scan(i).map_err(|e| IpcError::Read {
+            path: entry.path.clone(),
+            reason: e.to_string(),
+        })?;
+        let due = Duration::from_secs_f64(
+            ((entry.radar_timestamp - t0) as f64 * 1e-6 / options.speed).max(0.0),
+        );
+        let now = start.elapsed();
+        if let Some(wait) = due.checked_sub(now) {
+            std::thread::sleep(wait);
+        } else if i > 0 {
+            let period = (entry.radar_timestamp - entries[i - 1].radar_timestamp) as f64 * 1e-6
+                / options.speed;
+            if (now - due).as_secs_f64() > period {
+                late += 1;
+            }
+        }
+        publisher.publish(&scan)?;
+    }
+    let last = entries.last().map_or(t0, |e| e.radar_timestamp);
+    Ok(ReplayReport {
+        scans: entries.len(),
+        wall_s: start.elapsed().as_secs_f64(),
+        recording_s: (last - t0) as f64 * 1e-6,
+        late,
+    })
+}

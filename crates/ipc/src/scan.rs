@@ -1,0 +1,255 @@
+//! Scan input over shared memory (`radar-slam run --scans-from <service>`): a radar driver
+//! or a replay tool publishes [`PolarScan`]s, the pipeline subscribes.
+//!
+//! Back-pressure: [`ScanPublisher::new`] takes an [`Overflow`] policy. A live sensor uses
+//! [`Overflow::DropOldest`] (the sensor never waits; a consumer that falls behind loses its
+//! oldest buffered scans, and sees the gap in `sequence`). A replay uses [`Overflow::Block`]
+//! (nothing is dropped; the replay waits whenever the consumer's buffer of
+//! [`SCAN_BUFFER`] scans is full, so it runs as fast as the consumer, at most at the speed asked).
+
+use std::time::Duration;
+
+use iceoryx2::prelude::*;
+use radar_io::PolarScan;
+
+use crate::channel::{
+    ChannelConfig, ChannelPublisher, ChannelSubscriber, Overflow, ReceiveConfig, ZeroValid,
+};
+use crate::error::{IpcError, Result};
+
+/// The iceoryx2 type name of [`ScanMessage`] (bump on any layout change).
+pub const SCAN_MESSAGE_TYPE: &str = "radar_slam::ScanMessage/v1";
+
+/// Most azimuth rows a scan message holds (Navtech CTS350-X: 400).
+pub const MAX_ROWS: usize = 512;
+
+/// Most range bins per row a scan message holds (Oxford: 3768).
+pub const MAX_BINS: usize = 4096;
+
+/// Scans each subscriber buffers.
+pub const SCAN_BUFFER: usize = 4;
+
+/// One polar scan in shared memory (`#[repr(C)]`, fixed size ~2.1 MB; only `rows` x `bins`
+/// of `power` are meaningful, row-major with stride `bins`).
+#[repr(C)]
+#[derive(Debug, ZeroCopySend)]
+#[type_name("radar_slam::ScanMessage/v1")]
+pub struct ScanMessage {
+    /// Publisher sequence number: 0 first, +1 per scan (a gap means scans were dropped).
+    pub sequence: u64,
+    /// Azimuth rows in use.
+    pub rows: u32,
+    /// Range bins per row in use.
+    pub bins: u32,
+    /// Range bin size, metres.
+    pub range_resolution: f64,
+    /// Per-row timestamps, UNIX microseconds.
+    pub timestamps: [i64; MAX_ROWS],
+    /// Per-row encoder values (azimuth = c / 5600 * 2 pi).
+    pub encoders: [u16; MAX_ROWS],
+    /// Per-row valid flags (255 = measured, otherwise interpolated).
+    pub valid: [u8; MAX_ROWS],
+    /// Power, `rows` x `bins` u8, row-major.
+    pub power: [u8; MAX_ROWS * MAX_BINS],
+}
+
+// SAFETY: only integers, floats and byte arrays.
+unsafe impl ZeroValid for ScanMessage {}
+
+impl ScanMessage {
+    /// Copies the message back into a [`PolarScan`].
+    ///
+    /// # Errors
+    /// [`IpcError::Malformed`] when `rows`/`bins` exceed the fixed capacity.
+    pub fn to_scan(&self) -> Result<PolarScan> {
+        let (rows, bins) = (self.rows as usize, self.bins as usize);
+        if rows > MAX_ROWS || bins > MAX_BINS {
+            return Err(IpcError::Malformed {
+                reason: format!("scan of {rows} x {bins} exceeds {MAX_ROWS} x {MAX_BINS}"),
+            });
+        }
+        Ok(PolarScan {
+            timestamps: self.timestamps[..rows].to_vec(),
+            encoders: self.encoders[..rows].to_vec(),
+            valid_bytes: self.valid[..rows].to_vec(),
+            power: self.power[..rows * bins].to_vec(),
+            bins,
+            range_resolution: self.range_resolution,
+        })
+    }
+}
+
+/// Publishes polar scans; see the module documentation for the back-pressure policy.
+pub struct ScanPublisher {
+    channel: ChannelPublisher<ScanMessage>,
+    next_sequence: u64,
+}
+
+impl ScanPublisher {
+    /// Creates `service` for scans with the given full-buffer policy (no history: a late
+    /// consumer starts with the next scan).
+    ///
+    /// # Errors
+    /// As [`crate::PosePublisher::new`].
+    pub fn new(service: &str, overflow: Overflow) -> Result<Self> {
+        let config = ChannelConfig {
+            history: 0,
+            subscriber_buffer: SCAN_BUFFER,
+            max_subscribers: 2,
+            overflow,
+        };
+        Ok(Self {
+            channel: ChannelPublisher::new(service, &config)?,
+            next_sequence: 0,
+        })
+    }
+
+    /// Publishes `scan`; returns its sequence number. With [`Overflow::Block`] this waits while
+    /// a subscriber's buffer is full.
+    ///
+    /// # Errors
+    /// [`IpcError::TooLarge`] for a scan beyond [`MAX_ROWS`] x [`MAX_BINS`] or with
+    /// inconsistent lengths; [`IpcError::Send`].
+    pub fn publish(&mut self, scan: &PolarScan) -> Result<u64> {
+        let rows = scan.timestamps.len();
+        let bins = scan.bins;
+        let consistent = scan.encoders.len() == rows
+            && scan.valid_bytes.len() == rows
+            && scan.power.len() == rows * bins;
+        if rows > MAX_ROWS || bins > MAX_BINS || !consistent {
+            return Err(IpcError::TooLarge {
+                service: self.channel.name().to_string(),
+                reason: format!(
+                    "scan of {rows} rows x {bins} bins (power {} bytes); at most {MAX_ROWS} x {MAX_BINS}, lengths consistent",
+                    scan.power.len()
+                ),
+            });
+        }
+        let sequence = self.next_sequence;
+        self.channel.send_with(|m| {
+            m.sequence = sequence;
+            m.rows = rows as u32;
+            m.bins = bins as u32;
+            m.range_resolution = scan.range_resolution;
+            m.timestamps[..rows].copy_from_slice(&scan.timestamps);
+            m.encoders[..rows].copy_from_slice(&scan.encoders);
+            m.valid[..rows].copy_from_slice(&scan.valid_bytes);
+            m.power[..rows * bins].copy_from_slice(&scan.power);
+        })?;
+        self.next_sequence += 1;
+        Ok(sequence)
+    }
+
+    /// Consumers connected now.
+    pub fn subscribers(&self) -> usize {
+        self.channel.subscribers()
+    }
+
+    /// Connects consumers that joined since the last publish.
+    ///
+    /// # Errors
+    /// [`IpcError::Send`].
+    pub fn update_connections(&self) -> Result<()> {
+        self.channel.update_connections()
+    }
+}
+
+/// Receives polar scans from a [`ScanPublisher`]'s service.
+pub struct ScanSubscriber {
+    channel: ChannelSubscriber<ScanMessage>,
+}
+
+impl ScanSubscriber {
+    /// Connects to `service`.
+    ///
+    /// # Errors
+    /// As [`crate::PoseSubscriber::new`].
+    pub fn new(service: &str) -> Result<Self> {
+        Ok(Self {
+            channel: ChannelSubscriber::new(service, &ReceiveConfig::default())?,
+        })
+    }
+
+    /// The next scan with its sequence number, waiting up to `timeout`.
+    ///
+    /// # Errors
+    /// [`IpcError::Receive`], or [`IpcError::Malformed`] for an impossible size.
+    pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<(u64, PolarScan)>> {
+        self.channel
+            .recv_timeout_with(timeout, |m| m.to_scan().map(|scan| (m.sequence, scan)))?
+            .transpose()
+    }
+
+    /// Whether the publisher is still connected.
+    pub fn publisher_connected(&self) -> bool {
+        self.channel.publishers() > 0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scan(seed: u64, rows: usize, bins: usize) -> PolarScan {
+        let byte = |i: usize| ((i as u64 * 2654435761 + seed * 97) >> 7) as u8;
+        PolarScan {
+            timestamps: (0..rows)
+                .map(|i| 1_547_131_046_000_000 + 625 * i as i64 + seed as i64)
+                .collect(),
+            encoders: (0..rows).map(|i| (i * 14) as u16).collect(),
+            valid_bytes: (0..rows).map(|i| if i == 3 { 0 } else { 255 }).collect(),
+            power: (0..rows * bins).map(byte).collect(),
+            bins,
+            range_resolution: 0.0432,
+        }
+    }
+
+    fn unique(test: &str) -> String {
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos();
+        format!("radar_slam/unit/scan/{test}/{}/{nanos}", std::process::id())
+    }
+
+    #[test]
+    fn scans_round_trip_exactly_and_block_instead_of_dropping() {
+        let service = unique("roundtrip");
+        let mut publisher = ScanPublisher::new(&service, Overflow::Block).unwrap();
+        let subscriber = ScanSubscriber::new(&service).unwrap();
+        let sent: Vec<PolarScan> = (0..10).map(|k| scan(k, 400, 3768)).collect();
+        let received = std::thread::scope(|s| {
+            let consumer = s.spawn(|| {
+                (0..10)
+                    .map(|_| {
+                        subscriber
+                            .recv_timeout(Duration::from_secs(10))
+                            .unwrap()
+                            .unwrap()
+                    })
+                    .collect::<Vec<_>>()
+            });
+            for (k, scan) in sent.iter().enumerate() {
+                assert_eq!(publisher.publish(scan).unwrap(), k as u64);
+            }
+            consumer.join().unwrap()
+        });
+        for (k, (sequence, got)) in received.iter().enumerate() {
+            assert_eq!(*sequence, k as u64, "no scan dropped with Overflow::Block");
+            assert_eq!(got, &sent[k]);
+        }
+    }
+
+    #[test]
+    fn oversized_or_inconsistent_scans_are_refused() {
+        let service = unique("oversized");
+        let mut publisher = ScanPublisher::new(&service, Overflow::DropOldest).unwrap();
+        let err = publisher.publish(&scan(0, MAX_ROWS + 1, 8)).unwrap_err();
+        assert!(matches!(err, IpcError::TooLarge { .. }), "{err}");
+        let mut bad = scan(0, 4, 8);
+        bad.power.pop();
+        assert!(publisher.publish(&bad).is_err());
+        // A small scan of any shape still fits.
+        assert_eq!(publisher.publish(&scan(1, 3, 5)).unwrap(), 0);
+    }
+}
