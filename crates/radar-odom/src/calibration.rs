@@ -5,7 +5,7 @@
 use nalgebra::{Matrix3, Vector3};
 
 use crate::error::OdomError;
-use crate::volume::{cell_moments, Cell};
+use crate::volume::{cell_moments, Cell, CorrelationVolume};
 
 /// One frame's material for calibration.
 #[derive(Debug, Clone)]
@@ -18,6 +18,31 @@ pub struct CalibrationFrame {
     /// [`CorrelationVolume::significant_cells`](crate::CorrelationVolume::significant_cells)),
     /// gathered at a temperature at or below the lowest `beta_cov` searched.
     pub cells: Vec<Cell>,
+}
+
+impl CalibrationFrame {
+    /// A frame from the matcher's last volume: the cells of weight above `exp(-tail)` of the
+    /// peak at temperature `beta_min` (at most `max_cells`, the strongest kept), with the
+    /// estimate and ground truth `(x, y, yaw)`.
+    pub fn from_volume(
+        volume: &CorrelationVolume,
+        estimate: Vector3<f64>,
+        truth: Vector3<f64>,
+        beta_min: f64,
+        tail: f64,
+        max_cells: usize,
+    ) -> Self {
+        let mut cells = volume.significant_cells(beta_min, tail);
+        if cells.len() > max_cells && max_cells > 0 {
+            cells.select_nth_unstable_by(max_cells - 1, |a, b| b.ncc.total_cmp(&a.ncc));
+            cells.truncate(max_cells);
+        }
+        Self {
+            estimate,
+            truth,
+            cells,
+        }
+    }
 }
 
 /// The outcome of [`calibrate_beta_cov`].
