@@ -27,6 +27,9 @@ pub struct OdometryConfig {
     /// Dense odometry parameters (used when `method = "dense"`), see
     /// `radar_odom::DenseOdometryConfig` for each key and its default.
     pub dense: radar_odom::DenseOdometryConfig,
+    /// Keypoint odometry parameters (used when `method = "keypoints"`), see
+    /// `radar_keypoints::odometry::KeypointOdometryConfig`.
+    pub keypoints: radar_keypoints::odometry::KeypointOdometryConfig,
 }
 
 impl Default for OdometryConfig {
@@ -34,6 +37,7 @@ impl Default for OdometryConfig {
         OdometryConfig {
             method: OdometryMethod::Dense,
             dense: Default::default(),
+            keypoints: Default::default(),
         }
     }
 }

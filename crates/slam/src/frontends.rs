@@ -21,6 +21,16 @@ pub struct PlaceRecognitionConfig {
     pub resolution_m: f64,
     /// Their width and height, pixels (0.5 m * 201 px = +-50 m). Default 201.
     pub width_px: usize,
+    /// Range bins max-pooled together in the compact scan kept per keyframe. Default 8
+    /// (0.35 m bins for the Navtech's 4.32 cm).
+    pub bin_decimation: usize,
+    /// Range covered by the place embedding's rings, metres. Default 80.0.
+    pub embedding_max_range_m: f64,
+    /// Registration acceptance: at least this many inlier keypoint matches. Default 30.
+    pub min_inliers: usize,
+    /// Registration acceptance: at most this weighted RMS inlier residual, metres.
+    /// Default 0.6.
+    pub max_residual_m: f64,
 }
 
 impl Default for PlaceRecognitionConfig {
@@ -28,6 +38,10 @@ impl Default for PlaceRecognitionConfig {
         PlaceRecognitionConfig {
             resolution_m: 0.5,
             width_px: 201,
+            bin_decimation: 8,
+            embedding_max_range_m: 80.0,
+            min_inliers: 30,
+            max_residual_m: 0.6,
         }
     }
 }
@@ -40,6 +54,17 @@ impl PlaceRecognitionConfig {
                 "place_recognition.resolution_m must be > 0, got {}",
                 self.resolution_m
             ));
+        }
+        if self.bin_decimation == 0 {
+            return Err("place_recognition.bin_decimation must be >= 1".into());
+        }
+        for (key, v) in [
+            ("embedding_max_range_m", self.embedding_max_range_m),
+            ("max_residual_m", self.max_residual_m),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("place_recognition.{key} must be > 0, got {v}"));
+            }
         }
         if self.width_px < 16 {
             return Err(format!(

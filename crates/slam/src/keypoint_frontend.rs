@@ -1,42 +1,148 @@
 //! Keypoint odometry and keypoint place recognition (radar-keypoints).
+//!
+//! Place recognition: the ring-sector place embedding of each keyframe scan
+//! (`radar_keypoints::place::place_embedding`, rotation invariant) for the index, and
+//! `radar_keypoints::loop_closure::LoopCloser` (keypoint descriptors, Hough vote over a full
+//! turn, robust weighted SVD, verification) for the metric closure at any rotation. Each
+//! keyframe keeps a compact copy of its scan for later registration: power max-pooled over
+//! `bin_decimation` range bins up to the range the registration image covers (about 66 KB
+//! per keyframe for a 400-azimuth Navtech scan with the defaults).
+
+use radar_io::{PolarScan, RelativePose};
+use radar_keypoints::loop_closure::{LoopCloser, LoopClosureConfig as CloserConfig};
+use radar_keypoints::place::{place_embedding, RingSectorConfig};
+use radar_keypoints::KeypointError;
 
 use crate::components::{Odometry, PlaceDescription, PlaceRecognition, Registration};
 use crate::frontends::PlaceRecognitionConfig;
 use crate::{Result, SlamConfig, SlamError};
-use radar_io::PolarScan;
 
-/// Keypoint odometry, when radar-keypoints provides it.
-pub(crate) fn build_odometry(_config: &SlamConfig) -> Result<Box<dyn Odometry>> {
-    Err(SlamError::Config(
-        "odometry.method = \"keypoints\" is not available in this build".into(),
-    ))
+/// Keypoint odometry (radar-keypoints).
+struct Keypoint(radar_keypoints::odometry::KeypointOdometry);
+
+impl Odometry for Keypoint {
+    fn process(&mut self, scan: &PolarScan) -> Result<Option<RelativePose>> {
+        self.0
+            .process(scan)
+            .map_err(|e| SlamError::Odometry(e.to_string()))
+    }
+}
+
+/// Keypoint odometry built from `config.odometry.keypoints`.
+pub(crate) fn build_odometry(config: &SlamConfig) -> Result<Box<dyn Odometry>> {
+    let odom = radar_keypoints::odometry::KeypointOdometry::new(config.odometry.keypoints.clone())
+        .map_err(|e| SlamError::Config(format!("odometry.keypoints: {e}")))?;
+    Ok(Box::new(Keypoint(odom)))
 }
 
 /// Place embeddings and any-rotation registration from radar-keypoints.
 pub struct KeypointPlaces {
-    _config: PlaceRecognitionConfig,
+    config: PlaceRecognitionConfig,
+    ring: RingSectorConfig,
+    closer: LoopCloser,
+    /// The last query's prepared frame, keyed by its first-row timestamp.
+    query_frame: Option<(i64, radar_keypoints::Frame)>,
 }
 
 impl KeypointPlaces {
     /// Builds the front end for `config`.
     pub fn new(config: &PlaceRecognitionConfig) -> Result<Self> {
+        config.validate().map_err(SlamError::Config)?;
+        let defaults = CloserConfig::default();
+        let closer_config = CloserConfig {
+            resolution_m: config.resolution_m,
+            width_px: config.width_px,
+            registration: radar_keypoints::RegistrationConfig {
+                max_residual_m: config.max_residual_m,
+                min_inliers: config.min_inliers,
+                ..defaults.registration.clone()
+            },
+            ..defaults
+        };
+        let closer = LoopCloser::new(closer_config)
+            .map_err(|e| SlamError::Config(format!("place_recognition: {e}")))?;
+        let ring = RingSectorConfig {
+            max_range_m: config.embedding_max_range_m,
+            ..RingSectorConfig::default()
+        };
+        ring.validate()
+            .map_err(|e| SlamError::Config(format!("place_recognition: {e}")))?;
         Ok(KeypointPlaces {
-            _config: config.clone(),
+            config: config.clone(),
+            ring,
+            closer,
+            query_frame: None,
         })
+    }
+
+    /// The compact copy of a scan kept per keyframe (see the module documentation).
+    fn compact(&self, scan: &PolarScan) -> PolarScan {
+        let f = self.config.bin_decimation.max(1);
+        let half = self.config.resolution_m * self.config.width_px as f64 / 2.0;
+        let max_range = half * std::f64::consts::SQRT_2 + scan.range_resolution * f as f64;
+        let used = ((max_range / scan.range_resolution).ceil() as usize).min(scan.bins);
+        let bins = used.div_ceil(f).max(1);
+        let mut power = Vec::with_capacity(scan.rows() * bins);
+        for i in 0..scan.rows() {
+            let row = &scan.row(i)[..used];
+            power.extend(row.chunks(f).map(|c| c.iter().copied().max().unwrap_or(0)));
+            power.resize((i + 1) * bins, 0);
+        }
+        PolarScan {
+            timestamps: scan.timestamps.clone(),
+            encoders: scan.encoders.clone(),
+            valid_bytes: scan.valid_bytes.clone(),
+            power,
+            bins,
+            range_resolution: scan.range_resolution * f as f64,
+        }
     }
 }
 
 impl PlaceRecognition for KeypointPlaces {
-    type Place = ();
+    type Place = PolarScan;
 
-    fn describe(&mut self, _scan: &PolarScan) -> Result<PlaceDescription<()>> {
+    fn describe(&mut self, scan: &PolarScan) -> Result<PlaceDescription<PolarScan>> {
+        let embedding = place_embedding(scan, &self.ring)
+            .map_err(|e| SlamError::LoopClosure(format!("place embedding: {e}")))?;
         Ok(PlaceDescription {
-            embedding: vec![0.0],
-            place: (),
+            embedding,
+            place: self.compact(scan),
         })
     }
 
-    fn register(&mut self, _: &(), _: &()) -> Result<Option<Registration>> {
-        Ok(None)
+    fn register(
+        &mut self,
+        query: &PolarScan,
+        candidate: &PolarScan,
+    ) -> Result<Option<Registration>> {
+        // The query is registered against several candidates in a row: prepare it once.
+        let key = query.first_timestamp();
+        if self.query_frame.as_ref().map(|(k, _)| *k) != Some(key) {
+            let frame = self
+                .closer
+                .frame(query)
+                .map_err(|e| SlamError::LoopClosure(e.to_string()))?;
+            self.query_frame = Some((key, frame));
+        }
+        let candidate_frame = self
+            .closer
+            .frame(candidate)
+            .map_err(|e| SlamError::LoopClosure(e.to_string()))?;
+        let Some((_, query_frame)) = &self.query_frame else {
+            return Ok(None);
+        };
+        // T_candidate_query: the query (b) in the candidate's frame (a).
+        match self.closer.register_frames(&candidate_frame, query_frame) {
+            Ok(m) => Ok(Some(Registration {
+                pose: m.pose,
+                covariance: m.covariance,
+                inlier_weight: m.inlier_weight,
+                residual_m: m.residual_m,
+            })),
+            // No consistent registration: not a closure.
+            Err(KeypointError::NoConsensus(_)) => Ok(None),
+            Err(e) => Err(SlamError::LoopClosure(e.to_string())),
+        }
     }
 }

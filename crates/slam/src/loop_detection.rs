@@ -23,16 +23,45 @@ pub struct LoopClosureConfig {
     /// Keyframes closer in time than this to the query are never candidates, seconds
     /// (DESIGN.md section 4 uses 30 s). Default 30.0.
     pub exclude_recent_s: f64,
-    /// Candidates taken from the place index per query (best cosine first). Default 3.
+    /// Candidates taken from the place index per query (best cosine first). Default 2.
     pub candidates: usize,
-    /// Candidates below this cosine similarity are not registered. Default 0.5.
+    /// Query (and index) every this many keyframes; the others are only graph nodes.
+    /// Default 2.
+    pub query_every_keyframes: usize,
+    /// Candidates below this cosine similarity are not registered. Default 0.97 (the
+    /// ring-sector embedding of different places in a city is already ~0.95 similar).
     pub min_similarity: f32,
-    /// A registration needs at least this summed inlier weight. Default 20.0.
+    /// A registration needs at least this inlier weight (keypoint registration: the inlier
+    /// share of the match weight, in [0, 1]). Default 0.8.
     pub min_inlier_weight: f64,
-    /// ... and at most this RMS residual over inliers, metres. Default 1.0.
+    /// ... and at most this RMS residual over inliers, metres. Default 0.3.
     pub max_residual_m: f64,
     /// ... and the two keyframes at most this far apart, metres (radar overlap). Default 40.0.
     pub max_offset_m: f64,
+    /// Also register the `proximity_candidates` keyframes nearest to the query's current
+    /// pose estimate among those within `proximity_radius_m + proximity_drift_fraction *
+    /// (path travelled since the candidate)`, whatever their embedding similarity (as long
+    /// as it is at least `proximity_min_similarity`). Default 2 (0 disables).
+    pub proximity_candidates: usize,
+    /// Base search radius of proximity candidates, metres. Default 15.0.
+    pub proximity_radius_m: f64,
+    /// Growth of the proximity radius with the path travelled since the candidate (the
+    /// odometry drift to allow for). Default 0.05 (5 %).
+    pub proximity_drift_fraction: f64,
+    /// Proximity candidates need at least this embedding similarity. Default 0.9.
+    pub proximity_min_similarity: f32,
+    /// A registration below the strong thresholds but with at least this inlier weight (and
+    /// at most `weak_max_residual_m`) is accepted only when another such closure within
+    /// `consistency_window` keyframes agrees with it through the odometry between them.
+    /// Default 0.6.
+    pub weak_min_inlier_weight: f64,
+    /// Residual limit of such weak closures, metres. Default 0.36.
+    pub weak_max_residual_m: f64,
+    /// Query keyframes within which two weak closures must agree. Default 12.
+    pub consistency_window: usize,
+    /// Largest disagreement of the cycle closure1 * odometry = odometry * closure2, metres.
+    /// Default 1.0 (and 2 degrees).
+    pub consistency_max_error_m: f64,
     /// Accept at most this many closures per query keyframe (best support first). Default 1.
     pub max_closures_per_keyframe: usize,
     /// Closures whose chi-square error after optimisation exceeds this are removed again
@@ -48,11 +77,20 @@ impl Default for LoopClosureConfig {
         LoopClosureConfig {
             enabled: true,
             exclude_recent_s: 30.0,
-            candidates: 3,
-            min_similarity: 0.5,
-            min_inlier_weight: 20.0,
-            max_residual_m: 1.0,
+            candidates: 2,
+            query_every_keyframes: 2,
+            min_similarity: 0.97,
+            min_inlier_weight: 0.8,
+            max_residual_m: 0.3,
             max_offset_m: 40.0,
+            proximity_candidates: 2,
+            proximity_radius_m: 15.0,
+            proximity_drift_fraction: 0.05,
+            proximity_min_similarity: 0.9,
+            weak_min_inlier_weight: 0.6,
+            weak_max_residual_m: 0.36,
+            consistency_window: 12,
+            consistency_max_error_m: 1.0,
             max_closures_per_keyframe: 1,
             max_chi2: 16.27,
             covariance_scale: 1.0,
@@ -69,6 +107,7 @@ impl LoopClosureConfig {
             ("max_offset_m", self.max_offset_m),
             ("max_chi2", self.max_chi2),
             ("covariance_scale", self.covariance_scale),
+            ("proximity_radius_m", self.proximity_radius_m),
         ];
         for (key, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -80,6 +119,9 @@ impl LoopClosureConfig {
                 "loop_closure.min_inlier_weight must be >= 0, got {}",
                 self.min_inlier_weight
             ));
+        }
+        if self.query_every_keyframes == 0 {
+            return Err("loop_closure.query_every_keyframes must be >= 1".into());
         }
         if !(-1.0..=1.0).contains(&self.min_similarity) {
             return Err(format!(
@@ -104,7 +146,18 @@ pub(crate) fn run<P: PlaceRecognition, S: PlaceSearch>(
     // Per indexed entry: keyframe index, frame, radar timestamp, mid timestamp.
     let mut indexed: Vec<IndexedKeyframe> = Vec::new();
     let mut places: Vec<P::Place> = Vec::new();
+    // Odometry pose of every keyframe (chained edges), for the consistency of weak closures.
+    let mut odometry: Vec<radar_io::Pose2> = Vec::new();
+    let mut weak: std::collections::VecDeque<(LoopClosure, bool)> = Default::default();
     for job in jobs {
+        let prev = odometry
+            .last()
+            .copied()
+            .unwrap_or_else(radar_io::Pose2::identity);
+        odometry.push(match &job.edge {
+            Some(e) => prev * e.measurement,
+            None => radar_io::Pose2::identity(),
+        });
         let mut closures = Vec::new();
         let mut rejected = Vec::new();
         let mut candidates = 0;
@@ -122,7 +175,7 @@ pub(crate) fn run<P: PlaceRecognition, S: PlaceSearch>(
                 scan,
             );
             in_flight.fetch_sub(1, std::sync::atomic::Ordering::SeqCst);
-            let (place, found) = match result {
+            let (place, mut found) = match result {
                 Ok(v) => v,
                 Err(e) => {
                     // The graph thread reports it; stop here.
@@ -131,13 +184,47 @@ pub(crate) fn run<P: PlaceRecognition, S: PlaceSearch>(
                 }
             };
             candidates = found.candidates;
-            closures = found.accepted;
-            rejected = found.rejected;
+            closures = std::mem::take(&mut found.accepted);
+            rejected = std::mem::take(&mut found.rejected);
+            for c in std::mem::take(&mut found.weak) {
+                let mut confirmed = false;
+                for (other, used) in weak.iter_mut() {
+                    if consistent(&config, &odometry, other, &c) {
+                        if !*used {
+                            *used = true;
+                            closures.push(other.clone());
+                        }
+                        confirmed = true;
+                    }
+                }
+                if confirmed
+                    && !closures
+                        .iter()
+                        .any(|x| x.query_keyframe == c.query_keyframe)
+                {
+                    closures.push(c.clone());
+                }
+                weak.push_back((c, confirmed));
+            }
+            // Weak closures that left the window unconfirmed are rejected.
+            while weak
+                .front()
+                .is_some_and(|(w, _)| w.query_keyframe + config.consistency_window < job.keyframe)
+            {
+                if let Some((w, used)) = weak.pop_front() {
+                    if !used {
+                        rejected.push((w, Rejection::Geometry));
+                    }
+                }
+            }
             indexed.push(IndexedKeyframe {
                 keyframe: job.keyframe,
                 frame: job.frame,
                 radar_timestamp: job.radar_timestamp,
                 timestamp: job.timestamp,
+                estimate: job.estimate,
+                path_m: job.path_m,
+                embedding: found.embedding,
             });
             places.push(place);
             detection_s = started.elapsed().as_secs_f64();
@@ -164,9 +251,55 @@ struct IndexedKeyframe {
     frame: usize,
     radar_timestamp: radar_io::TimestampUs,
     timestamp: radar_io::TimestampUs,
+    estimate: radar_io::Pose2,
+    path_m: f64,
+    embedding: Vec<f32>,
+}
+
+fn cosine(a: &[f32], b: &[f32]) -> f32 {
+    if a.len() != b.len() {
+        return 0.0;
+    }
+    let dot: f32 = a.iter().zip(b).map(|(x, y)| x * y).sum();
+    let na: f32 = a.iter().map(|x| x * x).sum::<f32>().sqrt();
+    let nb: f32 = b.iter().map(|x| x * x).sum::<f32>().sqrt();
+    if na > 0.0 && nb > 0.0 {
+        dot / (na * nb)
+    } else {
+        0.0
+    }
+}
+
+/// Whether two closures agree through the odometry between their keyframes:
+/// `T_m1_q1 * T_q1_q2 = T_m1_m2 * T_m2_q2`.
+fn consistent(
+    config: &LoopClosureConfig,
+    odometry: &[radar_io::Pose2],
+    a: &LoopClosure,
+    b: &LoopClosure,
+) -> bool {
+    let get = |k: usize| odometry.get(k).copied();
+    let (Some(q1), Some(q2), Some(m1), Some(m2)) = (
+        get(a.query_keyframe),
+        get(b.query_keyframe),
+        get(a.match_keyframe),
+        get(b.match_keyframe),
+    ) else {
+        return false;
+    };
+    if a.query_keyframe == b.query_keyframe {
+        return false;
+    }
+    let lhs = a.pose * (q1.inverse() * q2);
+    let rhs = (m1.inverse() * m2) * b.pose;
+    let e = lhs.inverse() * rhs;
+    e.translation.vector.norm() <= config.consistency_max_error_m
+        && e.rotation.angle().abs() <= 2f64.to_radians()
 }
 
 struct Found {
+    weak: Vec<LoopClosure>,
+    embedding: Vec<f32>,
     candidates: usize,
     accepted: Vec<LoopClosure>,
     rejected: Vec<(LoopClosure, Rejection)>,
@@ -183,6 +316,8 @@ fn detect<P: PlaceRecognition, S: PlaceSearch>(
 ) -> crate::Result<(P::Place, Found)> {
     let description = recogniser.describe(scan)?;
     let mut found = Found {
+        weak: Vec::new(),
+        embedding: Vec::new(),
         candidates: 0,
         accepted: Vec::new(),
         rejected: Vec::new(),
@@ -193,12 +328,40 @@ fn detect<P: PlaceRecognition, S: PlaceSearch>(
         let old = indexed.partition_point(|k| k.timestamp < horizon);
         let exclude_recent = indexed.len() - old;
         if old > 0 {
-            let hits = index.query(&description.embedding, exclude_recent, config.candidates);
-            let mut verified = Vec::new();
-            for (entry, similarity) in hits {
-                if entry >= old || similarity < config.min_similarity {
+            let mut hits: Vec<(usize, f32)> = index
+                .query(&description.embedding, exclude_recent, config.candidates)
+                .into_iter()
+                .filter(|&(entry, s)| entry < old && s >= config.min_similarity)
+                .collect();
+            // Proximity candidates: nearest to the current estimate within the drift radius.
+            let here = job.estimate.translation.vector;
+            let mut near: Vec<(f64, usize)> = indexed[..old]
+                .iter()
+                .enumerate()
+                .filter_map(|(entry, k)| {
+                    let d = (k.estimate.translation.vector - here).norm();
+                    let radius = config.proximity_radius_m
+                        + config.proximity_drift_fraction * (job.path_m - k.path_m).max(0.0);
+                    (d <= radius).then_some((d, entry))
+                })
+                .collect();
+            near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            let mut taken = 0;
+            for (_, entry) in near {
+                if taken == config.proximity_candidates {
+                    break;
+                }
+                if hits.iter().any(|h| h.0 == entry) {
                     continue;
                 }
+                let s = cosine(&description.embedding, &indexed[entry].embedding);
+                if s >= config.proximity_min_similarity {
+                    hits.push((entry, s));
+                    taken += 1;
+                }
+            }
+            let mut verified = Vec::new();
+            for (entry, similarity) in hits {
                 found.candidates += 1;
                 let Some(reg) = recogniser.register(&description.place, &places[entry])? else {
                     continue;
@@ -217,14 +380,18 @@ fn detect<P: PlaceRecognition, S: PlaceSearch>(
                     inlier_weight: reg.inlier_weight,
                     residual_m: reg.residual_m,
                 };
-                if !(reg.inlier_weight >= config.min_inlier_weight
-                    && reg.residual_m <= config.max_residual_m)
-                {
-                    found.rejected.push((closure, Rejection::Geometry));
-                } else if reg.pose.translation.vector.norm() > config.max_offset_m {
+                let strong = reg.inlier_weight >= config.min_inlier_weight
+                    && reg.residual_m <= config.max_residual_m;
+                let weak = reg.inlier_weight >= config.weak_min_inlier_weight
+                    && reg.residual_m <= config.weak_max_residual_m;
+                if reg.pose.translation.vector.norm() > config.max_offset_m {
                     found.rejected.push((closure, Rejection::Distance));
-                } else {
+                } else if strong {
                     verified.push(closure);
+                } else if weak {
+                    found.weak.push(closure);
+                } else {
+                    found.rejected.push((closure, Rejection::Geometry));
                 }
             }
             // Best support first; ties by older match for a fixed order.
@@ -238,5 +405,6 @@ fn detect<P: PlaceRecognition, S: PlaceSearch>(
         }
     }
     index.add(&description.embedding);
+    found.embedding = description.embedding;
     Ok((description.place, found))
 }

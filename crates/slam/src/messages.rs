@@ -18,6 +18,11 @@ pub(crate) struct KeyframeJob {
     pub edge: Option<KeyframeEdge>,
     /// The scan to describe; `None` when the query was dropped (queue full).
     pub scan: Option<PolarScan>,
+    /// The caller's best pose of the keyframe when it was submitted (deterministic in
+    /// deterministic mode).
+    pub estimate: Pose2,
+    /// Odometry path length up to the keyframe, metres.
+    pub path_m: f64,
 }
 
 /// Loop-detection thread -> graph thread: a keyframe with the closures found for it.

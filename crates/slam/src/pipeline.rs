@@ -57,6 +57,8 @@ pub struct Slam {
     keyframes: Vec<KeyframeRecord>,
     odometry_log: Vec<RelativePose>,
     odometry_pose: Pose2,
+    /// Odometry path length so far, metres.
+    path_m: f64,
     jobs: Option<Sender<KeyframeJob>>,
     results: Receiver<GraphResult>,
     pending: VecDeque<GraphResult>,
@@ -79,6 +81,9 @@ impl Slam {
     pub fn new(config: SlamConfig) -> Result<Self> {
         config.validate()?;
         let odometry = crate::frontends::build_odometry(&config)?;
+        if !config.loop_closure.enabled {
+            return Self::with_components(config, odometry, crate::frontends::NoPlaceRecognition);
+        }
         let recogniser = crate::frontends::build_place_recognition(&config)?;
         Self::with_components(config, odometry, recogniser)
     }
@@ -137,6 +142,7 @@ impl Slam {
             keyframes: Vec::new(),
             odometry_log: Vec::new(),
             odometry_pose: Pose2::identity(),
+            path_m: 0.0,
             jobs: Some(job_tx),
             results: result_rx,
             pending: VecDeque::new(),
@@ -202,6 +208,7 @@ impl Slam {
             None => true,
             Some(r) => {
                 self.odometry_pose *= r.pose;
+                self.path_m += r.pose.translation.vector.norm();
                 let cov = r
                     .covariance
                     .filter(|c| c.iter().all(|v| v.is_finite()))
@@ -260,7 +267,11 @@ impl Slam {
         let deterministic = self.config.threading.deterministic;
         let room =
             self.in_flight.load(Ordering::SeqCst) < self.config.threading.loop_queue_capacity;
-        let scan = if deterministic || room {
+        let queried = self.config.loop_closure.enabled
+            && keyframe % self.config.loop_closure.query_every_keyframes == 0;
+        let scan = if !queried {
+            None
+        } else if deterministic || room {
             self.in_flight.fetch_add(1, Ordering::SeqCst);
             Some(scan)
         } else {
@@ -274,6 +285,8 @@ impl Slam {
             timestamp,
             edge,
             scan,
+            estimate: self.pose_of(frame),
+            path_m: self.path_m,
         };
         let started = Instant::now();
         let sent = self
@@ -410,7 +423,10 @@ impl Slam {
 
     /// The current best pose `T_map_k` of every keyframe so far, in keyframe order.
     pub fn keyframe_trajectory(&self) -> Vec<Pose2> {
-        self.keyframes.iter().map(|k| self.pose_of(k.frame)).collect()
+        self.keyframes
+            .iter()
+            .map(|k| self.pose_of(k.frame))
+            .collect()
     }
 
     /// The dead-reckoned (odometry-only) trajectory `T_0_k` of every scan processed so far.
