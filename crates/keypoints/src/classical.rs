@@ -30,7 +30,7 @@ pub struct ClassicalConfig {
     pub max_keypoints: usize,
     /// Keypoints closer than this to the radar are ignored (vehicle returns). Default 4.0 m.
     pub min_range_m: f64,
-    /// Keypoints farther than this are ignored (also capped by the image). Default 50.0 m.
+    /// Keypoints farther than this are ignored (also capped by the image). Default 40.0 m (leave a margin to the image edge: a search disc cut by the edge biases the soft location inwards).
     pub max_range_m: f64,
     /// Speckle smoothing sigma before detection and description. Default 0.35 m.
     pub smoothing_sigma_m: f64,
@@ -46,7 +46,7 @@ impl Default for ClassicalConfig {
             cell_size_m: 2.0,
             max_keypoints: 400,
             min_range_m: 4.0,
-            max_range_m: 50.0,
+            max_range_m: 40.0,
             smoothing_sigma_m: 0.35,
             contrast_sigma_m: 1.5,
             scales_m: vec![0.75, 1.5, 3.0, 6.0],

@@ -13,8 +13,9 @@ use crate::error::{KeypointError, Result};
 use crate::frame::Frame;
 use crate::grid::CartesianGeometry;
 use crate::learned::LearnedDetector;
+use crate::motion::ScanTiming;
 use crate::pose::FitQuality;
-use crate::register::{register, Registration, RegistrationConfig};
+use crate::register::{register_with_timing, Registration, RegistrationConfig};
 
 /// Settings of [`KeypointOdometry`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -39,6 +40,9 @@ pub struct KeypointOdometryConfig {
     /// When a registration fails its quality checks, retry once from identity with this
     /// first search radius (metres). Default 8.0.
     pub retry_radius_m: f64,
+    /// Compensate motion distortion with the row timestamps (constant velocity), so poses
+    /// refer to the scans' mid-times. Default true.
+    pub motion_compensation: bool,
 }
 
 impl Default for KeypointOdometryConfig {
@@ -52,6 +56,7 @@ impl Default for KeypointOdometryConfig {
             registration: RegistrationConfig::default(),
             constant_velocity_prior: true,
             retry_radius_m: 8.0,
+            motion_compensation: true,
         }
     }
 }
@@ -98,6 +103,7 @@ pub struct OdometryStats {
 #[derive(Debug)]
 struct Previous {
     frame: Frame,
+    timing: Option<ScanTiming>,
     timestamp: TimestampUs,
     radar_timestamp: TimestampUs,
 }
@@ -185,6 +191,7 @@ impl KeypointOdometry {
         self.stats.scans += 1;
         let current = Previous {
             frame,
+            timing: ScanTiming::of(scan).filter(|_| self.config.motion_compensation),
             timestamp: scan.mid_timestamp(),
             radar_timestamp: scan.first_timestamp(),
         };
@@ -198,12 +205,19 @@ impl KeypointOdometry {
             Pose2::identity()
         };
         let cfg = &self.config.registration;
-        let mut reg = register(&current.frame, &previous.frame, &prior, cfg)?;
+        let timing = current.timing.as_ref().zip(previous.timing.as_ref());
+        let mut reg = register_with_timing(&current.frame, &previous.frame, &prior, cfg, timing)?;
         if !reg.accepted {
             self.stats.retries += 1;
             let mut wide = cfg.clone();
             wide.search_radii_m.insert(0, self.config.retry_radius_m);
-            let retry = register(&current.frame, &previous.frame, &Pose2::identity(), &wide)?;
+            let retry = register_with_timing(
+                &current.frame,
+                &previous.frame,
+                &Pose2::identity(),
+                &wide,
+                timing,
+            )?;
             if retry.accepted || retry.quality.inlier_weight > reg.quality.inlier_weight {
                 reg = retry;
             }

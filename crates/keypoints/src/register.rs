@@ -7,7 +7,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{KeypointError, Result};
 use crate::frame::Frame;
-use crate::matching::{soft_matches, SearchRegion};
+use crate::matching::{soft_matches, SearchRegion, SoftMatch};
+use crate::motion::{velocity_of, ScanTiming};
 use crate::pose::{pose_covariance, robust_fit, FitQuality, RobustConfig};
 
 /// Settings of [`register`].
@@ -110,6 +111,20 @@ pub fn register(
     prior: &Pose2,
     config: &RegistrationConfig,
 ) -> Result<Registration> {
+    register_with_timing(source, destination, prior, config, None)
+}
+
+/// As [`register`], with motion compensation when `timing` gives the (source, destination)
+/// scans' row timing: matched points are moved into their scan's mid-time frame with the
+/// constant velocity implied by the current estimate before each fit, so the result is the
+/// mid-time to mid-time pose the ground truth uses.
+pub fn register_with_timing(
+    source: &Frame,
+    destination: &Frame,
+    prior: &Pose2,
+    config: &RegistrationConfig,
+    timing: Option<(&ScanTiming, &ScanTiming)>,
+) -> Result<Registration> {
     if source.dim() != destination.dim() {
         return Err(KeypointError::InvalidInput(format!(
             "descriptor lengths differ: source {}, destination {}",
@@ -129,6 +144,20 @@ pub fn register(
             },
             config.temperature,
         );
+        let matches = match timing {
+            Some((ts, td)) => {
+                let v = velocity_of(&pose, (ts.mid - td.mid) as f64 * 1e-6);
+                matches
+                    .into_iter()
+                    .map(|m| SoftMatch {
+                        source: ts.compensate(&m.source, &v),
+                        destination: td.compensate(&m.destination, &v),
+                        weight: m.weight,
+                    })
+                    .collect()
+            }
+            None => matches,
+        };
         let mut fit = robust_fit(&matches, &config.robust)?;
         fit.quality.source_points = source.keypoints().len();
         pose = fit.pose;

@@ -1,0 +1,156 @@
+//! radar-keypoints on simulated drives (radar-sim): keypoint odometry drift with the classical
+//! front end, and place recognition with the ring-sector embedding (+ metric verification).
+
+use radar_io::se2::compose;
+use radar_io::Pose2;
+use radar_keypoints::{
+    place_embedding, KeypointOdometry, KeypointOdometryConfig, LoopCloser, LoopClosureConfig,
+    RingSectorConfig,
+};
+use radar_sim::{SimConfig, Simulator};
+
+/// Runs keypoint odometry over a simulation; returns (gt poses, estimated poses, failures).
+fn odometry(sim: &Simulator) -> (Vec<Pose2>, Vec<Pose2>, usize) {
+    let mut odo = KeypointOdometry::new(KeypointOdometryConfig::default()).unwrap();
+    let mut rel = Vec::new();
+    for s in sim.iter() {
+        if let Some(r) = odo.process(&s.scan).unwrap() {
+            rel.push(r);
+        }
+    }
+    let gt = compose(&sim.ground_truth());
+    let est = compose(&rel);
+    (gt, est, odo.stats().failures)
+}
+
+fn drift(gt: &[Pose2], est: &[Pose2], lengths: Vec<f64>) -> radar_eval::DriftAverage {
+    let opts = radar_eval::DriftOptions {
+        lengths_m: lengths,
+        ..Default::default()
+    };
+    radar_eval::kitti_drift(gt, est, &opts)
+        .unwrap()
+        .pooled
+        .expect("segments")
+}
+
+#[test]
+fn keypoint_odometry_tracks_a_short_simulated_drive_with_traffic() {
+    let sim = Simulator::new(SimConfig::quick(20.0, 3, 4.0)).unwrap();
+    let t0 = std::time::Instant::now();
+    let (gt, est, failures) = odometry(&sim);
+    eprintln!("{} scans in {:.2} s", gt.len(), t0.elapsed().as_secs_f64());
+    assert_eq!(gt.len(), est.len());
+    let ate = radar_eval::ate(&gt, &est).unwrap();
+    let d = drift(&gt, &est, vec![25.0, 50.0, 100.0]);
+    eprintln!(
+        "short drive: ATE {:.3} m, drift {:.2} % / {:.3} deg/100 m over {} segments, {failures} failures",
+        ate.translation_m.rmse,
+        d.translation_pct,
+        d.rotation_deg_per_m * 100.0,
+        d.count
+    );
+    assert_eq!(failures, 0);
+    assert!(d.translation_pct < 3.0, "drift {:.2} %", d.translation_pct);
+}
+
+/// Full procedural loop with revisits (same and opposite direction): odometry drift and
+/// place recognition recall@1 within 5 m, candidates at least 30 s older. Heavy: --ignored.
+#[test]
+#[ignore]
+fn full_loop_drift_and_place_recognition() {
+    let sim = Simulator::new(SimConfig::quick(400.0, 5, 4.0)).unwrap();
+    let t0 = std::time::Instant::now();
+    let (gt, est, failures) = odometry(&sim);
+    let secs = t0.elapsed().as_secs_f64();
+    let d = drift(&gt, &est, (1..=8).map(|i| i as f64 * 100.0).collect());
+    eprintln!(
+        "loop: {} scans, {:.0} m, odometry {:.2} % / {:.3} deg/100 m ({} segments), {failures} failures, {:.1} scans/s incl. simulation",
+        gt.len(),
+        radar_eval::drift::path_distances(&gt).last().unwrap(),
+        d.translation_pct,
+        d.rotation_deg_per_m * 100.0,
+        d.count,
+        gt.len() as f64 / secs
+    );
+    // Place recognition.
+    let cfg = RingSectorConfig::default();
+    let scans: Vec<_> = sim.iter().collect();
+    let emb: Vec<Vec<f32>> = scans
+        .iter()
+        .map(|s| place_embedding(&s.scan, &cfg).unwrap())
+        .collect();
+    let stamps: Vec<i64> = scans.iter().map(|s| s.scan.mid_timestamp()).collect();
+    let positions: Vec<_> = scans.iter().map(|s| s.pose.translation.vector).collect();
+    let mut closer = LoopCloser::new(LoopClosureConfig::default()).unwrap();
+    let mut top: Vec<(usize, Option<(usize, f32)>)> = Vec::new();
+    for q in 0..scans.len() {
+        let best = (0..q)
+            .filter(|&c| stamps[q] - stamps[c] >= 30_000_000)
+            .map(|c| {
+                (
+                    c,
+                    emb[q].iter().zip(&emb[c]).map(|(a, b)| a * b).sum::<f32>(),
+                )
+            })
+            .max_by(|a, b| a.1.total_cmp(&b.1));
+        top.push((q, best));
+    }
+    let opts = radar_eval::PlaceRecognitionOptions::default();
+    for threshold in [-1.0f32, 0.6, 0.7, 0.8, 0.9] {
+        let queries: Vec<_> = top
+            .iter()
+            .map(|&(q, b)| radar_eval::PlaceQuery {
+                query: q,
+                matched: b.filter(|x| x.1 >= threshold).map(|x| x.0),
+            })
+            .collect();
+        let r = radar_eval::place_recognition(&positions, &stamps, &queries, &opts).unwrap();
+        eprintln!("embedding threshold {threshold}: {r:?}");
+    }
+    // With metric verification of the top-1 candidate.
+    let mut verified = Vec::new();
+    let mut frames = std::collections::HashMap::new();
+    for &(q, b) in &top {
+        let matched = b.and_then(|(c, _)| {
+            let fq = frames
+                .entry(q)
+                .or_insert_with(|| closer.frame(&scans[q].scan).unwrap())
+                .clone();
+            let fc = frames
+                .entry(c)
+                .or_insert_with(|| closer.frame(&scans[c].scan).unwrap())
+                .clone();
+            closer.register_frames(&fc, &fq).ok().map(|_| c)
+        });
+        verified.push(radar_eval::PlaceQuery { query: q, matched });
+    }
+    let r = radar_eval::place_recognition(&positions, &stamps, &verified, &opts).unwrap();
+    eprintln!("verified top-1: {r:?}");
+}
+
+#[test]
+#[ignore]
+fn diag_per_frame() {
+    let sim = Simulator::new(SimConfig::quick(20.0, 3, 4.0)).unwrap();
+    let gt = sim.ground_truth();
+    let mut odo = KeypointOdometry::new(KeypointOdometryConfig::default()).unwrap();
+    let mut k = 0;
+    for s in sim.iter() {
+        if let Some(r) = odo.process(&s.scan).unwrap() {
+            let g = radar_io::se2::pose_to_xyyaw(&gt[k].pose);
+            let e = radar_io::se2::pose_to_xyyaw(&r.pose);
+            eprintln!(
+                "{k}: gt {:+.3} {:+.3} {:+.3}deg err {:+.3} {:+.3} {:+.3}deg q {:?}",
+                g[0],
+                g[1],
+                g[2].to_degrees(),
+                e[0] - g[0],
+                e[1] - g[1],
+                (e[2] - g[2]).to_degrees(),
+                odo.last_quality().map(|q| (q.inliers, q.residual_m))
+            );
+            k += 1;
+        }
+    }
+}
