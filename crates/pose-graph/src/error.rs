@@ -58,13 +58,12 @@ pub enum PoseGraphError {
         reason: String,
     },
     /// A file could not be read or written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {error}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
-        /// The underlying error.
-        #[source]
-        source: std::io::Error,
+        /// The underlying error (shown in the message, not chained).
+        error: std::io::Error,
     },
     /// A configuration value or argument outside its valid range.
     #[error("invalid argument: {0}")]

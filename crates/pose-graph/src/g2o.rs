@@ -25,9 +25,9 @@ pub fn read(path: impl AsRef<Path>) -> Result<PoseGraph> {
 /// Reads a g2o file; also returns the file's vertex id of each node.
 pub fn read_with_ids(path: impl AsRef<Path>) -> Result<(PoseGraph, Vec<i64>)> {
     let path = path.as_ref();
-    let text = std::fs::read_to_string(path).map_err(|source| PoseGraphError::Io {
+    let text = std::fs::read_to_string(path).map_err(|error| PoseGraphError::Io {
         path: path.to_path_buf(),
-        source,
+        error,
     })?;
     parse(&text, path)
 }
@@ -292,9 +292,9 @@ pub fn write_with_ids(
     ids: Option<&[i64]>,
 ) -> Result<()> {
     let path = path.as_ref();
-    let io = |source| PoseGraphError::Io {
+    let io = |error| PoseGraphError::Io {
         path: path.to_path_buf(),
-        source,
+        error,
     };
     let mut tmp = path.as_os_str().to_owned();
     tmp.push(".tmp");
