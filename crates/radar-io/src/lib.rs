@@ -11,6 +11,8 @@
 //! turns x towards y (a right turn); `T_a_b` is the pose of frame b in frame a; time is UNIX
 //! microseconds as `i64`.
 
+#![warn(missing_docs)]
+
 pub mod cartesian;
 pub mod dataset;
 pub mod error;

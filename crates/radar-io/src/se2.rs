@@ -13,8 +13,9 @@ pub type Pose2 = Isometry2<f64>;
 
 /// The scan mid-time used by the ground truth: `ceil((first_row + last_row) / 2)`, in us.
 pub fn mid_timestamp(first_row: TimestampUs, last_row: TimestampUs) -> TimestampUs {
-    let sum = first_row + last_row;
-    sum.div_euclid(2) + sum.rem_euclid(2)
+    // in i128: the sum of two i64 may overflow, the rounded-up half never does
+    let sum = first_row as i128 + last_row as i128;
+    (sum.div_euclid(2) + sum.rem_euclid(2)) as i64
 }
 
 /// A relative pose between two consecutive scans, as in `gt/radar_odometry.csv`.
@@ -105,6 +106,9 @@ mod tests {
         assert_eq!(mid_timestamp(1, 2), 2);
         assert_eq!(mid_timestamp(2, 2), 2);
         assert_eq!(mid_timestamp(-3, 0), -1);
+        assert_eq!(mid_timestamp(i64::MAX, i64::MAX), i64::MAX);
+        assert_eq!(mid_timestamp(i64::MIN, i64::MIN), i64::MIN);
+        assert_eq!(mid_timestamp(i64::MAX - 1, i64::MAX), i64::MAX);
     }
 
     fn rel(x: f64, y: f64, yaw: f64) -> RelativePose {
