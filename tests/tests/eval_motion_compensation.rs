@@ -144,8 +144,9 @@ fn measure(config: SimConfig, window: usize) -> Vec<(Variant, EvaluationReport)>
         .iter()
         .map(|r| Velocity::from_relative(r).yaw_rate.abs())
         .collect();
+    let length: f64 = gt.iter().map(|r| r.pose.translation.vector.norm()).sum();
     eprintln!(
-        "{} scans, max speed {:.1} m/s, max yaw rate {:.2} rad/s",
+        "{} scans, {length:.0} m, max speed {:.1} m/s, max yaw rate {:.2} rad/s",
         scans.len(),
         speeds.iter().cloned().fold(0.0, f64::max),
         yaw_rates.iter().cloned().fold(0.0, f64::max)
@@ -217,5 +218,9 @@ fn compensation_gain_over_a_long_fast_drive() {
     let rows = measure(fast_turning_drive(300.0, 14.0), 240);
     let raw = rows[0].1.drift.pooled.unwrap().translation_pct;
     let oracle = rows[1].1.drift.pooled.unwrap().translation_pct;
-    assert!(oracle < raw, "oracle {oracle} % vs raw {raw} %");
+    let refined = rows[3].1.drift.pooled.unwrap().translation_pct;
+    // measured (240 scans, up to 14 m/s and 0.68 rad/s), KITTI drift: raw 5.99 % / 3.59
+    // deg/100 m, oracle 0.47 % / 0.23, causal 0.70 % / 0.33, refined 0.44 % / 0.24
+    assert!(oracle < 0.5 * raw, "oracle {oracle} % vs raw {raw} %");
+    assert!(refined < 0.5 * raw, "refined {refined} % vs raw {raw} %");
 }
