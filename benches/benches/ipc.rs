@@ -1,0 +1,127 @@
+//! Shared-memory pose publishing (issue 8): the publisher's cost per pose, and the latency
+//! from `publish` in one thread to `try_recv` returning it in another (ping-pong / 2).
+//!
+//! `cargo bench -p radar-benches --bench ipc -- --warm-up-time 1 --measurement-time 3`
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use radar_io::se2::{pose_from_xyyaw, StampedPose};
+use radar_ipc::{
+    ChannelConfig, PoseKind, PoseMessage, PosePublisher, PoseSubscriber, FLAG_HAS_COVARIANCE,
+};
+
+fn service(name: &str) -> String {
+    format!("radar_slam/bench/{name}/{}", std::process::id())
+}
+
+/// A typical message: a pose with a full covariance.
+fn message(k: u64) -> PoseMessage {
+    let t = 1_547_131_046_353_776 + 250_000 * k as i64;
+    let pose = StampedPose {
+        radar_timestamp: t,
+        timestamp: t + 125_000,
+        pose: pose_from_xyyaw(0.5 * k as f64, 0.1, 0.01),
+        covariance: None,
+    };
+    let mut m = PoseMessage::new(PoseKind::Odometry, "odom", &pose).unwrap();
+    m.covariance = [1e-4, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-6];
+    m.flags |= FLAG_HAS_COVARIANCE;
+    m
+}
+
+fn publisher_cost(c: &mut Criterion) {
+    let mut group = c.benchmark_group("ipc_publish");
+    let publisher = PosePublisher::new(&service("alone"), 64).unwrap();
+    let mut k = 0;
+    group.bench_function("no_subscriber", |b| {
+        b.iter(|| {
+            k += 1;
+            publisher.publish_message(message(k)).unwrap()
+        })
+    });
+
+    // A subscriber that never reads: its buffer is full, every publish overwrites the oldest.
+    let stalled_name = service("stalled");
+    let stalled_publisher = PosePublisher::new(&stalled_name, 64).unwrap();
+    let _stalled = PoseSubscriber::new(&stalled_name).unwrap();
+    group.bench_function("stalled_subscriber", |b| {
+        b.iter(|| {
+            k += 1;
+            stalled_publisher.publish_message(message(k)).unwrap()
+        })
+    });
+
+    // Publish and receive in the same thread: the shared-memory hop without scheduling.
+    let pair_name = service("pair");
+    let pair_publisher = PosePublisher::new(&pair_name, 0).unwrap();
+    let pair_subscriber = PoseSubscriber::new(&pair_name).unwrap();
+    group.bench_function("publish_then_receive_same_thread", |b| {
+        b.iter(|| {
+            k += 1;
+            pair_publisher.publish_message(message(k)).unwrap();
+            pair_subscriber.try_recv().unwrap().unwrap()
+        })
+    });
+    group.finish();
+}
+
+/// One-way latency between threads: A publishes on `ping`, B (spinning on `try_recv`)
+/// republishes on `pong`, A polls until it returns; one-way = round trip / 2. Both poll with
+/// `yield_now`, so on a loaded machine the figure includes scheduling delays.
+fn latency(c: &mut Criterion) {
+    let ping = service("ping");
+    let pong = service("pong");
+    let config = ChannelConfig {
+        history: 0,
+        ..ChannelConfig::default()
+    };
+    let to_echo = PosePublisher::with_config(&ping, &config).unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let echo = {
+        let (ping, pong, stop) = (ping.clone(), pong.clone(), stop.clone());
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let handle = std::thread::spawn(move || {
+            let from_main = PoseSubscriber::new(&ping).unwrap();
+            let back = PosePublisher::with_config(&pong, &config).unwrap();
+            ready_tx.send(()).unwrap();
+            while !stop.load(Ordering::Relaxed) {
+                if let Some(m) = from_main.try_recv().unwrap() {
+                    back.publish_message(m).unwrap();
+                } else {
+                    std::thread::yield_now();
+                }
+            }
+        });
+        ready_rx.recv().unwrap();
+        handle
+    };
+    let from_echo = PoseSubscriber::new(&pong).unwrap();
+    to_echo.update_connections().unwrap();
+    let mut k = 0;
+    c.bench_function("ipc_latency_one_way", |b| {
+        b.iter_custom(|iterations| {
+            let mut total = Duration::ZERO;
+            for _ in 0..iterations {
+                k += 1;
+                let start = Instant::now();
+                to_echo.publish_message(message(k)).unwrap();
+                loop {
+                    if from_echo.try_recv().unwrap().is_some() {
+                        break;
+                    }
+                    std::thread::yield_now();
+                }
+                total += start.elapsed();
+            }
+            total / 2
+        })
+    });
+    stop.store(true, Ordering::Relaxed);
+    echo.join().unwrap();
+}
+
+criterion_group!(benches, publisher_cost, latency);
+criterion_main!(benches);
