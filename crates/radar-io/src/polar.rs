@@ -349,6 +349,16 @@ mod tests {
     }
 
     #[test]
+    fn extreme_timestamps_decode_without_overflow() {
+        // found by the polar_png fuzz target: the mid-time summed two i64 row timestamps
+        let mut scan = synthetic(4, 5);
+        scan.timestamps = vec![i64::MAX - 3, i64::MAX - 2, i64::MAX - 1, i64::MAX];
+        let bytes = scan.to_png_bytes().unwrap();
+        let back = PolarScan::from_png_bytes(&bytes, Path::new("big.png")).unwrap();
+        assert_eq!(back.mid_timestamp(), i64::MAX - 1);
+    }
+
+    #[test]
     fn backwards_timestamps_are_reported() {
         let mut scan = synthetic(10, 20);
         scan.timestamps[6] = scan.timestamps[5] - 1;
