@@ -146,6 +146,16 @@ fn child_process() {
     let service = std::env::var(SERVICE).unwrap();
     let out = PathBuf::from(std::env::var(OUT).unwrap());
     let count: u64 = std::env::var(COUNT).unwrap().parse().unwrap();
+    if role == "publisher" {
+        // Publishes until killed.
+        let publisher = PosePublisher::new(&service, 4).unwrap();
+        std::fs::write(ready_file(&out), b"").unwrap();
+        for k in 0.. {
+            let (kind, p) = pose(k);
+            publisher.publish(kind, &p).unwrap();
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
     assert_eq!(role, "subscriber");
     let start = Instant::now();
     let subscriber = loop {
@@ -284,4 +294,27 @@ fn killing_and_restarting_a_subscriber_does_not_disturb_the_publisher() {
     eprintln!(
         "published {k} poses; worst publish: {worst_before:?} live, {worst_dead:?} with a dead subscriber, {worst_after:?} after restart"
     );
+}
+
+#[test]
+fn a_publisher_restarted_after_a_crash_takes_over_its_service() {
+    let service = unique_service("crash");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("crashed");
+    let mut crashed = spawn_child("publisher", &service, &out, 0);
+    wait_ready(&out, &mut crashed);
+    std::thread::sleep(Duration::from_millis(50));
+    crashed.kill().unwrap(); // SIGKILL: no clean-up ran
+    crashed.wait().unwrap();
+    // The dead publisher's resources are reclaimed; a new one publishes from sequence 0.
+    let publisher = PosePublisher::new(&service, 4).unwrap();
+    let subscriber = PoseSubscriber::new(&service).unwrap();
+    for k in 0..5 {
+        let (kind, p) = pose(k);
+        assert_eq!(publisher.publish(kind, &p).unwrap(), k);
+    }
+    let got: Vec<String> = std::iter::from_fn(|| subscriber.try_recv().unwrap())
+        .map(|m| fingerprint(&m))
+        .collect();
+    assert_eq!(got, (0..5).map(expected_fingerprint).collect::<Vec<_>>());
 }
