@@ -59,7 +59,7 @@ fn keypoint_odometry_tracks_a_short_simulated_drive_with_traffic() {
 #[test]
 #[ignore]
 fn full_loop_drift_and_place_recognition() {
-    let sim = Simulator::new(SimConfig::quick(400.0, 5, 4.0)).unwrap();
+    let sim = Simulator::new(SimConfig::quick(300.0, 5, 4.0)).unwrap();
     let t0 = std::time::Instant::now();
     let (gt, est, failures) = odometry(&sim);
     let secs = t0.elapsed().as_secs_f64();

@@ -165,6 +165,7 @@ impl LoopCloser {
                     source: kb.points[i],
                     destination: ka.points[j],
                     weight: (0.5 * (s as f64 + 1.0)) * (kb.scores[i] * ka.scores[j]) as f64,
+                    spread_m: 0.0,
                 })
             })
             .collect();

@@ -25,6 +25,10 @@ pub struct SoftMatch {
     pub destination: Point2<f64>,
     /// `1/2 (d_s . d_d + 1) s_s s_d`, in `[0, 1]`.
     pub weight: f64,
+    /// Spread of the softmax distribution: square root of the largest eigenvalue of its
+    /// spatial covariance, metres. Large along walls and other structures that do not fix
+    /// the location in every direction (0 when the match is exact).
+    pub spread_m: f64,
 }
 
 /// Where to look for each source point in the destination map.
@@ -102,6 +106,19 @@ pub fn soft_matches(
                 sv += e * j as f64;
             }
             let (u, v) = (su / sw, sv / sw);
+            let (mut cuu, mut cuv, mut cvv) = (0.0f64, 0.0f64, 0.0f64);
+            for &(c, i, j) in &sims {
+                let e = ((c - c_max) * inv_t).exp() as f64;
+                let (du, dv) = (i as f64 - u, j as f64 - v);
+                cuu += e * du * du;
+                cuv += e * du * dv;
+                cvv += e * dv * dv;
+            }
+            let (cuu, cuv, cvv) = (cuu / sw, cuv / sw, cvv / sw);
+            let half_trace = 0.5 * (cuu + cvv);
+            let det = cuu * cvv - cuv * cuv;
+            let lambda_max = half_trace + (half_trace * half_trace - det).max(0.0).sqrt();
+            let spread_m = lambda_max.sqrt() * g.resolution_m;
             let mut d_d = vec![0.0f32; destination.dim()];
             let s_d = destination.sample(u, v, &mut d_d)?;
             let weight = 0.5 * (dot(d_s, &d_d) as f64 + 1.0) * source.scores[k] as f64 * s_d as f64;
@@ -109,6 +126,7 @@ pub fn soft_matches(
                 source: p,
                 destination: g.pixel_to_metric(u, v),
                 weight: weight.clamp(0.0, 1.0),
+                spread_m,
             })
         })
         .collect()

@@ -32,8 +32,13 @@ pub struct KeypointOdometryConfig {
     pub model: Option<PathBuf>,
     /// Keypoints kept per scan by the learned front end (highest score first). Default 400.
     pub learned_max_keypoints: usize,
-    /// Matching, outlier rejection and acceptance settings.
+    /// Matching, outlier rejection and acceptance settings; its `search_radii_m` are used
+    /// for the first pair (no motion prior yet).
     pub registration: RegistrationConfig,
+    /// Search radii (metres, coarse to fine) once a constant-velocity prior exists.
+    /// Default [2.0, 1.0, 0.75, 0.75, 0.75, 0.75] (fine passes are cheap and let the soft
+    /// matches converge).
+    pub tracking_radii_m: Vec<f64>,
     /// Start each registration from the previous relative pose (constant velocity) instead
     /// of identity. Default true.
     pub constant_velocity_prior: bool,
@@ -54,6 +59,7 @@ impl Default for KeypointOdometryConfig {
             model: None,
             learned_max_keypoints: 400,
             registration: RegistrationConfig::default(),
+            tracking_radii_m: vec![2.0, 1.0, 0.75, 0.75, 0.75, 0.75],
             constant_velocity_prior: true,
             retry_radius_m: 8.0,
             motion_compensation: true,
@@ -124,6 +130,11 @@ impl KeypointOdometry {
     /// Validates the configuration and loads the model when one is configured.
     pub fn new(config: KeypointOdometryConfig) -> Result<Self> {
         config.registration.validate()?;
+        RegistrationConfig {
+            search_radii_m: config.tracking_radii_m.clone(),
+            ..config.registration.clone()
+        }
+        .validate()?;
         if !(config.retry_radius_m.is_finite() && config.retry_radius_m > 0.0) {
             return Err(KeypointError::InvalidConfig(format!(
                 "retry_radius_m must be positive, got {}",
@@ -199,17 +210,27 @@ impl KeypointOdometry {
             return Ok(None);
         };
         let current = self.previous.as_ref().expect("just stored");
-        let prior = if self.config.constant_velocity_prior {
+        let tracking = self.config.constant_velocity_prior && self.stats.scans > 2;
+        let prior = if tracking {
             self.velocity
         } else {
             Pose2::identity()
         };
-        let cfg = &self.config.registration;
+        let tracking_cfg;
+        let cfg = if tracking {
+            tracking_cfg = RegistrationConfig {
+                search_radii_m: self.config.tracking_radii_m.clone(),
+                ..self.config.registration.clone()
+            };
+            &tracking_cfg
+        } else {
+            &self.config.registration
+        };
         let timing = current.timing.as_ref().zip(previous.timing.as_ref());
         let mut reg = register_with_timing(&current.frame, &previous.frame, &prior, cfg, timing)?;
         if !reg.accepted {
             self.stats.retries += 1;
-            let mut wide = cfg.clone();
+            let mut wide = self.config.registration.clone();
             wide.search_radii_m.insert(0, self.config.retry_radius_m);
             let retry = register_with_timing(
                 &current.frame,

@@ -295,6 +295,7 @@ pub fn unit_match(source: Point2<f64>, destination: Point2<f64>) -> SoftMatch {
         source,
         destination,
         weight: 1.0,
+        spread_m: 0.0,
     }
 }
 
@@ -323,6 +324,7 @@ mod tests {
                     source: p,
                     destination: q,
                     weight: rng.gen_range(0.2..1.0),
+                    spread_m: 0.0,
                 }
             })
             .collect()

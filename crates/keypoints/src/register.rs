@@ -152,7 +152,7 @@ pub fn register_with_timing(
                     .map(|m| SoftMatch {
                         source: ts.compensate(&m.source, &v),
                         destination: td.compensate(&m.destination, &v),
-                        weight: m.weight,
+                        ..m
                     })
                     .collect()
             }
