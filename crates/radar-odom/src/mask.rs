@@ -129,6 +129,10 @@ pub(crate) fn apply_polar_mask(
 /// Classical mask of one azimuth: CFAR (optional) then k-strongest among the survivors.
 /// `dst` (same length as `src`) receives `power / 255` of the kept bins, 0 elsewhere.
 fn classical_row(c: &ClassicalMaskConfig, src: &[u8], dst: &mut [f32]) {
+    if c.cfar.is_none() && c.k_strongest > 0 {
+        k_strongest_row(c.k_strongest, c.min_power, src, dst);
+        return;
+    }
     let n = src.len();
     // pass 1: candidates (above min_power and the CFAR threshold) into dst, and their
     // histogram; the CFAR training sums slide along with k
@@ -208,6 +212,42 @@ fn classical_row(c: &ClassicalMaskConfig, src: &[u8], dst: &mut [f32]) {
     }
 }
 
+/// The k-strongest mask without CFAR: one histogram pass, one writing pass.
+fn k_strongest_row(k: usize, min_power: u8, src: &[u8], dst: &mut [f32]) {
+    let mut hist = [0u32; 256];
+    for &p in src {
+        hist[p as usize] += 1;
+    }
+    let mut kept = 0usize;
+    let mut thr = 255usize;
+    while thr > min_power as usize {
+        kept += hist[thr] as usize;
+        if kept >= k {
+            break;
+        }
+        thr -= 1;
+    }
+    if thr <= min_power as usize {
+        // fewer than k candidates: keep every bin above min_power
+        for (d, &p) in dst.iter_mut().zip(src) {
+            *d = if p > min_power { p as f32 / 255.0 } else { 0.0 };
+        }
+        return;
+    }
+    let mut ties_left = k - (kept - hist[thr] as usize);
+    let thr = thr as u8;
+    for (d, &p) in dst.iter_mut().zip(src) {
+        *d = if p > thr {
+            p as f32 / 255.0
+        } else if p == thr && ties_left > 0 {
+            ties_left -= 1;
+            p as f32 / 255.0
+        } else {
+            0.0
+        };
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -244,6 +284,32 @@ mod tests {
         classical_row(&c, &src, &mut dst);
         let kept: Vec<usize> = (0..32).filter(|&k| dst[k] > 0.0).collect();
         assert_eq!(kept, vec![16]);
+    }
+
+    #[test]
+    fn fast_k_strongest_equals_the_general_path() {
+        let src: Vec<u8> = (0..997u32).map(|i| ((i * 7919) % 251) as u8).collect();
+        for (k, min_power) in [(1, 0), (40, 0), (40, 200), (5000, 10)] {
+            let c = ClassicalMaskConfig {
+                k_strongest: k,
+                min_power,
+                cfar: None,
+            };
+            let mut a = vec![0.0f32; src.len()];
+            let mut b = vec![0.0f32; src.len()];
+            classical_row(&c, &src, &mut a);
+            // the general path: a CFAR that keeps everything
+            let general = ClassicalMaskConfig {
+                cfar: Some(CfarConfig {
+                    guard_bins: 0,
+                    train_bins: 1,
+                    scale: 0.0,
+                }),
+                ..c
+            };
+            classical_row(&general, &src, &mut b);
+            assert_eq!(a, b, "k {k} min_power {min_power}");
+        }
     }
 
     #[test]

@@ -85,9 +85,9 @@ impl Disk {
                     let (i0, j0) = (si as usize, sj as usize);
                     let (ti, tj) = (si - i0 as f32, sj - j0 as f32);
                     let b = i0 * w + j0;
-                    let (p00, p01, p10, p11) = (src[b], src[b + 1], src[b + w], src[b + w + 1]);
-                    let top = p00 + (p01 - p00) * tj;
-                    let bot = p10 + (p11 - p10) * tj;
+                    let (r0, r1) = (&src[b..b + 2], &src[b + w..b + w + 2]);
+                    let top = r0[0] + (r0[1] - r0[0]) * tj;
+                    let bot = r1[0] + (r1[1] - r1[0]) * tj;
                     top + (bot - top) * ti
                 } else {
                     bilinear_clamped(src, w, si, sj)

@@ -1,0 +1,72 @@
+//! Dense odometry (radar-odom) on simulated drives (radar-sim, with traffic and the
+//! simulator's artefacts and exact per-row motion distortion), evaluated with radar-eval:
+//! drift, per-frame errors and Mahalanobis d^2 for each mask.
+//!
+//! `cargo test -p radar-tests --test odom_sim_drift -- --nocapture` prints the table; the
+//! `--ignored` variant drives 100 s (KITTI segments of 100 m and more).
+
+use radar_eval::{evaluate, match_to_ground_truth, EvalOptions, EvaluationReport};
+use radar_io::RelativePose;
+use radar_odom::{DenseOdometry, DenseOdometryConfig, MaskConfig};
+use radar_sim::{SimConfig, Simulator};
+
+fn run(scans: &[radar_sim::SimScan], config: DenseOdometryConfig) -> Vec<RelativePose> {
+    let mut odo = DenseOdometry::new(config).unwrap();
+    scans
+        .iter()
+        .filter_map(|s| odo.process(&s.scan).unwrap())
+        .collect()
+}
+
+fn table(seconds: f64, seed: u64) -> Vec<(String, EvaluationReport)> {
+    let sim = Simulator::new(SimConfig::quick(seconds, seed, 4.0)).unwrap();
+    let scans = sim.scans_parallel(0..sim.len());
+    let gt = sim.ground_truth();
+    let length: f64 = gt.iter().map(|r| r.pose.translation.vector.norm()).sum();
+    eprintln!("{} scans, {length:.0} m", scans.len());
+    eprintln!("mask | drift % | deg/100 m | per-frame rmse m | rmse deg | ATE m | mean d2");
+    let mut rows = Vec::new();
+    for (name, mask) in [
+        ("raw", MaskConfig::Raw),
+        ("classical", MaskConfig::default()),
+    ] {
+        let config = DenseOdometryConfig {
+            mask,
+            ..Default::default()
+        };
+        let est = run(&scans, config);
+        let m = match_to_ground_truth(&gt, &est);
+        assert_eq!(m.unmatched_estimates, 0);
+        let r = evaluate(&m.sequences, &EvalOptions::default()).unwrap();
+        let drift = r.drift.pooled;
+        eprintln!(
+            "{name} | {} | {} | {:.4} | {:.4} | {:.3} | {:.2}",
+            drift.map_or("n/a".into(), |d| format!("{:.3}", d.translation_pct)),
+            drift.map_or("n/a".into(), |d| format!("{:.3}", d.rotation_deg_per_100m)),
+            r.rpe.translation_m.unwrap().rmse,
+            r.rpe.rotation_deg.unwrap().rmse,
+            r.ate_rmse_m,
+            r.mahalanobis
+                .and_then(|m| m.d2)
+                .map_or(f64::NAN, |d| d.mean),
+        );
+        rows.push((name.to_string(), r));
+    }
+    rows
+}
+
+#[test]
+fn classical_mask_tracks_a_short_simulated_drive() {
+    let rows = table(15.0, 5);
+    let classical = &rows[1].1;
+    // per-frame sanity bar (a 15 s drive is too short for KITTI segments)
+    assert!(classical.rpe.translation_m.unwrap().rmse < 0.2);
+    assert!(classical.rpe.rotation_deg.unwrap().rmse < 0.4);
+}
+
+#[test]
+#[ignore]
+fn drift_on_a_100_s_simulated_drive() {
+    let rows = table(100.0, 3);
+    assert!(rows[1].1.drift.pooled.is_some());
+}
