@@ -299,3 +299,101 @@ fn two_runs_give_identical_outputs() {
         );
     }
 }
+
+#[test]
+fn published_poses_reach_a_listener() {
+    let Some(tiny) = radar_io::test_data::oxford_tiny() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let service = format!("radar-slam-test-run-publish-{}", std::process::id());
+    // 11 scans x (odometry + optimised) + the final optimised trajectory (11).
+    let listener = bin()
+        .args([
+            "listen",
+            &service,
+            "--json",
+            "--count",
+            "33",
+            "--timeout",
+            "60",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = tmp.path().join("out");
+    run_ok(&[
+        "run",
+        tiny.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "-q",
+        "--publish",
+        &service,
+    ]);
+    let received = listener.wait_with_output().unwrap();
+    assert!(received.status.success(), "listener failed");
+    let rows: Vec<serde_json::Value> = String::from_utf8(received.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(rows.len(), 33);
+    let odometry = rows.iter().filter(|r| r["kind"] == "odometry").count();
+    assert_eq!(odometry, 11);
+    // The last optimised pose is the last line of poses_tum.txt.
+    let tum = std::fs::read_to_string(out.join("poses_tum.txt")).unwrap();
+    let last: Vec<f64> = tum
+        .lines()
+        .last()
+        .unwrap()
+        .split(' ')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let x = rows[32]["x"].as_f64().unwrap();
+    assert!((x - last[1]).abs() < 1e-6, "{x} vs {}", last[1]);
+}
+
+#[test]
+fn ctrl_c_stops_cleanly_with_valid_outputs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("sim");
+    radar_sim::quick_dataset(&data, 25.0, 5, 2.0).unwrap();
+    let out = tmp.path().join("out");
+    let mut child = bin()
+        .args([
+            "run",
+            data.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "-q",
+        ])
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Interrupt once some scans are done.
+    let csv = out.join("odometry.csv");
+    let started = std::time::Instant::now();
+    while std::fs::read_to_string(&csv).map_or(0, |t| t.lines().count()) < 12 {
+        assert!(started.elapsed().as_secs() < 120, "run did not progress");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let status = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    assert!(child.wait().unwrap().success());
+    let s = summary(&out);
+    assert_eq!(s["interrupted"], true);
+    let processed = s["scans_processed"].as_u64().unwrap() as usize;
+    assert!(processed < s["scans_in_dataset"].as_u64().unwrap() as usize);
+    assert_eq!(lines(&csv), processed); // header + processed - 1 rows
+    assert_eq!(lines(&out.join("poses_kitti.txt")), processed);
+    if let Some(counts) = python_mcap_counts(&out.join("run.mcap")) {
+        assert_eq!(
+            counts["/slam/pose"][1].as_u64().unwrap() as usize,
+            processed
+        );
+    }
+}

@@ -71,12 +71,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(o) => o.clone(),
         None => default_output(&args.dataset),
     };
-    if args.publish.is_some() {
-        anyhow::bail!(
-            "--publish: pose publishing over shared memory is not part of this build yet"
-        );
-    }
     let options = RunOptions {
+        publish: args.publish.clone(),
         max_scans: args.max_scans,
         quiet: args.quiet,
     };
@@ -104,6 +100,40 @@ pub struct RunOptions {
     pub max_scans: Option<usize>,
     /// No progress output.
     pub quiet: bool,
+    /// Publish every pose over iceoryx2 on this service.
+    pub publish: Option<String>,
+}
+
+/// Publishes poses over shared memory; a failure is reported once and publishing stops, the
+/// run goes on (a slow or absent subscriber never blocks: see radar-ipc).
+struct Publisher {
+    inner: Option<radar_ipc::PosePublisher>,
+}
+
+impl Publisher {
+    fn new(service: Option<&str>, history: usize) -> anyhow::Result<Self> {
+        let inner = match service {
+            Some(s) => Some(
+                radar_ipc::PosePublisher::new(s, history)
+                    .with_context(|| format!("--publish {s}"))?,
+            ),
+            None => None,
+        };
+        Ok(Publisher { inner })
+    }
+
+    fn publish(&mut self, kind: radar_ipc::PoseKind, pose: &StampedPose, progress: &Progress) {
+        if let Some(p) = &self.inner {
+            if let Err(e) = p.publish(kind, pose) {
+                progress.println(&format!("pose publishing stopped: {e}"));
+                self.inner = None;
+            }
+        }
+    }
+
+    fn active(&self) -> bool {
+        self.inner.is_some()
+    }
 }
 
 /// What a run produced, for callers such as `demo`.
@@ -180,6 +210,8 @@ pub fn run_dataset(
         ..Default::default()
     });
     let mut progress = Progress::new(total, options.quiet);
+    let mut publisher = Publisher::new(options.publish.as_deref(), out.publish_history)?;
+    let mut corrections_dirty = false;
     let mut skipped: Vec<SkippedScan> = Vec::new();
     let mut stop_reason: Option<String> = None;
     let mut interrupted = false;
@@ -238,6 +270,34 @@ pub fn run_dataset(
         if let Some(r) = &update.odometry {
             odometry_csv.write(r)?;
         }
+        if publisher.active() {
+            let stamped = |pose| StampedPose {
+                radar_timestamp: update.radar_timestamp,
+                timestamp: update.timestamp,
+                pose,
+                covariance: None,
+            };
+            let odo = StampedPose {
+                covariance: update.odometry.and_then(|o| o.covariance),
+                ..stamped(update.odometry_pose)
+            };
+            publisher.publish(radar_ipc::PoseKind::Odometry, &odo, &progress);
+            publisher.publish(
+                radar_ipc::PoseKind::Optimised,
+                &stamped(update.pose),
+                &progress,
+            );
+            // After an optimisation, every corrected pose is published again (at most every
+            // `output.publish_corrections_every_scans` scans).
+            corrections_dirty |= update.trajectory_updated;
+            let every = out.publish_corrections_every_scans.max(1);
+            if corrections_dirty && update.frame % every == 0 {
+                for p in slam.trajectory() {
+                    publisher.publish(radar_ipc::PoseKind::Optimised, &p, &progress);
+                }
+                corrections_dirty = false;
+            }
+        }
         last_time_us = update.timestamp;
         if let Some(mcap) = &mcap {
             let keypoints = slam
@@ -284,6 +344,9 @@ pub fn run_dataset(
     progress.finish();
     odometry_csv.finish()?;
     let result = slam.finish()?;
+    for p in &result.trajectory {
+        publisher.publish(radar_ipc::PoseKind::Optimised, p, &progress);
+    }
     let wall_s = started.elapsed().as_secs_f64();
 
     // Final trajectory, closures and their lines.

@@ -36,6 +36,11 @@ pub struct OutputConfig {
     /// Decoding threads reading scans ahead of the pipeline. Default 1 (the pipeline's own
     /// threads use the second core of a 2-core machine).
     pub decode_threads: usize,
+    /// `--publish`: poses kept for subscribers that join late. Default 64.
+    pub publish_history: usize,
+    /// `--publish`: after an optimisation, republish every corrected pose at most every this
+    /// many scans (and once at the end). Default 40.
+    pub publish_corrections_every_scans: usize,
 }
 
 impl Default for OutputConfig {
@@ -51,6 +56,8 @@ impl Default for OutputConfig {
             plot: true,
             max_skipped_scans: 100,
             decode_threads: 1,
+            publish_history: 64,
+            publish_corrections_every_scans: 40,
         }
     }
 }
@@ -155,6 +162,14 @@ const OUTPUT_DOCS: &[(&str, &str)] = &[
     (
         "output.max_skipped_scans",
         "Stop (keeping valid outputs) once more scans than this were skipped as unreadable.",
+    ),
+    (
+        "output.publish_history",
+        "--publish: poses kept for subscribers that join late.",
+    ),
+    (
+        "output.publish_corrections_every_scans",
+        "--publish: republish corrected poses after an optimisation at most every this many scans.",
     ),
     (
         "output.decode_threads",
