@@ -17,7 +17,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let seed: u64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(1);
     let traffic: f64 = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(4.0);
     let start_s: f64 = args.get(5).and_then(|s| s.parse().ok()).unwrap_or(30.0);
-    let mut config = SimConfig::quick(seconds + start_s, seed, traffic);
+    let mut config = match std::env::var("SIM_CONFIG") {
+        Ok(p) => serde_json::from_str(&std::fs::read_to_string(p)?)?,
+        Err(_) => SimConfig::quick(seconds + start_s, seed, traffic),
+    };
+    config.seed = seed;
+    config.traffic.vehicles_in_range = traffic;
     config.duration_s = Some(seconds + start_s);
     let sim = Simulator::new(config)?;
     let first = (start_s * 4.0) as usize;

@@ -181,7 +181,8 @@ pub struct SensorConfig {
     pub packet_phase: usize,
     /// Range-law exponent of the received power after the sensor's range gain. Default 2.0.
     pub range_exponent: f64,
-    /// Closest range at which the sensor sees anything, metres. Default 2.0.
+    /// Closest range at which the sensor sees anything (the roof-mounted beam passes over
+    /// nearer objects), metres. Default 4.5.
     pub min_range_m: f64,
     /// Power of a normal-incidence concrete wall at 10 m, in output bytes. Default 104.
     pub reference_wall_byte: f64,
@@ -210,7 +211,7 @@ impl Default for SensorConfig {
             packet_rows: 16,
             packet_phase: 2,
             range_exponent: 2.0,
-            min_range_m: 2.0,
+            min_range_m: 4.5,
             reference_wall_byte: 104.0,
             bytes_per_decade: 20.3,
             max_byte: 136,
@@ -308,9 +309,9 @@ pub enum DistortionTime {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct WorldConfig {
-    /// Fraction of road frontage with building facades (rest: fences, hedges, open). Default 0.55.
+    /// Fraction of road frontage with building facades (rest: fences, hedges, open). Default 0.65.
     pub facade_fraction: f64,
-    /// Fraction of road frontage that is open (parks, wide junctions, car parks). Default 0.15.
+    /// Fraction of road frontage that is open (parks, wide junctions, car parks). Default 0.1.
     pub open_fraction: f64,
     /// Facade setback from the road centre line, metres. Default [8.0, 14.0].
     pub facade_setback_m: [f64; 2],
@@ -320,10 +321,15 @@ pub struct WorldConfig {
     pub parked_car_fraction: f64,
     /// Mean spacing of roadside trees where there are trees, metres. Default 14.0.
     pub tree_spacing_m: f64,
-    /// Weak ground clutter scatterers per 100 m^2 near roads. Default 1.5.
+    /// Weak ground clutter scatterers per 100 m^2 near roads. Default 4.0.
     pub clutter_density: f64,
     /// Background buildings (beyond the frontage) per hectare within 200 m of a road. Default 3.0.
     pub background_density: f64,
+    /// Distributed ground clutter (verges, lawns, kerbs, rough ground) off the roads:
+    /// peak power per bin (at 25 m, where the beam meets the ground) relative to a
+    /// concrete wall at 10 m, linear, scaled by the patchy clutter map (0 disables).
+    /// Default 0.001.
+    pub ground_clutter: f64,
     /// Side length of the ray-casting grid cells, metres. Default 4.0.
     pub grid_cell_m: f64,
 }
@@ -331,14 +337,15 @@ pub struct WorldConfig {
 impl Default for WorldConfig {
     fn default() -> Self {
         WorldConfig {
-            facade_fraction: 0.55,
-            open_fraction: 0.15,
+            facade_fraction: 0.65,
+            open_fraction: 0.1,
             facade_setback_m: [8.0, 14.0],
             pole_spacing_m: 28.0,
             parked_car_fraction: 0.35,
             tree_spacing_m: 14.0,
-            clutter_density: 1.5,
+            clutter_density: 4.0,
             background_density: 3.0,
+            ground_clutter: 0.001,
             grid_cell_m: 4.0,
         }
     }
@@ -391,7 +398,8 @@ impl WorldConfig {
             }
         };
         nonneg("clutter_density", self.clutter_density)?;
-        nonneg("background_density", self.background_density)
+        nonneg("background_density", self.background_density)?;
+        nonneg("ground_clutter", self.ground_clutter)
     }
 }
 
@@ -458,19 +466,23 @@ pub struct ArtefactConfig {
     /// Mean noise power (linear units where `byte = k log10(power)`; below 2 the output is
     /// an exact zero). Default 3.0 (about 45% zeros in empty range).
     pub noise_power: f64,
-    /// Standard deviation of the per-row log noise level (natural log). Default 0.45.
+    /// Standard deviation of the per-row log noise level (natural log). Default 0.2.
     pub noise_row_sigma: f64,
+    /// Depth over which returns from structure behind a surface decay (window recesses,
+    /// interiors, foliage: walls look thick, as on the real sensor), metres.
+    /// Default 0.4 (0 disables).
+    pub volume_tail_m: f64,
     /// Near-range housing band: peak brightness in bytes (bins 0 to ~70). Default 46.
     pub housing_peak_byte: f64,
-    /// Range sidelobe level, dB below the target (0 disables). Default 38.
+    /// Range sidelobe level, dB below the target (0 disables). Default 40.
     pub range_sidelobe_db: f64,
-    /// Azimuth sidelobe level near the main lobe, dB below the target (0 disables). Default 27.
+    /// Azimuth sidelobe level near the main lobe, dB below the target (0 disables). Default 32.
     pub azimuth_sidelobe_db: f64,
-    /// Azimuth sidelobe half-width, degrees. Default 10.
+    /// Azimuth sidelobe half-width, degrees. Default 7.
     pub azimuth_sidelobe_extent_deg: f64,
     /// Multipath ghost level: extra loss of the mirror path, dB (0 disables). Default 14.
     pub ghost_loss_db: f64,
-    /// Probability that an azimuth row is a bright interference streak. Default 0.004.
+    /// Probability that an azimuth row is a bright interference streak. Default 0.0015.
     pub saturated_row_probability: f64,
     /// Probability that an azimuth row is dropped (valid byte 0, interpolated). Default 0.001.
     pub dropped_row_probability: f64,
@@ -479,14 +491,15 @@ pub struct ArtefactConfig {
 impl Default for ArtefactConfig {
     fn default() -> Self {
         ArtefactConfig {
-            noise_power: 3.0,
-            noise_row_sigma: 0.45,
+            noise_power: 3.3,
+            noise_row_sigma: 0.2,
+            volume_tail_m: 0.4,
             housing_peak_byte: 46.0,
-            range_sidelobe_db: 38.0,
-            azimuth_sidelobe_db: 27.0,
-            azimuth_sidelobe_extent_deg: 10.0,
+            range_sidelobe_db: 40.0,
+            azimuth_sidelobe_db: 32.0,
+            azimuth_sidelobe_extent_deg: 7.0,
             ghost_loss_db: 14.0,
-            saturated_row_probability: 0.004,
+            saturated_row_probability: 0.0015,
             dropped_row_probability: 0.001,
         }
     }
@@ -520,6 +533,7 @@ impl ArtefactConfig {
         nonneg("noise_power", self.noise_power)?;
         nonneg("noise_row_sigma", self.noise_row_sigma)?;
         nonneg("housing_peak_byte", self.housing_peak_byte)?;
+        nonneg("volume_tail_m", self.volume_tail_m)?;
         nonneg("range_sidelobe_db", self.range_sidelobe_db)?;
         nonneg("azimuth_sidelobe_db", self.azimuth_sidelobe_db)?;
         nonneg(

@@ -19,6 +19,7 @@
 //! from the sensor pose at its own timestamp ([`DistortionTime::RowTimestamp`]), so motion
 //! distorts the scan like the real sensor and row-timestamp motion compensation is exact.
 
+pub mod clutter;
 pub mod config;
 pub mod error;
 mod grid;

@@ -14,10 +14,11 @@ use rand_distr::StandardNormal;
 
 use crate::rng;
 
-/// A long sequence of unit-mean, range-correlated exponential speckle multipliers.
+/// A long sequence of range-correlated complex Gaussian speckle (unit mean power).
 #[derive(Debug, Clone)]
 pub struct SpeckleBank {
-    values: Vec<f32>,
+    /// Interleaved (re, im), `E[re^2 + im^2] = 1`.
+    values: Vec<[f32; 2]>,
 }
 
 impl SpeckleBank {
@@ -34,6 +35,7 @@ impl SpeckleBank {
             })
             .collect();
         let norm: f64 = taps.iter().map(|t| t * t).sum::<f64>();
+        let scale = 1.0 / (2.0 * norm).sqrt();
         let mut rng = rng::stream(seed, rng::tag::NOISE_BANK, 0);
         let n = len + taps.len();
         let re: Vec<f64> = (0..n)
@@ -42,24 +44,38 @@ impl SpeckleBank {
         let im: Vec<f64> = (0..n)
             .map(|_| rng.sample::<f64, _>(StandardNormal))
             .collect();
-        let mut values = Vec::with_capacity(len);
-        for i in 0..len {
-            let (mut a, mut b) = (0.0, 0.0);
-            for (k, t) in taps.iter().enumerate() {
-                a += t * re[i + k];
-                b += t * im[i + k];
-            }
-            // E[a^2 + b^2] = 2 * norm -> unit mean power
-            values.push(((a * a + b * b) / (2.0 * norm)) as f32);
-        }
+        let values = (0..len)
+            .map(|i| {
+                let (mut a, mut b) = (0.0, 0.0);
+                for (k, t) in taps.iter().enumerate() {
+                    a += t * re[i + k];
+                    b += t * im[i + k];
+                }
+                [(a * scale) as f32, (b * scale) as f32]
+            })
+            .collect();
         SpeckleBank { values }
     }
 
-    /// `n` consecutive multipliers starting at a position derived from `key` (wrapping).
-    pub fn slice(&self, key: u64, n: usize) -> impl Iterator<Item = f32> + '_ {
+    /// Unit-mean exponential speckle multipliers for one row: the power of a weighted sum
+    /// of bank slices (one per key, starting at a position derived from it, wrapping).
+    /// Weights should have unit sum of squares; rows sharing keys are correlated, as
+    /// neighbouring azimuths sharing part of the beam.
+    pub fn speckle_into(&self, keys: &[(u64, f32)], out: &mut [f32]) {
         let mask = self.values.len() - 1;
-        let start = (rng::mix(key) as usize) & mask;
-        (0..n).map(move |i| self.values[(start + i) & mask])
+        let starts: Vec<(usize, f32)> = keys
+            .iter()
+            .map(|&(k, w)| ((rng::mix(k) as usize) & mask, w))
+            .collect();
+        for (i, o) in out.iter_mut().enumerate() {
+            let (mut a, mut b) = (0f32, 0f32);
+            for &(s, w) in &starts {
+                let v = self.values[(s + i) & mask];
+                a += w * v[0];
+                b += w * v[1];
+            }
+            *o = a * a + b * b;
+        }
     }
 }
 
@@ -123,7 +139,8 @@ mod tests {
     #[test]
     fn speckle_has_unit_mean_and_exponential_spread() {
         let bank = SpeckleBank::new(1 << 16, 6.0, 1);
-        let v: Vec<f32> = bank.slice(3, 1 << 16).collect();
+        let mut v = vec![0f32; 1 << 16];
+        bank.speckle_into(&[(3, 0.8), (4, 0.6)], &mut v);
         let mean = v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64;
         let below = v.iter().filter(|&&x| x < 1.0).count() as f64 / v.len() as f64;
         assert!((mean - 1.0).abs() < 0.05, "mean {mean}");

@@ -51,6 +51,8 @@ struct Hit {
     energy: f32,
     /// Range extent of the footprint, bins (0 = point-like).
     extent: f32,
+    /// Fraction of `energy` in the volume tail behind the surface.
+    tail: f32,
     moving: bool,
 }
 
@@ -79,7 +81,16 @@ pub(crate) struct SensorModel {
     side_extent: f64,
     range_side: f32,
     ghost_gain: f64,
+    /// Per-bin decay factor of the volume tail (0 = none).
+    tail_decay: f32,
+    /// Ground clutter power of a typical patch at 10 m relative to a concrete wall.
+    ground_clutter: f64,
+    /// Range sidelobe envelope `(8 / d)^1.5` for `d` = 8, 9, ... bins.
+    range_side_kernel: Vec<f32>,
 }
+
+/// First bin offset of the range sidelobes (inside it, the main lobe dominates).
+const RANGE_SIDELOBE_START: isize = 8;
 
 const PHASES: usize = 16;
 
@@ -87,6 +98,7 @@ impl SensorModel {
     pub(crate) fn new(
         sensor: &SensorConfig,
         artefacts: &ArtefactConfig,
+        ground_clutter: f64,
         quant: Quantiser,
         bank: SpeckleBank,
     ) -> Self {
@@ -140,7 +152,18 @@ impl SensorModel {
         } else {
             0.0
         };
+        let tail_decay = if artefacts.volume_tail_m > 0.0 {
+            (-sensor.range_resolution_m / artefacts.volume_tail_m).exp() as f32
+        } else {
+            0.0
+        };
+        let range_side_kernel = (RANGE_SIDELOBE_START..400)
+            .map(|d| (RANGE_SIDELOBE_START as f32 / d as f32).powf(1.5))
+            .collect();
         SensorModel {
+            tail_decay,
+            ground_clutter,
+            range_side_kernel,
             sensor: sensor.clone(),
             artefacts: artefacts.clone(),
             quant,
@@ -169,12 +192,13 @@ impl SensorModel {
     }
 
     /// Two-way beam power pattern at angle `d` (radians) off boresight: Gaussian main
-    /// lobe plus a sidelobe envelope, `max` of the two; 1 at boresight.
+    /// lobe plus a sidelobe envelope falling as `(fwhm / d)^3`, `max` of the two; 1 at
+    /// boresight.
     fn pattern(&self, d: f64) -> f64 {
         let x = d / self.fwhm;
         let main = (-4.0 * std::f64::consts::LN_2 * x * x).exp();
         if self.side_level > 0.0 && d.abs() <= self.side_extent && d.abs() >= self.fwhm {
-            main.max(self.side_level / (x * x))
+            main.max(self.side_level / (x * x * x))
         } else {
             main
         }
@@ -207,7 +231,7 @@ impl SensorModel {
         let vehicles = f
             .traffic
             .near(f.route, f.mid_time_s, [mid[0], mid[1]], max_range + 20.0);
-        let rays: Vec<Vec<Hit>> = (0..n_virtual * k_rays)
+        let rays: Vec<(Vec<Hit>, f32)> = (0..n_virtual * k_rays)
             .into_par_iter()
             .map(|r| {
                 let (j, q) = (r / k_rays, r % k_rays);
@@ -219,7 +243,7 @@ impl SensorModel {
         let points = self.point_returns(f, &poses, &vehicles);
         let row_out: Vec<(Vec<u8>, Option<Vec<u8>>, bool)> = (0..rows)
             .into_par_iter()
-            .map(|i| self.row(f, i, &rays, &points[i]))
+            .map(|i| self.row(f, i, &rays, &points[i], &poses))
             .collect();
         let bins = s.bins;
         let mut power = Vec::with_capacity(rows * bins);
@@ -264,36 +288,101 @@ impl SensorModel {
         o: [f64; 2],
         heading: f64,
         t: f64,
-    ) -> Vec<Hit> {
+    ) -> (Vec<Hit>, f32) {
         let s = &self.sensor;
         let d = [heading.cos(), heading.sin()];
         let max_range = s.max_range_m();
-        let res = s.range_resolution_m;
-        let dtheta = self.daz / s.rays_per_azimuth as f64;
-        // nearest vehicle along the ray (opaque metal boxes)
-        let mut vehicle: Option<(f64, f64)> = None;
+        // nearest vehicle along the ray: (t, |cos|, remaining side length, transmission)
+        let mut vehicle: Option<(f64, f64, f64, f64)> = None;
         for &vi in vehicles {
-            if let Some(c) = f.traffic.vehicles[vi].outline_at(f.route, t) {
+            let v = &f.traffic.vehicles[vi];
+            if let Some(c) = v.outline_at(f.route, t) {
                 for e in 0..4 {
-                    if let Some((tt, cos)) = ray_segment(o, d, c[e], c[(e + 1) % 4]) {
-                        if tt >= s.min_range_m && vehicle.is_none_or(|(vt, _)| tt < vt) {
-                            vehicle = Some((tt, cos));
+                    if let Some((tt, cos, rem)) = ray_segment(o, d, c[e], c[(e + 1) % 4]) {
+                        if tt >= s.min_range_m && vehicle.is_none_or(|(vt, ..)| tt < vt) {
+                            vehicle = Some((tt, cos, rem, v.kind.transmission()));
                         }
                     }
                 }
             }
         }
-        let t_max = vehicle.map_or(max_range, |(vt, _)| vt.min(max_range));
-        let footprint = |r: f64, cos: f64| -> f32 {
-            let c = cos.clamp(0.02, 1.0);
-            let tan = (1.0 - c * c).sqrt() / c;
-            ((r * dtheta * tan) / res).min(600.0) as f32
-        };
         let mut hits = Vec::new();
-        let mut tr = 1.0f64;
         let mut ghost_done = self.ghost_gain <= 0.0;
+        let t_vehicle = vehicle.map_or(max_range, |(vt, ..)| vt.min(max_range));
+        let mut end = max_range;
+        let mut tr = self.static_hits(
+            f,
+            o,
+            d,
+            s.min_range_m,
+            t_vehicle,
+            1.0,
+            &mut ghost_done,
+            &mut hits,
+            &mut end,
+        );
+        if let Some((vt, cos, rem, through)) = vehicle {
+            if tr > 1e-4 && vt < max_range {
+                let m = Material::Metal;
+                let e = tr * self.range_power(vt, m.props().reflectivity * m.incidence_gain(cos));
+                hits.push(Hit {
+                    range: vt as f32,
+                    energy: e as f32,
+                    extent: self.footprint(vt, cos, rem),
+                    tail: m.props().volume as f32,
+                    moving: true,
+                });
+                tr *= through * through;
+                if tr < 0.1 {
+                    end = end.min(vt);
+                }
+                if tr > 1e-4 {
+                    self.static_hits(
+                        f,
+                        o,
+                        d,
+                        vt,
+                        max_range,
+                        tr,
+                        &mut ghost_done,
+                        &mut hits,
+                        &mut end,
+                    );
+                }
+            }
+        }
+        (hits, end as f32)
+    }
+
+    /// Range extent (bins) of a ray's footprint on a surface: the surface length it covers
+    /// (`r dtheta / cos`, at most what is left of the surface) projected on the ray.
+    fn footprint(&self, r: f64, cos: f64, remaining: f64) -> f32 {
+        let dtheta = self.daz / self.sensor.rays_per_azimuth as f64;
+        let c = cos.clamp(0.02, 1.0);
+        let along = (r * dtheta / c).min(remaining);
+        ((along * (1.0 - c * c).sqrt()) / self.sensor.range_resolution_m).min(600.0) as f32
+    }
+
+    /// Static returns along the ray for `t` in `[t0, t1]`, starting with two-way
+    /// transmission `tr`; appends to `hits`, lowers `end` to where the ray is blocked
+    /// (transmission below 0.1) and returns the transmission left.
+    #[allow(clippy::too_many_arguments)]
+    fn static_hits(
+        &self,
+        f: &ScanFrame<'_>,
+        o: [f64; 2],
+        d: [f64; 2],
+        t0: f64,
+        t1: f64,
+        mut tr: f64,
+        ghost_done: &mut bool,
+        hits: &mut Vec<Hit>,
+        end: &mut f64,
+    ) -> f64 {
+        let s = &self.sensor;
+        let max_range = s.max_range_m();
         let noise = self.artefacts.noise_power;
-        f.world.cast(o, d, s.min_range_m, t_max, |h, surf| {
+        f.world.cast(o, d, t0, t1, |h, surf| {
             let props = surf.material.props();
             let e = tr
                 * self.range_power(
@@ -303,17 +392,18 @@ impl SensorModel {
             hits.push(Hit {
                 range: h.t as f32,
                 energy: e as f32,
-                extent: footprint(h.t, h.cos_incidence),
+                extent: self.footprint(h.t, h.cos_incidence, h.remaining_m),
+                tail: props.volume as f32,
                 moving: false,
             });
-            if !ghost_done && props.specular >= 0.3 && e * self.ghost_gain > 20.0 * noise {
-                ghost_done = true;
+            if !*ghost_done && props.specular >= 0.3 && e * self.ghost_gain > 20.0 * noise {
+                *ghost_done = true;
+                // multipath: off the surface (mirror direction) to another one and back
                 let dn = d[0] * h.normal[0] + d[1] * h.normal[1];
                 let md = [d[0] - 2.0 * dn * h.normal[0], d[1] - 2.0 * dn * h.normal[1]];
                 let hp = [o[0] + h.t * d[0], o[1] + h.t * d[1]];
-                let remaining = max_range - h.t;
                 let mut first: Option<(f64, f64, Material)> = None;
-                f.world.cast(hp, md, 0.05, remaining, |h2, s2| {
+                f.world.cast(hp, md, 0.05, max_range - h.t, |h2, s2| {
                     if h2.surface != h.surface {
                         first = Some((h2.t, h2.cos_incidence, s2.material));
                         false
@@ -333,30 +423,19 @@ impl SensorModel {
                             range: r as f32,
                             energy: eg as f32,
                             extent: 1.0,
+                            tail: 0.0,
                             moving: false,
                         });
                     }
                 }
             }
             tr *= props.transmission * props.transmission;
+            if tr < 0.1 && h.t < *end {
+                *end = h.t;
+            }
             tr > 1e-4
         });
-        if let Some((vt, cos)) = vehicle {
-            if tr > 1e-4 && vt < max_range {
-                let e = tr
-                    * self.range_power(
-                        vt,
-                        Material::Metal.props().reflectivity * Material::Metal.incidence_gain(cos),
-                    );
-                hits.push(Hit {
-                    range: vt as f32,
-                    energy: e as f32,
-                    extent: footprint(vt, cos),
-                    moving: true,
-                });
-            }
-        }
-        hits
+        tr
     }
 
     /// Point-reflector returns per row: (range m, power after beam pattern).
@@ -371,58 +450,72 @@ impl SensorModel {
         let m = self.margin_rows as isize;
         let max_range = s.max_range_m();
         let mid = f.route.state_at(f.mid_time_s);
-        let mut out = vec![Vec::new(); rows];
-        let window = self.side_extent.max(1.6 * self.fwhm);
-        let half_rows = (window / self.daz).ceil() as isize + 2;
-        for pt in f.world.points() {
-            let dx = pt.position[0] - mid[0];
-            let dy = pt.position[1] - mid[1];
-            let dist = dx.hypot(dy);
-            if dist > max_range + 5.0 || dist < s.min_range_m {
-                continue;
-            }
-            let dir = [dx / dist, dy / dist];
-            let mut tr = f
-                .world
-                .transmission([mid[0], mid[1]], dir, s.min_range_m, dist - 0.3);
-            if tr <= 0.0 {
-                continue;
-            }
-            for &vi in vehicles {
-                if let Some(c) = f.traffic.vehicles[vi].outline_at(f.route, f.mid_time_s) {
-                    if (0..4).any(|e| {
-                        ray_segment([mid[0], mid[1]], dir, c[e], c[(e + 1) % 4])
-                            .is_some_and(|(t, _)| t < dist)
-                    }) {
-                        tr = 0.0;
+        let noise = self.artefacts.noise_power;
+        let main_rows = ((1.6 * self.fwhm) / self.daz).ceil() as isize + 2;
+        let side_rows = (self.side_extent.max(1.6 * self.fwhm) / self.daz).ceil() as isize + 2;
+        let contributions: Vec<(usize, f32, f32)> = f
+            .world
+            .points()
+            .par_iter()
+            .flat_map_iter(|pt| {
+                let mut out = Vec::new();
+                let dx = pt.position[0] - mid[0];
+                let dy = pt.position[1] - mid[1];
+                let dist = dx.hypot(dy);
+                if dist > max_range + 5.0 || dist < s.min_range_m {
+                    return out;
+                }
+                let peak = self.range_power(dist, pt.rcs);
+                if peak < 0.2 * noise {
+                    return out;
+                }
+                let dir = [dx / dist, dy / dist];
+                let o = [mid[0], mid[1]];
+                let tr = f.world.transmission(o, dir, s.min_range_m, dist - 0.3);
+                let blocked = vehicles.iter().any(|&vi| {
+                    f.traffic.vehicles[vi]
+                        .outline_at(f.route, f.mid_time_s)
+                        .is_some_and(|c| {
+                            (0..4).any(|e| {
+                                ray_segment(o, dir, c[e], c[(e + 1) % 4])
+                                    .is_some_and(|(t, _, _)| t < dist)
+                            })
+                        })
+                });
+                if tr <= 0.0 || blocked {
+                    return out;
+                }
+                // sidelobe rows only for points strong enough to show them
+                let half = if tr * peak * self.side_level > 0.2 * noise {
+                    side_rows
+                } else {
+                    main_rows
+                };
+                let bearing = dy.atan2(dx) - mid[2];
+                let centre = ((bearing - self.azimuth(0)) / self.daz).round() as isize;
+                for di in -half..=half {
+                    let i = (centre + di).rem_euclid(rows as isize) as usize;
+                    let (p, _) = poses[i + m as usize];
+                    let (ex, ey) = (pt.position[0] - p[0], pt.position[1] - p[1]);
+                    let r = ex.hypot(ey);
+                    if r > max_range || r < s.min_range_m {
+                        continue;
+                    }
+                    let b = ey.atan2(ex) - p[2];
+                    let mut delta = b - self.azimuth(i as isize);
+                    delta -= std::f64::consts::TAU * (delta / std::f64::consts::TAU).round();
+                    let g = self.pattern(delta);
+                    let e = tr * self.range_power(r, pt.rcs) * g;
+                    if e > 0.2 * noise {
+                        out.push((i, r as f32, e as f32));
                     }
                 }
-            }
-            if tr <= 0.0 {
-                continue;
-            }
-            let bearing = dy.atan2(dx) - mid[2];
-            let centre = ((bearing - self.azimuth(0)) / self.daz).round() as isize;
-            for di in -half_rows..=half_rows {
-                let i = (centre + di).rem_euclid(rows as isize) as usize;
-                let (p, _) = poses[i + m as usize];
-                let (ex, ey) = (pt.position[0] - p[0], pt.position[1] - p[1]);
-                let r = ex.hypot(ey);
-                if r > max_range || r < s.min_range_m {
-                    continue;
-                }
-                let b = ey.atan2(ex) - p[2];
-                let mut delta = b - self.azimuth(i as isize);
-                delta -= std::f64::consts::TAU * (delta / std::f64::consts::TAU).round();
-                let g = self.pattern(delta);
-                if g < 1e-6 {
-                    continue;
-                }
-                let e = tr * self.range_power(r, pt.rcs) * g;
-                if e > 0.2 * self.artefacts.noise_power {
-                    out[i].push((r as f32, e as f32));
-                }
-            }
+                out
+            })
+            .collect();
+        let mut out = vec![Vec::new(); rows];
+        for (i, r, e) in contributions {
+            out[i].push((r, e));
         }
         out
     }
@@ -431,8 +524,9 @@ impl SensorModel {
         &self,
         f: &ScanFrame<'_>,
         i: usize,
-        rays: &[Vec<Hit>],
+        rays: &[(Vec<Hit>, f32)],
         points: &[(f32, f32)],
+        poses: &[([f64; 3], f64)],
     ) -> (Vec<u8>, Option<Vec<u8>>, bool) {
         let s = &self.sensor;
         let a = &self.artefacts;
@@ -446,6 +540,7 @@ impl SensorModel {
         let mut mv = f.labels.then(|| vec![0f32; bins]);
         let mut mv_boxes = f.labels.then(|| vec![0f32; bins + 1]);
         let mut strong: Vec<(f32, f32)> = Vec::new();
+        let mut tail = vec![0f32; if self.tail_decay > 0.0 { bins } else { 0 }];
         let az = self.azimuth(i as isize);
         let norm = (self.daz / k_rays as f64) / (self.fwhm * 1.0645);
         let noise = a.noise_power as f32;
@@ -459,12 +554,19 @@ impl SensorModel {
                 if w <= 0.0 {
                     continue;
                 }
-                for h in &rays[j * k_rays + q] {
+                for h in &rays[j * k_rays + q].0 {
                     let e = h.energy * w;
                     if !main && e < 0.3 * noise {
                         continue;
                     }
                     let pos = h.range / res - 0.5;
+                    if h.tail > 0.0 && !tail.is_empty() {
+                        let k = (pos + 0.5 * h.extent).round().max(0.0) as usize;
+                        if k < bins {
+                            // tail integral = tail fraction of the return's integral
+                            tail[k] += e * h.tail * self.psf_area * (1.0 - self.tail_decay);
+                        }
+                    }
                     if h.extent > 3.0 {
                         let height = e * self.psf_area / h.extent;
                         deposit_box(&mut boxes, pos, h.extent, height);
@@ -491,6 +593,37 @@ impl SensorModel {
             }
         }
         integrate_boxes(&boxes, &mut ext);
+        if let (Some(map), true) = (f.world.clutter(), self.ground_clutter > 0.0) {
+            // ground clutter along the boresight up to the first opaque surface
+            let (p, _) = poses[j_centre];
+            let heading = p[2] + az;
+            let dir = [heading.cos(), heading.sin()];
+            let end = rays[j_centre * k_rays + k_rays / 2].1 as f64;
+            let step = 0.5;
+            let scale = self.ground_clutter * self.p_ref;
+            let mut r = s.min_range_m;
+            while r < end {
+                let rm = r + 0.5 * step;
+                let c = map.at([p[0] + rm * dir[0], p[1] + rm * dir[1]]) as f64;
+                if c > 0.0 {
+                    let pw = (scale * c * ground_range_gain(rm)) as f32;
+                    let k0 = ((r / s.range_resolution_m) as usize).min(bins);
+                    let k1 = (((r + step).min(end) / s.range_resolution_m) as usize).min(bins);
+                    for v in &mut ext[k0..k1] {
+                        *v += pw;
+                    }
+                }
+                r += step;
+            }
+        }
+        if !tail.is_empty() {
+            // one-pole decay along range: exp(-d / depth) behind each surface
+            let mut acc = 0f32;
+            for (k, v) in tail.iter().enumerate() {
+                acc = acc * self.tail_decay + v;
+                ext[k] += acc;
+            }
+        }
         if let (Some(mb), Some(mvb)) = (mv_boxes.as_ref(), mv.as_mut()) {
             integrate_boxes(mb, mvb);
         }
@@ -501,11 +634,12 @@ impl SensorModel {
             for &(pos, e) in &strong {
                 let level = e * self.range_side;
                 let c = pos.round() as isize;
-                for d in 8..400isize {
-                    let v = level * (8.0 / d as f32).powf(1.5);
+                for (d, &w) in self.range_side_kernel.iter().enumerate() {
+                    let v = level * w;
                     if v < 0.05 * noise {
                         break;
                     }
+                    let d = d as isize + RANGE_SIDELOBE_START;
                     for k in [c - d, c + d] {
                         if k >= 0 && (k as usize) < bins {
                             ext[k as usize] += v;
@@ -523,12 +657,26 @@ impl SensorModel {
         let g: f64 = rng.sample(StandardNormal);
         let sig = a.noise_row_sigma;
         let n_row = (a.noise_power * (sig * g - 0.5 * sig * sig).exp()) as f32;
-        let key: u64 = rng.gen();
+        // speckle correlated with the neighbouring rows (they share part of the beam)
+        let row_key = |j: isize| -> u64 {
+            rng::mix(f.seed ^ rng::mix((f.scan_index as u64) << 20 ^ (j + 8) as u64))
+        };
+        let ii = i as isize;
+        let (wn, wc) = (0.4082f32, 0.8165f32); // (1, 2, 1) / sqrt(6)
+        let mut speckle = vec![0f32; bins];
+        self.bank.speckle_into(
+            &[
+                (row_key(ii - 1), wn),
+                (row_key(ii), wc),
+                (row_key(ii + 1), wn),
+            ],
+            &mut speckle,
+        );
         let saturated = rng.gen::<f64>() < a.saturated_row_probability;
         let dropped = rng.gen::<f64>() < a.dropped_row_probability;
         let (b0, b1) = (rng.gen_range(70.0..92.0f64), rng.gen_range(25.0..45.0f64));
         let mut out = vec![0u8; bins];
-        for (k, x) in self.bank.slice(key, bins).enumerate() {
+        for (k, &x) in speckle.iter().enumerate() {
             let mut p = (ext[k] + n_row) * x + pt[k] + self.housing[k] * (0.6 + 0.4 * x);
             if saturated {
                 let b = b0 + (b1 - b0) * k as f64 / bins as f64;
@@ -569,6 +717,18 @@ impl SensorModel {
     }
 }
 
+/// Range dependence of ground clutter: the narrow, horizontal elevation beam of the
+/// roof-mounted sensor only grazes the ground from about 10 m and fully from 25 m (rising
+/// as `r^3`), beyond which the return falls as `r^-1.5`; 1 at 25 m.
+fn ground_range_gain(r: f64) -> f64 {
+    let x = r / 25.0;
+    if x < 1.0 {
+        x * x * x
+    } else {
+        x.powf(-1.5)
+    }
+}
+
 /// Adds a box of `height` over `[pos, pos + len]` bins to a difference array.
 fn deposit_box(diff: &mut [f32], pos: f32, len: f32, height: f32) {
     let n = diff.len() - 1;
@@ -588,8 +748,9 @@ fn integrate_boxes(diff: &[f32], out: &mut [f32]) {
     }
 }
 
-/// Ray (unit `d`) / segment intersection: (t, |cos incidence|).
-fn ray_segment(o: [f64; 2], d: [f64; 2], a: [f64; 2], b: [f64; 2]) -> Option<(f64, f64)> {
+/// Ray (unit `d`) / segment intersection: (t, |cos incidence|, segment length beyond the
+/// hit away from the origin).
+fn ray_segment(o: [f64; 2], d: [f64; 2], a: [f64; 2], b: [f64; 2]) -> Option<(f64, f64, f64)> {
     let e = [b[0] - a[0], b[1] - a[1]];
     let denom = d[0] * e[1] - d[1] * e[0];
     if denom.abs() < 1e-12 {
@@ -602,11 +763,16 @@ fn ray_segment(o: [f64; 2], d: [f64; 2], a: [f64; 2], b: [f64; 2]) -> Option<(f6
         return None;
     }
     let len = e[0].hypot(e[1]);
-    Some((t, (denom / len).abs()))
+    let away = if e[0] * d[0] + e[1] * d[1] > 0.0 {
+        1.0 - u
+    } else {
+        u
+    };
+    Some((t, (denom / len).abs(), away * len))
 }
 
 /// Brightness (bytes) of the near-range housing band at bin `k`, for a 47-byte peak:
-/// a piecewise-linear profile of the sensor's own reflections (bins 0 to ~70).
+/// a piecewise-linear profile of the sensor's own reflections (bins 0 to 64).
 fn housing_byte(k: f64) -> f64 {
     const PROFILE: [(f64, f64); 13] = [
         (0.0, 30.0),
@@ -619,9 +785,9 @@ fn housing_byte(k: f64) -> f64 {
         (40.0, 19.0),
         (50.0, 20.0),
         (54.0, 15.0),
-        (60.0, 10.0),
-        (66.0, 5.0),
-        (72.0, 0.0),
+        (58.0, 10.0),
+        (62.0, 4.0),
+        (64.0, 0.0),
     ];
     if k >= PROFILE[PROFILE.len() - 1].0 {
         return 0.0;

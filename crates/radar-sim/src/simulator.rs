@@ -98,7 +98,13 @@ impl Simulator {
         }
         let quant = Quantiser::new(config.sensor.bytes_per_decade, config.sensor.max_byte);
         let bank = SpeckleBank::new(1 << 20, config.sensor.range_psf_fwhm_bins, config.seed);
-        let model = SensorModel::new(&config.sensor, &config.artefacts, quant, bank);
+        let model = SensorModel::new(
+            &config.sensor,
+            &config.artefacts,
+            config.world.ground_clutter,
+            quant,
+            bank,
+        );
         Ok(Simulator {
             config,
             route,

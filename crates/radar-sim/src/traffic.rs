@@ -23,6 +23,16 @@ pub enum VehicleKind {
 
 impl VehicleKind {
     /// (length, width), metres.
+    /// One-way power transmission past the vehicle (the roof-mounted beam passes partly
+    /// over cars; vans and buses are opaque).
+    pub fn transmission(self) -> f64 {
+        match self {
+            VehicleKind::Car => 0.5,
+            VehicleKind::Van | VehicleKind::Bus => 0.0,
+        }
+    }
+
+    /// (length, width), metres.
     pub fn size(self) -> (f64, f64) {
         match self {
             VehicleKind::Car => (4.5, 1.8),

@@ -6,6 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::clutter::ClutterMap;
 use crate::grid::SegmentGrid;
 
 /// Radar materials of surfaces.
@@ -18,8 +19,12 @@ pub enum Material {
     Brick,
     /// Glass frontages: mostly specular, partly transparent.
     Glass,
-    /// Vehicle bodies, railings, containers: very strong and specular.
+    /// Railings, containers, vans and buses: very strong, specular, opaque.
     Metal,
+    /// Car bodies: strong and specular, but the roof-mounted beam partly passes over them.
+    Car,
+    /// Low garden walls: like brick, but the beam partly passes over them.
+    LowWall,
     /// Wooden fences: weak, partly transparent.
     Wood,
     /// Hedges and tree canopies: weak diffuse clutter, mostly transparent.
@@ -37,33 +42,40 @@ pub struct MaterialProps {
     pub specular: f64,
     /// One-way power transmission through the surface (0 = opaque).
     pub transmission: f64,
+    /// Fraction of the return coming from structure just behind the surface (window
+    /// recesses, interiors, foliage), spread over the sensor's volume-tail depth.
+    pub volume: f64,
 }
 
 impl Material {
     /// The radar properties of this material.
     pub fn props(self) -> MaterialProps {
-        let (reflectivity, specular, transmission) = match self {
-            Material::Concrete => (1.0, 0.4, 0.0),
-            Material::Brick => (0.7, 0.3, 0.0),
-            Material::Glass => (0.5, 0.85, 0.25),
-            Material::Metal => (2.5, 0.8, 0.0),
-            Material::Wood => (0.25, 0.2, 0.35),
-            Material::Vegetation => (0.03, 0.0, 0.8),
-            Material::Clutter => (0.02, 0.0, 0.95),
+        let (reflectivity, specular, transmission, volume) = match self {
+            Material::Concrete => (1.0, 0.4, 0.0, 0.05),
+            Material::Brick => (0.7, 0.3, 0.0, 0.06),
+            Material::Glass => (0.5, 0.85, 0.25, 0.15),
+            Material::Metal => (2.5, 0.8, 0.0, 0.02),
+            Material::Car => (2.0, 0.7, 0.5, 0.05),
+            Material::LowWall => (0.5, 0.3, 0.6, 0.05),
+            Material::Wood => (0.25, 0.2, 0.35, 0.06),
+            Material::Vegetation => (0.06, 0.0, 0.8, 0.3),
+            Material::Clutter => (0.04, 0.0, 0.95, 0.0),
         };
         MaterialProps {
             reflectivity,
             specular,
             transmission,
+            volume,
         }
     }
 
     /// Backscatter gain at incidence angle with cosine `cos_inc` (1 at normal incidence):
-    /// a diffuse `cos` term plus a specular `cos^12` term.
+    /// a diffuse `0.3 + 0.7 cos` term (rough surfaces still return at grazing angles) plus
+    /// a specular `cos^12` term.
     pub fn incidence_gain(self, cos_inc: f64) -> f64 {
         let p = self.props();
         let c = cos_inc.clamp(0.0, 1.0);
-        (1.0 - p.specular) * c + p.specular * c.powi(12)
+        (1.0 - p.specular) * (0.3 + 0.7 * c) + p.specular * c.powi(12)
     }
 }
 
@@ -112,6 +124,7 @@ pub struct World {
     surfaces: Vec<Surface>,
     points: Vec<PointReflector>,
     grid: SegmentGrid,
+    clutter: Option<ClutterMap>,
 }
 
 /// A ray intersection with a surface.
@@ -125,6 +138,9 @@ pub struct SurfaceHit {
     pub surface: u32,
     /// Unit surface normal (x, y), facing the ray origin.
     pub normal: [f64; 2],
+    /// Length of surface beyond the hit point on the side away from the ray origin,
+    /// metres (bounds the range footprint of a grazing ray).
+    pub remaining_m: f64,
 }
 
 impl World {
@@ -136,7 +152,19 @@ impl World {
             surfaces,
             points,
             grid,
+            clutter: None,
         }
+    }
+
+    /// The same world with distributed ground clutter.
+    pub fn with_clutter(mut self, clutter: ClutterMap) -> Self {
+        self.clutter = Some(clutter);
+        self
+    }
+
+    /// The distributed ground clutter, if any.
+    pub fn clutter(&self) -> Option<&ClutterMap> {
+        self.clutter.as_ref()
     }
 
     /// The surfaces.
@@ -217,11 +245,17 @@ pub(crate) fn intersect(s: &Surface, id: u32, o: [f64; 2], d: [f64; 2]) -> Optio
             if c > 0.0 {
                 n = [-n[0], -n[1]];
             }
+            let away = if e[0] * d[0] + e[1] * d[1] > 0.0 {
+                1.0 - u
+            } else {
+                u
+            };
             Some(SurfaceHit {
                 t,
                 cos_incidence: c.abs(),
                 surface: id,
                 normal: n,
+                remaining_m: away * len,
             })
         }
         Shape::Circle { centre, radius } => {
@@ -244,6 +278,7 @@ pub(crate) fn intersect(s: &Surface, id: u32, o: [f64; 2], d: [f64; 2]) -> Optio
                 cos_incidence: (n[0] * d[0] + n[1] * d[1]).abs(),
                 surface: id,
                 normal: n,
+                remaining_m: radius,
             })
         }
     }

@@ -10,8 +10,9 @@
 //! structure): the world is consistent on every revisit.
 
 use rand::Rng;
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
 
+use crate::clutter::ClutterMap;
 use crate::config::WorldConfig;
 use crate::rng;
 use crate::route::{Polyline, Route};
@@ -26,7 +27,8 @@ pub fn generate(config: &WorldConfig, route: &Route, seed: u64) -> World {
     let mut g = Generator {
         cfg: config,
         roads: RoadIndex::new(route),
-        occupied: HashSet::new(),
+        occupied: HashMap::new(),
+        next_group: 0,
         surfaces: Vec::new(),
         points: Vec::new(),
     };
@@ -38,7 +40,29 @@ pub fn generate(config: &WorldConfig, route: &Route, seed: u64) -> World {
     }
     let mut rng = rng::stream(seed, rng::tag::WORLD, 1_000_000);
     g.background(route, &mut rng);
-    World::from_parts(g.surfaces, g.points, config.grid_cell_m)
+    let world = World::from_parts(g.surfaces, g.points, config.grid_cell_m);
+    if config.ground_clutter <= 0.0 {
+        return world;
+    }
+    let (lo, hi) = route.bounds();
+    let margin = 180.0;
+    let mut road_points: Vec<[f64; 2]> = route
+        .path
+        .resample(1.0)
+        .into_iter()
+        .map(|(p, _)| p)
+        .collect();
+    for r in &route.roads {
+        road_points.extend(r.resample(1.0).into_iter().map(|(p, _)| p));
+    }
+    let map = ClutterMap::generate(
+        [lo[0] - margin, lo[1] - margin],
+        [hi[0] + margin, hi[1] + margin],
+        &road_points,
+        ROAD_CLEARANCE_M,
+        seed,
+    );
+    world.with_clutter(map)
 }
 
 /// Road centre-line points in a hash of 10 m cells, for clearance queries.
@@ -91,7 +115,9 @@ impl RoadIndex {
 struct Generator<'a> {
     cfg: &'a WorldConfig,
     roads: RoadIndex,
-    occupied: HashSet<(i32, i32)>,
+    /// Occupied 1 m cells and the group that occupies them.
+    occupied: HashMap<(i32, i32), u32>,
+    next_group: u32,
     surfaces: Vec<Surface>,
     points: Vec<PointReflector>,
 }
@@ -103,6 +129,15 @@ struct Proposal {
     points: Vec<PointReflector>,
     /// Footprint sample points (outline and interior), metres.
     footprint: Vec<[f64; 2]>,
+}
+
+/// Facade details along a line: offset `out` metres towards the viewer side, spacing
+/// range (metres) and log-uniform radar cross-section range.
+#[derive(Clone, Copy)]
+struct Details {
+    out: f64,
+    spacing: (f64, f64),
+    rcs: (f64, f64),
 }
 
 const OCC_CELL: f64 = 1.0;
@@ -134,6 +169,63 @@ impl Proposal {
             material,
         });
         self.footprint.push(centre);
+    }
+
+    /// Facade details (window recesses, ledges, pipes, wheels, posts): point reflectors every
+    /// `spacing` metres (range) along `a`-`b`, `out` metres off the line on the side of
+    /// `towards`, with log-uniform radar cross-sections in `rcs`.
+    fn details(
+        &mut self,
+        a: [f64; 2],
+        b: [f64; 2],
+        towards: [f64; 2],
+        spec: Details,
+        rng: &mut impl Rng,
+    ) {
+        let Details { out, spacing, rcs } = spec;
+        let e = [b[0] - a[0], b[1] - a[1]];
+        let len = e[0].hypot(e[1]);
+        if len < 1e-6 {
+            return;
+        }
+        let mut n = [-e[1] / len, e[0] / len];
+        let mid = [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])];
+        if n[0] * (towards[0] - mid[0]) + n[1] * (towards[1] - mid[1]) < 0.0 {
+            n = [-n[0], -n[1]];
+        }
+        let mut t = rng.gen_range(0.0..spacing.1);
+        while t < len {
+            let u = t / len;
+            let position = [a[0] + u * e[0] + out * n[0], a[1] + u * e[1] + out * n[1]];
+            let r = (rng.gen_range(rcs.0.ln()..rcs.1.ln())).exp();
+            self.points.push(PointReflector { position, rcs: r });
+            t += rng.gen_range(spacing.0..spacing.1);
+        }
+    }
+
+    /// Details on the outside of all four sides of a box.
+    fn box_details(
+        &mut self,
+        c: [[f64; 2]; 4],
+        spacing: (f64, f64),
+        rcs: (f64, f64),
+        rng: &mut impl Rng,
+    ) {
+        let centre = [
+            0.25 * (c[0][0] + c[1][0] + c[2][0] + c[3][0]),
+            0.25 * (c[0][1] + c[1][1] + c[2][1] + c[3][1]),
+        ];
+        for k in 0..4 {
+            let (a, b) = (c[k], c[(k + 1) % 4]);
+            let mid = [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])];
+            let away = [2.0 * mid[0] - centre[0], 2.0 * mid[1] - centre[1]];
+            let spec = Details {
+                out: 0.25,
+                spacing,
+                rcs,
+            };
+            self.details(a, b, away, spec, rng);
+        }
     }
 
     /// A closed box with corners in order; the interior joins the footprint.
@@ -186,14 +278,20 @@ enum Zone {
 }
 
 impl Generator<'_> {
-    /// Places `p` if its footprint is clear of roads and of everything placed before.
+    /// Places `p` if its footprint is clear of roads and of everything placed before by
+    /// other groups (structures of one group, e.g. a terrace of buildings, may touch).
     fn place(&mut self, p: Proposal, clearance: f64, exclusive: bool) -> bool {
+        self.place_in_group(p, clearance, exclusive, u32::MAX)
+    }
+
+    fn place_in_group(&mut self, p: Proposal, clearance: f64, exclusive: bool, group: u32) -> bool {
         if p.footprint.iter().any(|&q| !self.roads.clear(q, clearance)) {
             return false;
         }
+        let taken = |g: Option<&u32>| g.is_some_and(|&g| g != group || group == u32::MAX);
         if p.footprint
             .iter()
-            .any(|&q| self.occupied.contains(&occ_key(q)))
+            .any(|&q| taken(self.occupied.get(&occ_key(q))))
         {
             return false;
         }
@@ -202,7 +300,7 @@ impl Generator<'_> {
                 let (kx, ky) = occ_key(q);
                 for dy in -1..=1 {
                     for dx in -1..=1 {
-                        self.occupied.insert((kx + dx, ky + dy));
+                        self.occupied.entry((kx + dx, ky + dy)).or_insert(group);
                     }
                 }
             }
@@ -258,12 +356,14 @@ impl Generator<'_> {
 
     fn urban(&mut self, road: &Polyline, side: f64, s0: f64, s1: f64, rng: &mut impl Rng) {
         let [dmin, dmax] = self.cfg.facade_setback_m;
+        let group = self.next_group;
+        self.next_group += 1;
         let mut s = s0;
         let base = rng.gen_range(dmin..=dmax);
         while s < s1 - 4.0 {
             let w = rng.gen_range(8.0..28.0f64).min(s1 - s);
             let d = (base + rng.gen_range(-1.5..1.5f64)).max(dmin);
-            let depth = rng.gen_range(10.0..22.0);
+            let depth = rng.gen_range(8.0..16.0);
             let front = match rng.gen_range(0..10) {
                 0..=3 => Material::Brick,
                 4..=7 => Material::Concrete,
@@ -291,6 +391,13 @@ impl Generator<'_> {
                     first = a;
                 }
                 p.segment(a, b, front);
+                let road_side = local(road, 0.5 * (sa + sb), 0.0, side);
+                let spec = Details {
+                    out: 0.25,
+                    spacing: (0.8, 2.5),
+                    rcs: (0.05, 1.5),
+                };
+                p.details(a, b, road_side, spec, rng);
                 prev = Some(b);
             }
             let last = prev.unwrap_or(first);
@@ -306,10 +413,10 @@ impl Generator<'_> {
                         .push(local(road, s + i as f64, d + 0.5 + j as f64, side));
                 }
             }
-            self.place(p, ROAD_CLEARANCE_M + 1.0, true);
+            self.place_in_group(p, ROAD_CLEARANCE_M + 1.0, true, group);
             s += w;
             // driveway or alley gap
-            if rng.gen::<f64>() < 0.35 {
+            if rng.gen::<f64>() < 0.25 {
                 s += rng.gen_range(3.0..8.0);
             } else {
                 s += rng.gen_range(0.0..0.6);
@@ -367,7 +474,9 @@ impl Generator<'_> {
                 Material::Concrete
             };
             let mut p = Proposal::default();
-            p.closed_box(box_corners(c, h, w, depth), m, m);
+            let corners = box_corners(c, h, w, depth);
+            p.closed_box(corners, m, m);
+            p.box_details(corners, (1.5, 4.0), (0.03, 0.4), rng);
             self.place(p, ROAD_CLEARANCE_M + 1.0, true);
             s += w + rng.gen_range(2.0..7.0);
         }
@@ -492,7 +601,9 @@ impl Generator<'_> {
                 Material::Brick
             };
             let mut p = Proposal::default();
-            p.closed_box(box_corners(c, h, len, wid), m, m);
+            let corners = box_corners(c, h, len, wid);
+            p.closed_box(corners, m, m);
+            p.box_details(corners, (2.0, 5.0), (0.03, 0.5), rng);
             self.place(p, 10.0, true);
         }
     }
