@@ -97,7 +97,7 @@ fn full_loop_drift_and_place_recognition() {
         top.push((q, best));
     }
     let opts = radar_eval::PlaceRecognitionOptions::default();
-    for threshold in [-1.0f32, 0.6, 0.7, 0.8, 0.9] {
+    for threshold in [-1.0f32, 0.95, 0.97, 0.98, 0.99] {
         let queries: Vec<_> = top
             .iter()
             .map(|&(q, b)| radar_eval::PlaceQuery {

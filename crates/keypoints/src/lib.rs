@@ -12,6 +12,8 @@
 //! Frames and conventions (DESIGN.md section 2): x forward, y right; yaw positive turns x
 //! towards y; `T_a_b` is the pose of b in a; metres and radians.
 
+#![deny(missing_docs)]
+
 pub mod classical;
 pub mod error;
 pub mod filters;
