@@ -25,6 +25,8 @@
 //! # Ok::<(), radar_slam::SlamError>(())
 //! ```
 
+#![warn(missing_docs)]
+
 pub mod components;
 pub mod config;
 pub mod config_doc;
