@@ -29,7 +29,8 @@ pub struct MotionCompensationConfig {
     /// Compensate at all (off: the plain conversion). Default true.
     pub enabled: bool,
     /// Fixed-point iterations that find each Cartesian pixel's azimuth row (and so its
-    /// time) under motion. Default 3 (the change after the third is far below a pixel).
+    /// time) under motion. Default 2 (at 10 m/s and 0.5 rad/s the second moves a point by
+    /// well under a millimetre).
     pub iterations: usize,
     /// Reject velocities above this speed, m/s (a bad previous estimate must not fold the
     /// image). Default 60.
@@ -42,7 +43,7 @@ impl Default for MotionCompensationConfig {
     fn default() -> Self {
         MotionCompensationConfig {
             enabled: true,
-            iterations: 3,
+            iterations: 2,
             max_speed_mps: 60.0,
             max_yaw_rate_rps: 3.0,
         }
@@ -208,6 +209,9 @@ pub fn undistorted_points(
 pub struct MotionCompensatedGrid {
     cartesian: CartesianConfig,
     config: MotionCompensationConfig,
+    /// Sensor-frame angle `atan2(y, x)` of every pixel centre, row-major (the static
+    /// first guess of each pixel's azimuth).
+    pixel_angles: Vec<f64>,
 }
 
 /// Per-scan quantities the conversion needs.
@@ -217,8 +221,8 @@ struct ScanTiming {
     range_resolution: f64,
     az0: f64,
     az_step: f64,
-    /// `T_ref_ti` of each row, as (x, y, yaw) for interpolation.
-    row_poses: Vec<[f64; 3]>,
+    /// `T_ref_ti` of each row as (x, y, cos yaw, sin yaw), for interpolation without trig.
+    row_poses: Vec<[f64; 4]>,
 }
 
 impl ScanTiming {
@@ -247,7 +251,12 @@ impl ScanTiming {
             .iter()
             .map(|&t| {
                 let p = velocity.pose_after((t - reference_us) as f64 * 1e-6);
-                [p.translation.x, p.translation.y, p.rotation.angle()]
+                [
+                    p.translation.x,
+                    p.translation.y,
+                    p.rotation.re,
+                    p.rotation.im,
+                ]
             })
             .collect();
         Ok(ScanTiming {
@@ -270,24 +279,25 @@ impl ScanTiming {
         ((a - self.az0) / self.az_step).rem_euclid(self.rows as f64)
     }
 
-    /// The sensor pose at fractional row `v` (linear between rows; across the wrap-around,
-    /// the nearer row's).
-    fn pose_at(&self, v: f64) -> Pose2 {
+    /// `T^-1 q` for the sensor pose `T` at fractional row `v` (linear between rows; across
+    /// the wrap-around, the nearer row's): the point `q` of the reference frame as seen from
+    /// the sensor at that row's time.
+    fn to_row_frame(&self, v: f64, q: (f64, f64)) -> (f64, f64) {
         let i = (v.floor() as usize).min(self.rows - 1);
         let f = v - i as f64;
         let p = if i + 1 < self.rows {
             let (a, b) = (self.row_poses[i], self.row_poses[i + 1]);
-            [
-                a[0] + f * (b[0] - a[0]),
-                a[1] + f * (b[1] - a[1]),
-                a[2] + f * (b[2] - a[2]),
-            ]
+            let lerp = |k: usize| a[k] + f * (b[k] - a[k]);
+            let (c, s) = (lerp(2), lerp(3));
+            let norm = (c * c + s * s).sqrt();
+            [lerp(0), lerp(1), c / norm, s / norm]
         } else if f < 0.5 {
             self.row_poses[i]
         } else {
             self.row_poses[0]
         };
-        Pose2::new(Vector2::new(p[0], p[1]), p[2])
+        let (dx, dy) = (q.0 - p[0], q.1 - p[1]);
+        (p[2] * dx + p[3] * dy, -p[3] * dx + p[2] * dy)
     }
 }
 
@@ -305,7 +315,16 @@ impl MotionCompensatedGrid {
                 cartesian.width_px, cartesian.resolution_m
             )));
         }
-        Ok(MotionCompensatedGrid { cartesian, config })
+        let w = cartesian.width_px;
+        let c = (w as f64 - 1.0) / 2.0;
+        let pixel_angles = (0..w * w)
+            .map(|k| ((k % w) as f64 - c).atan2(c - (k / w) as f64))
+            .collect();
+        Ok(MotionCompensatedGrid {
+            cartesian,
+            config,
+            pixel_angles,
+        })
     }
 
     /// The Cartesian configuration.
@@ -361,22 +380,39 @@ impl MotionCompensatedGrid {
         let res = self.cartesian.resolution_m;
         let crossover = self.cartesian.interpolate_crossover;
         let dst = out.as_slice_mut().expect("standard layout");
+        let angles = &self.pixel_angles;
         dst.par_chunks_mut(w).enumerate().for_each(|(i, row_out)| {
             let x = (c - i as f64) * res;
             for (j, o) in row_out.iter_mut().enumerate() {
-                let q = Point2::new(x, (j as f64 - c) * res);
+                let q = (x, (j as f64 - c) * res);
+                let q_angle = angles[i * w + j];
                 // find the row whose pose sees q at that row's own azimuth
                 let mut p = q;
-                let mut v = timing.row_of(p.y.atan2(p.x));
+                let mut angle = q_angle;
                 for _ in 0..iterations {
-                    p = timing.pose_at(v).inverse_transform_point(&q);
-                    v = timing.row_of(p.y.atan2(p.x));
+                    p = timing.to_row_frame(timing.row_of(angle), q);
+                    angle = q_angle + angle_between(q, p);
                 }
-                let range = p.coords.norm();
-                *o = sample(polar, &timing, range, v, crossover);
+                let range = (p.0 * p.0 + p.1 * p.1).sqrt();
+                *o = sample(polar, &timing, range, timing.row_of(angle), crossover);
             }
         });
         Ok(())
+    }
+}
+
+/// The signed angle from direction `a` to direction `b` (radians): a short series when the
+/// angle is small (the usual case: a point seen from a nearby pose), `atan2` otherwise.
+fn angle_between(a: (f64, f64), b: (f64, f64)) -> f64 {
+    let dot = a.0 * b.0 + a.1 * b.1;
+    let cross = a.0 * b.1 - a.1 * b.0;
+    if dot > 0.0 && cross.abs() < 0.2 * dot {
+        let t = cross / dot;
+        let t2 = t * t;
+        // atan(t) to O(t^9): error below 1e-7 rad for |t| < 0.2
+        t * (1.0 - t2 * (1.0 / 3.0 - t2 * (1.0 / 5.0 - t2 * (1.0 / 7.0))))
+    } else {
+        cross.atan2(dot)
     }
 }
 
