@@ -29,6 +29,7 @@ DATASETS = [
     ("kitti_00.g2o", ("lm", "gn"), 98.32, False),
     ("city10000.g2o", ("lm", "gn"), 511.99, False),
     ("ais2klinik.g2o", ("lm", "gn"), 172.8, False),
+    ("ais2klinik.g2o", ("lm", "gn"), 172.8, True),
     ("MITb.g2o", ("lm",), 41.2, True),
     ("M3500a.g2o", ("lm",), 948.7, True),
     ("M3500b.g2o", ("lm",), 2055.0, True),

@@ -1,3 +1,4 @@
+#![warn(missing_docs)]
 //! Sparse SE(2) pose-graph optimisation and the loop-closure index.
 //!
 //! * [`PoseGraph`]: nodes (`T_w_i`, metres / radians), between edges `T_i_j` with 3x3

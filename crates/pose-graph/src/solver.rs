@@ -300,6 +300,10 @@ pub(crate) fn linearize(
 /// tries the previous factorisation with the new gradient.
 const LAZY_STEP_FRACTION: f64 = 1e-3;
 
+/// A chord step may end the optimisation only if the fresh step before it lowered the cost
+/// by less than this fraction.
+const LAZY_CONVERGED_FRACTION: f64 = 1e-4;
+
 /// The gradient `b = sum J^T W e` at `x` (no Hessian); returns the robust cost.
 pub(crate) fn gradient(problem: &Problem, x: &[State], form: ResidualForm, b: &mut [f64]) -> f64 {
     b.fill(0.0);
@@ -489,6 +493,7 @@ fn iterate(
     let mut factorisations = 0;
     // False after a small step: `b` is the gradient at `x` but the factor is the previous one.
     let mut fresh_hessian = true;
+    let mut last_fresh_decrease = f64::INFINITY;
     let stop = loop {
         if iterations >= config.max_iterations {
             break StopReason::MaxIterations;
@@ -585,10 +590,18 @@ fn iterate(
         if step < config.step_tolerance {
             break StopReason::StepConverged;
         }
-        if decrease < config.absolute_tolerance || decrease < config.relative_tolerance * old {
+        let small =
+            decrease < config.absolute_tolerance || decrease < config.relative_tolerance * old;
+        let was_lazy = lazy_cost.is_some();
+        // A small decrease from a chord step only means convergence when the last fresh step
+        // was already nearly converged; otherwise the stale factor may just be a poor model.
+        if small && (!was_lazy || last_fresh_decrease < LAZY_CONVERGED_FRACTION) {
             break StopReason::CostConverged;
         }
-        if decrease < LAZY_STEP_FRACTION * old {
+        if !was_lazy {
+            last_fresh_decrease = decrease / old.max(f64::MIN_POSITIVE);
+        }
+        if decrease < LAZY_STEP_FRACTION * old && !small {
             cost_now = gradient(problem, x, form, &mut b);
             fresh_hessian = false;
         } else {
