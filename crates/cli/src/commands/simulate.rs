@@ -1,10 +1,150 @@
 //! `radar-slam simulate`: simulate a realistic radar traversal into a folder in the Oxford layout.
 
+use anyhow::Context;
+use radar_sim::{realism, RouteSource, SimConfig, Simulator};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
 /// Arguments of `radar-slam simulate`.
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Output dataset folder (created): radar/<ts>.png, radar.timestamps, gt/, sim.json.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// `loop` (procedural urban loop, default) or a ground-truth odometry CSV to follow.
+    #[arg(long, default_value = "loop")]
+    pub route: String,
+    /// Seconds to drive (default: the whole route once).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Master seed: same seed and parameters give a byte-identical dataset.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Mean number of moving vehicles within sensor range.
+    #[arg(long, default_value_t = 4.0)]
+    pub traffic: f64,
+    /// A JSON simulation config (SimConfig; missing fields take their defaults). The
+    /// options above override its values when given.
+    #[arg(short, long)]
+    pub config: Option<PathBuf>,
+    /// Also write per-bin static/moving labels under labels/.
+    #[arg(long)]
+    pub labels: bool,
+    /// After simulating, compare raw-byte statistics with the real scans of this dataset
+    /// folder (e.g. ../shared/data/oxford/tiny) and print the table.
+    #[arg(long)]
+    pub compare: Option<PathBuf>,
+    /// Print one JSON summary on stdout and nothing else there.
+    #[arg(long)]
+    pub json: bool,
+}
 
 /// Runs `radar-slam simulate`.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`radar-slam simulate` is not available yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let mut config = match &args.config {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            serde_json::from_str::<SimConfig>(&text)
+                .with_context(|| format!("parsing {}", p.display()))?
+        }
+        None => SimConfig::default(),
+    };
+    config.seed = args.seed;
+    config.traffic.vehicles_in_range = args.traffic;
+    if args.duration.is_some() {
+        config.duration_s = args.duration;
+    }
+    config.route.source = if args.route == "loop" {
+        RouteSource::Loop
+    } else {
+        RouteSource::GroundTruth(PathBuf::from(&args.route))
+    };
+    config.write_labels |= args.labels;
+    let sim = Simulator::new(config).context("setting up the simulation")?;
+    let total = sim.len();
+    let tty = std::io::stderr().is_terminal() && !args.json;
+    if !args.json {
+        eprintln!(
+            "simulating {total} scans ({:.0} m of route, {} surfaces, {} point reflectors, {} vehicles) into {}",
+            sim.route().path.length(),
+            sim.world().surfaces().len(),
+            sim.world().points().len(),
+            sim.traffic().vehicles.len(),
+            args.output.display()
+        );
+    }
+    let started = std::time::Instant::now();
+    let json = args.json;
+    let last_logged = std::sync::atomic::AtomicUsize::new(0);
+    let progress = move |done: usize, total: usize| {
+        if json {
+            return;
+        }
+        let rate = done as f64 / started.elapsed().as_secs_f64().max(1e-9);
+        let eta = (total - done) as f64 / rate.max(1e-9);
+        if tty {
+            eprint!("\r{done}/{total} scans, {rate:.1} scans/s, ETA {eta:.0} s   ");
+        } else {
+            let last = last_logged.load(std::sync::atomic::Ordering::Relaxed);
+            if done == total || done >= last + 200 {
+                last_logged.store(done, std::sync::atomic::Ordering::Relaxed);
+                eprintln!("{done}/{total} scans, {rate:.1} scans/s");
+            }
+        }
+    };
+    let summary = radar_sim::write_dataset(&sim, &args.output, &progress)
+        .with_context(|| format!("writing {}", args.output.display()))?;
+    if tty {
+        eprintln!();
+    }
+    let mut table = None;
+    if let Some(real_dir) = &args.compare {
+        let real = read_scans(&real_dir.join("radar"), 11)?;
+        let simulated = read_scans(&args.output.join("radar"), 11)?;
+        let t = realism::comparison_table(
+            &realism::ScanStatistics::compute(&real),
+            &realism::ScanStatistics::compute(&simulated),
+        );
+        table = Some(t);
+    }
+    if args.json {
+        let mut v = serde_json::to_value(&summary)?;
+        if let Some(t) = table {
+            v["realism_table"] = serde_json::Value::String(t);
+        }
+        println!("{}", serde_json::to_string(&v)?);
+    } else {
+        println!(
+            "wrote {} scans ({:.1} s, {:.0} m) to {} in {:.1} s: {:.1} scans/s",
+            summary.scans,
+            summary.duration_s,
+            summary.distance_m,
+            summary.out_dir.display(),
+            summary.elapsed_s,
+            summary.scans_per_second
+        );
+        if let Some(t) = table {
+            println!("{t}");
+        }
+    }
+    Ok(())
+}
+
+/// Up to `n` scans spread over the `radar/` folder.
+fn read_scans(dir: &std::path::Path, n: usize) -> anyhow::Result<Vec<radar_io::PolarScan>> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("reading {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "png"))
+        .collect();
+    files.sort();
+    anyhow::ensure!(!files.is_empty(), "{}: no scans", dir.display());
+    let step = (files.len() / n).max(1);
+    files
+        .iter()
+        .step_by(step)
+        .take(n)
+        .map(|p| radar_io::PolarScan::read_png(p).map_err(anyhow::Error::from))
+        .collect()
 }
