@@ -12,13 +12,14 @@ pub type Result<T, E = IoError> = std::result::Result<T, E>;
 #[derive(Debug, thiserror::Error)]
 pub enum IoError {
     /// The operating system refused a read or write.
-    #[error("{path}: {source}")]
+    // The OS message is part of the Display text, so it is not also exposed as `source()`:
+    // reporters that print the whole chain (anyhow's `{:#}`) would repeat it.
+    #[error("{path}: {cause}")]
     Io {
         /// The file or folder involved.
         path: PathBuf,
         /// The underlying error.
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The file is not a decodable PNG (bad signature, truncated, corrupt).
     #[error("{path}: not a valid PNG: {reason}")]
@@ -61,10 +62,10 @@ pub enum IoError {
 
 impl IoError {
     /// Wraps a `std::io::Error` with the path it concerns.
-    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+    pub fn io(path: impl Into<PathBuf>, cause: std::io::Error) -> Self {
         IoError::Io {
             path: path.into(),
-            source,
+            cause,
         }
     }
 }
