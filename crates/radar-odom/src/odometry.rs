@@ -11,6 +11,7 @@ use crate::error::OdomError;
 use crate::learned::LearnedMask;
 use crate::mask::{apply_polar_mask, ImageMask, MaskConfig};
 use crate::matcher::{DenseMatcher, MatchResult, MatcherConfig};
+use crate::motion::{MotionCompensatedGrid, MotionCompensationConfig, Velocity};
 
 /// Configuration of [`DenseOdometry`] (TOML sections `[matcher]`, `[mask]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -27,6 +28,10 @@ pub struct DenseOdometryConfig {
     /// Centre the fast mode's yaw window on the previous yaw rate (constant velocity);
     /// default true. Does not bias the estimate.
     pub constant_velocity_prior: bool,
+    /// Motion compensation (TOML section `[motion_compensation]`): each azimuth row is
+    /// moved to the scan's mid-time with the velocity of the previous estimate (constant
+    /// velocity), using the row timestamps. Default none (off).
+    pub motion_compensation: Option<MotionCompensationConfig>,
 }
 
 impl Default for DenseOdometryConfig {
@@ -36,6 +41,7 @@ impl Default for DenseOdometryConfig {
             mask: MaskConfig::default(),
             min_range_m: 2.0,
             constant_velocity_prior: true,
+            motion_compensation: None,
         }
     }
 }
@@ -88,6 +94,9 @@ pub struct DenseOdometry {
     config: DenseOdometryConfig,
     matcher: DenseMatcher,
     grid: Option<PolarToCartesian>,
+    compensated: Option<MotionCompensatedGrid>,
+    /// Full-range masked polar power, range-smoothed (motion-compensated path only).
+    polar_full: Vec<f32>,
     image_mask: Option<Box<dyn ImageMask>>,
     polar: Vec<f32>,
     image: Array2<f32>,
@@ -124,11 +133,27 @@ impl DenseOdometry {
     ) -> Result<Self, OdomError> {
         config.validate()?;
         let matcher = DenseMatcher::new(config.matcher)?;
+        let compensated = match config.motion_compensation {
+            Some(mc) => Some(
+                MotionCompensatedGrid::new(
+                    radar_io::cartesian::CartesianConfig {
+                        resolution_m: config.matcher.resolution_m,
+                        width_px: matcher.width_px(),
+                        interpolate_crossover: true,
+                    },
+                    mc,
+                )
+                .map_err(|e| OdomError::Config(e.to_string()))?,
+            ),
+            None => None,
+        };
         let w = matcher.width_px();
         Ok(Self {
             config,
             matcher,
             grid: None,
+            compensated,
+            polar_full: Vec::new(),
             image_mask,
             polar: Vec::new(),
             image: Array2::zeros((w, w)),
@@ -165,7 +190,8 @@ impl DenseOdometry {
         self.last_match = None;
     }
 
-    /// Masks and converts `scan` into [`Self::last_image`].
+    /// Masks and converts `scan` into [`Self::last_image`] (motion-compensated with the
+    /// previous estimate's velocity when configured).
     pub fn prepare(&mut self, scan: &PolarScan) -> Result<(), OdomError> {
         scan.validate(Path::new("<scan>"))?;
         let res = self.config.matcher.resolution_m;
@@ -178,15 +204,43 @@ impl DenseOdometry {
         let Some(grid) = self.grid.as_mut() else {
             return Err(OdomError::InvalidInput("no Cartesian grid".into()));
         };
-        let used = grid.used_bins();
-        apply_polar_mask(&self.config.mask, scan, 0, used, &mut self.polar)?;
-        let near = ((self.config.min_range_m / scan.range_resolution).ceil() as usize).min(used);
-        if near > 0 {
-            for row in self.polar.chunks_exact_mut(used) {
-                row[..near].fill(0.0);
+        let near = (self.config.min_range_m / scan.range_resolution).ceil() as usize;
+        if let Some(mc) = &self.compensated {
+            // full-range masked polar, box-averaged along range over one pixel (the
+            // compensated conversion samples bins bilinearly)
+            let bins = scan.bins;
+            self.polar_full.resize(scan.rows() * bins, 0.0);
+            apply_polar_mask(&self.config.mask, scan, 0, bins, &mut self.polar_full)?;
+            let pool = ((res / scan.range_resolution).round() as usize).max(1);
+            let mut row_buf = vec![0.0f32; bins];
+            for row in self.polar_full.chunks_exact_mut(bins) {
+                row[..near.min(bins)].fill(0.0);
+                box_average(row, pool, &mut row_buf);
             }
+            let velocity = match self.last_motion {
+                Some((p, dt)) if dt > 0 => Velocity::from_relative_pose(&p, dt as f64 * 1e-6),
+                _ => Velocity::zero(),
+            };
+            mc.convert_into(
+                scan,
+                &self.polar_full,
+                &velocity,
+                scan.mid_timestamp(),
+                &mut self.image,
+            )
+            .map_err(|e| OdomError::InvalidInput(e.to_string()))?;
+            disk_mask(&mut self.image);
+        } else {
+            let used = grid.used_bins();
+            apply_polar_mask(&self.config.mask, scan, 0, used, &mut self.polar)?;
+            let near = near.min(used);
+            if near > 0 {
+                for row in self.polar.chunks_exact_mut(used) {
+                    row[..near].fill(0.0);
+                }
+            }
+            grid.convert(&self.polar, &mut self.image)?;
         }
-        grid.convert(&self.polar, &mut self.image)?;
         if let Some(m) = self.image_mask.as_mut() {
             m.apply(&mut self.image)?;
         }
@@ -232,5 +286,42 @@ impl DenseOdometry {
             pose: m.pose,
             covariance: Some(m.covariance),
         }))
+    }
+}
+
+/// Replaces `row` by its centred moving average over `width` bins (`scratch` as long as
+/// `row`).
+fn box_average(row: &mut [f32], width: usize, scratch: &mut [f32]) {
+    if width <= 1 {
+        return;
+    }
+    let n = row.len();
+    let half = width / 2;
+    let mut acc = 0.0f32;
+    let (mut lo, mut hi) = (0usize, 0usize);
+    for (k, out) in scratch.iter_mut().enumerate().take(n) {
+        let (a, b) = (k.saturating_sub(half), (k + width - half).min(n));
+        while hi < b {
+            acc += row[hi];
+            hi += 1;
+        }
+        while lo < a {
+            acc -= row[lo];
+            lo += 1;
+        }
+        *out = acc / width as f32;
+    }
+    row.copy_from_slice(&scratch[..n]);
+}
+
+/// Zeroes the pixels outside the disk of radius `w / 2` about the centre.
+fn disk_mask(image: &mut Array2<f32>) {
+    let w = image.dim().0;
+    let c = (w / 2) as f64;
+    for ((i, j), v) in image.indexed_iter_mut() {
+        let (di, dj) = (i as f64 - c, j as f64 - c);
+        if di * di + dj * dj > c * c {
+            *v = 0.0;
+        }
     }
 }

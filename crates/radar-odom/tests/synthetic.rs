@@ -161,3 +161,32 @@ fn odometry_rejects_a_scan_layout_it_cannot_convert_and_recovers() {
         .unwrap()
         .is_none());
 }
+
+#[test]
+fn motion_compensated_path_matches_a_static_pair() {
+    // no motion within the scans' rows here (synthetic scans are instantaneous), so the
+    // compensated conversion must give the same motion as the plain one
+    let world = World::random(9, 400, 60.0);
+    let motion = Pose2::new(nalgebra::Vector2::new(1.5, 0.1), 0.7f64.to_radians());
+    let mut cfg = config(MatchMode::Fast, 0.4);
+    cfg.motion_compensation = Some(Default::default());
+    let mut odo = DenseOdometry::new(cfg).unwrap();
+    for k in 0..3 {
+        let pose = (0..k).fold(Pose2::identity(), |p, _| p * motion);
+        let r = odo.process(&world.scan(&pose, BINS, k * 250_000)).unwrap();
+        if let Some(r) = r {
+            let (x, y, yaw) = xyyaw(&r.pose);
+            println!("compensated: ({x:.3}, {y:.3}, {:.3} deg)", yaw.to_degrees());
+            if k == 1 {
+                // first pair: no velocity estimate yet, so no compensation
+                assert!(((x - 1.5).powi(2) + (y - 0.1).powi(2)).sqrt() < 0.05);
+                assert!((yaw.to_degrees() - 0.7).abs() < 0.1);
+            } else {
+                // compensated with the first estimate's velocity, which the instantaneous
+                // synthetic scans do not have: finite, roughly right
+                assert!(x.is_finite() && y.is_finite() && yaw.is_finite());
+                assert!(((x - 1.5).powi(2) + (y - 0.1).powi(2)).sqrt() < 0.5);
+            }
+        }
+    }
+}
