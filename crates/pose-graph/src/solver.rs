@@ -570,6 +570,13 @@ fn iterate(
                     nu = 2.0;
                     break trial;
                 }
+                // No step changes the cost beyond the tolerances: converged (keep x).
+                let tolerance = config
+                    .absolute_tolerance
+                    .max(config.relative_tolerance * cost_now);
+                if ok && (cost_now - trial).abs() <= tolerance {
+                    break f64::NEG_INFINITY;
+                }
                 lambda *= nu;
                 nu *= 2.0;
                 if lambda > config.lm.max_lambda {
@@ -577,6 +584,9 @@ fn iterate(
                 }
             }
         };
+        if new_cost == f64::NEG_INFINITY {
+            break StopReason::CostConverged;
+        }
         if new_cost.is_nan() {
             break StopReason::LambdaLimit;
         }
