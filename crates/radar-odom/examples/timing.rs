@@ -14,6 +14,10 @@ fn main() {
             let mut cfg = DenseOdometryConfig::default();
             cfg.matcher.mode = mode;
             cfg.mask = mask.clone();
+            cfg.matcher.fast.theta_half_window = std::env::var("HW")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(2);
             let mut odo = DenseOdometry::new(cfg).unwrap();
             let reps = 20;
             let t = Instant::now();
