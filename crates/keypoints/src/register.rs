@@ -30,7 +30,9 @@ pub struct RegistrationConfig {
     pub max_residual_m: f64,
     /// ... and at least this share of the source keypoints as inliers. Default 0.2.
     pub min_inlier_fraction: f64,
-    /// Factor on the least-squares covariance (soft matches are correlated). Default 4.0.
+    /// Factor on the least-squares covariance (soft matches are correlated). Default 20.0:
+    /// at 4.0 the real Oxford tiny pairs gave a mean Mahalanobis d^2 of 14.4 against gt
+    /// (3 when calibrated).
     pub covariance_inflation: f64,
 }
 
@@ -44,7 +46,7 @@ impl Default for RegistrationConfig {
             min_inlier_weight: 0.25,
             max_residual_m: 0.5,
             min_inlier_fraction: 0.2,
-            covariance_inflation: 4.0,
+            covariance_inflation: 20.0,
         }
     }
 }
