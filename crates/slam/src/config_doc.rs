@@ -33,6 +33,7 @@ pub const DOCS: &[(&str, &str)] = &[
     ("loop_closure.proximity_min_similarity", "Proximity candidates need at least this embedding similarity."),
     ("loop_closure.weak_min_inlier_weight", "Weaker registrations (at least this inlier weight) are accepted only when two agree through odometry."),
     ("loop_closure.weak_max_residual_m", "Residual limit of such weak closures, metres."),
+    ("loop_closure.weak_min_support", "A weak closure needs at least this many other agreeing weak closures in the window."),
     ("loop_closure.consistency_window", "Query keyframes within which two weak closures must agree."),
     ("loop_closure.consistency_max_error_m", "Largest disagreement of the two closures' cycle, metres (and 2 degrees)."),
     ("loop_closure.max_closures_per_keyframe", "Accept at most this many closures per query keyframe."),

@@ -57,7 +57,10 @@ pub struct LoopClosureConfig {
     pub weak_min_inlier_weight: f64,
     /// Residual limit of such weak closures, metres. Default 0.36.
     pub weak_max_residual_m: f64,
-    /// Query keyframes within which two weak closures must agree. Default 12.
+    /// A weak closure is accepted once at least this many other weak closures in the window
+    /// agree with it (pairs of wrong closures along similar streets do agree). Default 2.
+    pub weak_min_support: usize,
+    /// Query keyframes within which weak closures must agree. Default 12.
     pub consistency_window: usize,
     /// Largest disagreement of the cycle closure1 * odometry = odometry * closure2, metres.
     /// Default 1.0 (and 2 degrees).
@@ -89,6 +92,7 @@ impl Default for LoopClosureConfig {
             proximity_min_similarity: 0.9,
             weak_min_inlier_weight: 0.6,
             weak_max_residual_m: 0.36,
+            weak_min_support: 2,
             consistency_window: 12,
             consistency_max_error_m: 1.0,
             max_closures_per_keyframe: 1,
@@ -187,14 +191,20 @@ pub(crate) fn run<P: PlaceRecognition, S: PlaceSearch>(
             closures = std::mem::take(&mut found.accepted);
             rejected = std::mem::take(&mut found.rejected);
             for c in std::mem::take(&mut found.weak) {
-                let mut confirmed = false;
-                for (other, used) in weak.iter_mut() {
-                    if consistent(&config, &odometry, other, &c) {
+                let agreeing: Vec<usize> = weak
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, (other, _))| consistent(&config, &odometry, other, &c))
+                    .map(|(i, _)| i)
+                    .collect();
+                let confirmed = agreeing.len() >= config.weak_min_support;
+                if confirmed {
+                    for i in agreeing {
+                        let (other, used) = &mut weak[i];
                         if !*used {
                             *used = true;
                             closures.push(other.clone());
                         }
-                        confirmed = true;
                     }
                 }
                 if confirmed
