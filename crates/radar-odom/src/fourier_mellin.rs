@@ -25,6 +25,7 @@ use std::sync::Arc;
 
 use ndarray::Array2;
 use radar_io::Pose2;
+use rayon::prelude::*;
 use rustfft::num_complex::Complex32;
 use rustfft::{Fft, FftPlanner};
 
@@ -268,7 +269,7 @@ impl FourierMellin {
             wrap_angle(yaw_mod_pi - std::f64::consts::PI),
         ];
         let mut trials: Vec<TranslationPeak> = candidates
-            .iter()
+            .par_iter()
             .map(|&yaw| self.translation_at(&spectrum_a, &b, yaw))
             .collect();
         let (best, other) = if trials[0].height >= trials[1].height {
@@ -338,9 +339,14 @@ impl FourierMellin {
     /// In-place 2D FFT of a row-major `n x n` buffer with the given 1D plan.
     fn fft2(&self, buf: &mut [Complex32], plan: &Arc<dyn Fft<f32>>) {
         let n = self.n;
-        plan.process(buf);
+        // rows in parallel, in blocks of 16 rows (one scratch allocation per block)
+        let rows = |buf: &mut [Complex32]| {
+            buf.par_chunks_mut(16 * n)
+                .for_each(|block| plan.process(block));
+        };
+        rows(buf);
         transpose_square(buf, n);
-        plan.process(buf);
+        rows(buf);
         transpose_square(buf, n);
     }
 
@@ -421,8 +427,10 @@ impl FourierMellin {
             return (yaw, peak);
         }
         for _ in 0..self.config.refine_rounds {
-            let left = self.translation_at(spectrum_a, b, yaw - step);
-            let right = self.translation_at(spectrum_a, b, yaw + step);
+            let (left, right) = rayon::join(
+                || self.translation_at(spectrum_a, b, yaw - step),
+                || self.translation_at(spectrum_a, b, yaw + step),
+            );
             let offset = parabolic_offset(left.height, peak.height, right.height);
             let (candidate_yaw, candidate) = if offset.abs() < 1e-9 {
                 (yaw, None)
