@@ -71,8 +71,9 @@ pub struct MatcherConfig {
     /// Softmax temperature for the pose (dimensionless, multiplies the normalised
     /// correlation; default 400).
     pub beta: f64,
-    /// Softmax temperature for the covariance (default 400 before calibration; set by
-    /// `radar-slam calibrate`).
+    /// Softmax temperature for the covariance (default 200: `radar-slam calibrate` found
+    /// 198 on the Oxford tiny pairs and 202 on a simulated drive, from mean d^2 of 15 and 18
+    /// at 400).
     pub beta_cov: f64,
     /// Exact or fast evaluation (default fast).
     pub mode: MatchMode,
@@ -103,7 +104,7 @@ impl Default for MatcherConfig {
             theta_max_rad: std::f64::consts::PI / 12.0,
             theta_step_rad: std::f64::consts::PI / 360.0,
             beta: 400.0,
-            beta_cov: 400.0,
+            beta_cov: 200.0,
             mode: MatchMode::Fast,
             fast: FastModeConfig::default(),
             smoothing_m: 0.4,
