@@ -23,7 +23,10 @@ fn batch(c: &mut Criterion) {
         ("city10000.g2o", Initialisation::Current),
     ] {
         let graph = g2o::read(root.join(file)).expect("benchmark file");
-        let config = OptimizerConfig { initialisation: init, ..Default::default() };
+        let config = OptimizerConfig {
+            initialisation: init,
+            ..Default::default()
+        };
         group.bench_function(format!("{file} {init:?}"), |b| {
             b.iter_batched(
                 || graph.clone(),
@@ -57,7 +60,13 @@ fn incremental(c: &mut Criterion) {
             for _ in 0..iters {
                 let t0 = Instant::now();
                 let id = graph
-                    .add_edge(edge.from, edge.to, edge.measurement, edge.information, edge.kind)
+                    .add_edge(
+                        edge.from,
+                        edge.to,
+                        edge.measurement,
+                        edge.information,
+                        edge.kind,
+                    )
                     .expect("edge");
                 black_box(graph.optimise(&config).expect("optimise"));
                 total += t0.elapsed();
@@ -75,7 +84,9 @@ fn place_index(c: &mut Criterion) {
     let dim = 256;
     let mut state = 1u64;
     let mut next = move || {
-        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         ((state >> 40) as f32 / (1u64 << 24) as f32) - 0.5
     };
     let mut group = c.benchmark_group("place_index");
