@@ -11,8 +11,11 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use radar_io::PolarScan;
 use radar_odom::{DenseOdometry, DenseOdometryConfig, MatchMode};
 
-/// The tiny scans in time order, and the gt pairs `(dst index, src index, x, y, yaw)`.
-fn load() -> Option<(Vec<PolarScan>, Vec<(usize, usize, f64, f64, f64)>)> {
+/// A gt pair: `(dst index, src index, x, y, yaw)` (metres, radians, T_dst_src).
+type GtPair = (usize, usize, f64, f64, f64);
+
+/// The tiny scans in time order, and the gt pairs.
+fn load() -> Option<(Vec<PolarScan>, Vec<GtPair>)> {
     let tiny = radar_io::test_data::oxford_tiny()?;
     let mut names: Vec<_> = std::fs::read_dir(tiny.join("radar"))
         .ok()?

@@ -131,7 +131,7 @@ fn gather(args: &Args) -> anyhow::Result<Info> {
             }),
         }
     }
-    geometries.sort_by(|a, b| b.scans.cmp(&a.scans));
+    geometries.sort_by_key(|g| std::cmp::Reverse(g.scans));
     let pairs = ds.gt_pairs_present();
     let time_span_s = match (first, last) {
         (Some(a), Some(b)) => (b as i128 - a as i128) as f64 * 1e-6,
