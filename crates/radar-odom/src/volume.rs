@@ -283,15 +283,16 @@ impl CorrelationVolume {
                     th * th * acc[0],
                 ]
             })
-            .reduce(
-                || [0.0; 10],
-                |mut a, b| {
-                    for (x, y) in a.iter_mut().zip(b) {
-                        *x += y;
-                    }
-                    a
-                },
-            );
+            // Collected in plane order and summed sequentially: a parallel reduce would
+            // associate the f64 sums differently from run to run (non-deterministic bits).
+            .collect::<Vec<[f64; 10]>>()
+            .into_iter()
+            .fold([0.0; 10], |mut a, b| {
+                for (x, y) in a.iter_mut().zip(b) {
+                    *x += y;
+                }
+                a
+            });
         let total = sums[0];
         let m1 = Vector3::new(sums[1], sums[2], sums[3]);
         let mut m2 = Matrix3::zeros();
