@@ -2,49 +2,75 @@
 //! `radar-slam run --scans-from <service>` or any other consumer.
 //!
 //! ```text
-//! cargo run -p radar-ipc --example replay -- <dataset> <service> [speed] [--drop]
+//! cargo run --release -p radar-ipc --example replay -- <dataset> <service> \
+//!     [--rate <N>|max] [--drop] [--max-scans <N>] [--wait <seconds>] [--no-end]
 //! ```
-//! `speed` is a multiple of real time (default 1; `max` = as fast as the consumer goes).
-//! By default nothing is dropped: the replay waits when the consumer's buffer is full
-//! (`Overflow::Block`); `--drop` behaves like a live sensor instead (the consumer loses its
-//! oldest scans). Waits up to 10 s for a consumer before starting.
+//! - `--rate`: multiple of real time (default 1; `max` = as fast as the consumer goes).
+//! - Back-pressure: by default nothing is dropped: the replay waits when the consumer's
+//!   buffer is full (`Overflow::Block`) and reports how many scans went out late. `--drop`
+//!   behaves like a live sensor instead: the replay keeps time and a slow consumer loses its
+//!   oldest scans (it counts them from the gaps in the sequence numbers).
+//! - Waits up to `--wait` seconds (default 10) for a consumer before the first scan.
+//! - After the last scan it sends the end-of-stream marker (`--no-end`: it does not, and
+//!   the consumer ends when it sees the publisher gone or on its idle timeout).
+//!
+//! Prints one line: scans sent, wall time, achieved rate (x real time, scans/s), late scans.
+
+use std::time::Duration;
 
 use radar_ipc::replay::{replay_dataset, ReplayOptions};
 use radar_ipc::{Overflow, ScanPublisher};
 
+const USAGE: &str = "usage: replay <dataset> <service> [--rate <N>|max] [--drop] [--max-scans <N>] [--wait <seconds>] [--no-end]";
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let drop = args.iter().any(|a| a == "--drop");
-    let positional: Vec<&String> = args.iter().filter(|a| !a.starts_with("--")).collect();
-    let [dataset, service, rest @ ..] = positional.as_slice() else {
-        return Err("usage: replay <dataset> <service> [speed|max] [--drop]".into());
-    };
-    let speed = match rest.first().map(|s| s.as_str()) {
-        None => 1.0,
-        Some("max") => f64::INFINITY,
-        Some(s) => s.parse()?,
+    let mut args = std::env::args().skip(1);
+    let mut positional = Vec::new();
+    let mut options = ReplayOptions::default();
+    let mut overflow = Overflow::Block;
+    while let Some(arg) = args.next() {
+        let mut value = || {
+            args.next()
+                .ok_or_else(|| format!("{arg} needs a value\n{USAGE}"))
+        };
+        match arg.as_str() {
+            "--rate" => {
+                options.speed = match value()?.as_str() {
+                    "max" => f64::INFINITY,
+                    s => s.parse().map_err(|e| format!("--rate {s}: {e}"))?,
+                }
+            }
+            "--drop" => overflow = Overflow::DropOldest,
+            "--max-scans" => options.max_scans = Some(value()?.parse()?),
+            "--wait" => {
+                options.wait_for_subscriber = Some(Duration::from_secs_f64(value()?.parse()?))
+            }
+            "--no-end" => options.end_of_stream = false,
+            "-h" | "--help" => {
+                println!("{USAGE}");
+                return Ok(());
+            }
+            s if s.starts_with("--") => return Err(format!("unknown option {s}\n{USAGE}").into()),
+            _ => positional.push(arg),
+        }
+    }
+    let [dataset, service] = positional.as_slice() else {
+        return Err(USAGE.into());
     };
     let dataset = radar_io::Dataset::open(dataset.as_str())?;
-    let overflow = if drop {
-        Overflow::DropOldest
-    } else {
-        Overflow::Block
-    };
     let mut publisher = ScanPublisher::new(service, overflow)?;
+    let total = options.max_scans.unwrap_or(usize::MAX).min(dataset.len());
     eprintln!(
-        "replaying {} scans into {service} at {speed}x ...",
-        dataset.len()
+        "replaying {total} scans into {service} at {}x real time ({overflow:?}) ...",
+        options.speed
     );
-    let options = ReplayOptions {
-        speed,
-        ..ReplayOptions::default()
-    };
     let report = replay_dataset(&dataset, &mut publisher, &options)?;
-    eprintln!(
-        "sent {} scans in {:.2} s: {:.1}x real time, {} late",
+    println!(
+        "sent {} scans in {:.2} s: {:.2}x real time, {:.1} scans/s, {} late",
         report.scans,
         report.wall_s,
         report.speed(),
+        report.scans as f64 / report.wall_s.max(1e-9),
         report.late
     );
     Ok(())

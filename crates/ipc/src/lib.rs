@@ -9,7 +9,9 @@
 //! - [`ScanPublisher`] / [`ScanSubscriber`]: polar scans in ([`ScanMessage`], up to
 //!   [`MAX_ROWS`] x [`MAX_BINS`]), for `radar-slam run --scans-from <service>`; a live
 //!   source drops the oldest scans of a slow consumer, a replay ([`Overflow::Block`]) waits.
-//!   `crates/ipc/examples/replay.rs` replays a dataset folder.
+//!   [`ScanStream`] is the consuming side as an iterator that ends on the publisher's
+//!   end-of-stream marker ([`StreamEnd`]) and counts dropped scans.
+//!   [`replay::replay_dataset`] and `crates/ipc/examples/replay.rs` replay a dataset folder.
 //!
 //! Needs a writable `/dev/shm`. iceoryx2's "no config file" warning is silenced (a config file
 //! is still honoured); `IOX2_LOG_LEVEL` sets its log level (default: warnings).
@@ -21,6 +23,7 @@ mod node;
 mod pose;
 pub mod replay;
 mod scan;
+mod stream;
 
 pub use channel::{ChannelConfig, Overflow, ReceiveConfig};
 pub use error::{IpcError, Result};
@@ -30,5 +33,7 @@ pub use message::{
 };
 pub use pose::{PosePublisher, PoseSubscriber};
 pub use scan::{
-    ScanMessage, ScanPublisher, ScanSubscriber, MAX_BINS, MAX_ROWS, SCAN_BUFFER, SCAN_MESSAGE_TYPE,
+    ScanEvent, ScanMessage, ScanPublisher, ScanSubscriber, FLAG_END_OF_STREAM, MAX_BINS, MAX_ROWS,
+    SCAN_BUFFER, SCAN_MESSAGE_TYPE,
 };
+pub use stream::{ReceivedScan, ScanStream, ScanStreamConfig, StreamEnd};

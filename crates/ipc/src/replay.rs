@@ -1,4 +1,13 @@
 //! Replaying a dataset folder into a scan service at real time or faster (issue 8).
+//!
+//! Pacing: scan k is due `(t_k - t_0) / speed` after the first (radar timestamps), so a
+//! momentary stall is caught up instead of accumulating. Back-pressure is the publisher's
+//! [`Overflow`](crate::Overflow) policy: with `Block` (what the replay example uses) a
+//! consumer that cannot keep up slows the replay (counted in [`ReplayReport::late`]) and no
+//! scan is dropped; with `DropOldest` the replay keeps time and the consumer loses its oldest
+//! buffered scans ([`ScanStream::dropped`](crate::ScanStream::dropped) counts them). After the
+//! last scan the replay sends the end-of-stream marker, so `radar-slam run --scans-from`
+//! finishes and writes its outputs.
 
 use std::time::{Duration, Instant};
 
@@ -16,6 +25,10 @@ pub struct ReplayOptions {
     /// Wait up to this long for a consumer before the first scan, so none is lost; `None`
     /// starts at once. Default 10 s.
     pub wait_for_subscriber: Option<Duration>,
+    /// Replay at most this many scans (the first ones); `None` (the default): all.
+    pub max_scans: Option<usize>,
+    /// Send the end-of-stream marker after the last scan. Default true.
+    pub end_of_stream: bool,
 }
 
 impl Default for ReplayOptions {
@@ -23,6 +36,8 @@ impl Default for ReplayOptions {
         Self {
             speed: 1.0,
             wait_for_subscriber: Some(Duration::from_secs(10)),
+            max_scans: None,
+            end_of_stream: true,
         }
     }
 }
@@ -78,8 +93,12 @@ pub fn replay_dataset(
         }
         publisher.update_connections()?;
     }
-    let entries = dataset.scans();
+    let all = dataset.scans();
+    let entries = &all[..options.max_scans.unwrap_or(all.len()).min(all.len())];
     let Some(first) = entries.first() else {
+        if options.end_of_stream {
+            publisher.end_of_stream()?;
+        }
         return Ok(ReplayReport {
             scans: 0,
             wall_s: 0.0,
@@ -110,10 +129,14 @@ pub fn replay_dataset(
         }
         publisher.publish(&scan)?;
     }
+    let wall_s = start.elapsed().as_secs_f64();
+    if options.end_of_stream {
+        publisher.end_of_stream()?;
+    }
     let last = entries.last().map_or(t0, |e| e.radar_timestamp);
     Ok(ReplayReport {
         scans: entries.len(),
-        wall_s: start.elapsed().as_secs_f64(),
+        wall_s,
         recording_s: (last - t0) as f64 * 1e-6,
         late,
     })

@@ -3,9 +3,14 @@
 //!
 //! Back-pressure: [`ScanPublisher::new`] takes an [`Overflow`] policy. A live sensor uses
 //! [`Overflow::DropOldest`] (the sensor never waits; a consumer that falls behind loses its
-//! oldest buffered scans, and sees the gap in `sequence`). A replay uses [`Overflow::Block`]
-//! (nothing is dropped; the replay waits whenever the consumer's buffer of
-//! [`SCAN_BUFFER`] scans is full, so it runs as fast as the consumer, at most at the speed asked).
+//! oldest buffered scans, and sees the gap in `sequence`: [`ScanStream::dropped`](crate::ScanStream::dropped)
+//! counts them). A replay uses [`Overflow::Block`] (nothing is dropped; the replay waits
+//! whenever the consumer's buffer of [`SCAN_BUFFER`] scans is full, so it runs as fast as the
+//! consumer, at most at the speed asked).
+//!
+//! End of stream: [`ScanPublisher::end_of_stream`] sends a message with
+//! [`FLAG_END_OF_STREAM`] and no scan; a [`ScanStream`](crate::ScanStream) ends there (or
+//! when the publisher has gone and everything it sent was read, or after an idle timeout).
 
 use std::time::Duration;
 
@@ -17,8 +22,12 @@ use crate::channel::{
 };
 use crate::error::{IpcError, Result};
 
-/// The iceoryx2 type name of [`ScanMessage`] (bump on any layout change).
-pub const SCAN_MESSAGE_TYPE: &str = "radar_slam::ScanMessage/v1";
+/// The iceoryx2 type name of [`ScanMessage`] (bump on any layout change; v2 added `flags`).
+pub const SCAN_MESSAGE_TYPE: &str = "radar_slam::ScanMessage/v2";
+
+/// [`ScanMessage::flags`] bit: the publisher has no more scans; the message holds none
+/// (`rows` = `bins` = 0) and its `sequence` is the number of scans published before it.
+pub const FLAG_END_OF_STREAM: u32 = 1;
 
 /// Most azimuth rows a scan message holds (Navtech CTS350-X: 400).
 pub const MAX_ROWS: usize = 512;
@@ -33,7 +42,7 @@ pub const SCAN_BUFFER: usize = 4;
 /// of `power` are meaningful, row-major with stride `bins`).
 #[repr(C)]
 #[derive(Debug, ZeroCopySend)]
-#[type_name("radar_slam::ScanMessage/v1")]
+#[type_name("radar_slam::ScanMessage/v2")]
 pub struct ScanMessage {
     /// Publisher sequence number: 0 first, +1 per scan (a gap means scans were dropped).
     pub sequence: u64,
@@ -41,6 +50,10 @@ pub struct ScanMessage {
     pub rows: u32,
     /// Range bins per row in use.
     pub bins: u32,
+    /// Bit set: [`FLAG_END_OF_STREAM`]; other bits are 0.
+    pub flags: u32,
+    /// Always 0 (keeps `range_resolution` 8-byte aligned).
+    pub reserved: u32,
     /// Range bin size, metres.
     pub range_resolution: f64,
     /// Per-row timestamps, UNIX microseconds.
@@ -57,6 +70,11 @@ pub struct ScanMessage {
 unsafe impl ZeroValid for ScanMessage {}
 
 impl ScanMessage {
+    /// Whether this is the publisher's end-of-stream marker ([`FLAG_END_OF_STREAM`]).
+    pub fn is_end_of_stream(&self) -> bool {
+        self.flags & FLAG_END_OF_STREAM != 0
+    }
+
     /// Copies the message back into a [`PolarScan`].
     ///
     /// # Errors
@@ -140,6 +158,26 @@ impl ScanPublisher {
         Ok(sequence)
     }
 
+    /// Tells consumers that no more scans follow (a message with [`FLAG_END_OF_STREAM`]
+    /// carrying the number of scans published as its `sequence`); returns that number. With
+    /// [`Overflow::Block`] it waits for room like a scan, so it arrives after every scan.
+    ///
+    /// # Errors
+    /// [`IpcError::Send`].
+    pub fn end_of_stream(&mut self) -> Result<u64> {
+        let sequence = self.next_sequence;
+        self.channel.send_with(|m| {
+            m.sequence = sequence;
+            m.flags = FLAG_END_OF_STREAM;
+        })?;
+        Ok(sequence)
+    }
+
+    /// Scans published so far.
+    pub fn published(&self) -> u64 {
+        self.next_sequence
+    }
+
     /// Consumers connected now.
     pub fn subscribers(&self) -> usize {
         self.channel.subscribers()
@@ -154,7 +192,17 @@ impl ScanPublisher {
     }
 }
 
-/// Receives polar scans from a [`ScanPublisher`]'s service.
+/// One message taken from a scan service.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ScanEvent {
+    /// A scan and its sequence number.
+    Scan(u64, PolarScan),
+    /// The publisher's end-of-stream marker, with the number of scans it published.
+    EndOfStream(u64),
+}
+
+/// Receives polar scans from a [`ScanPublisher`]'s service (for a stream that also handles
+/// waiting for the publisher, drops and the end of stream, see [`ScanStream`](crate::ScanStream)).
 pub struct ScanSubscriber {
     channel: ChannelSubscriber<ScanMessage>,
 }
@@ -170,13 +218,32 @@ impl ScanSubscriber {
         })
     }
 
-    /// The next scan with its sequence number, waiting up to `timeout`.
+    /// The next scan with its sequence number, waiting up to `timeout` (`None` also for an
+    /// end-of-stream marker: use [`ScanSubscriber::recv_event_timeout`] to see it).
     ///
     /// # Errors
     /// [`IpcError::Receive`], or [`IpcError::Malformed`] for an impossible size.
     pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<(u64, PolarScan)>> {
+        Ok(match self.recv_event_timeout(timeout)? {
+            Some(ScanEvent::Scan(sequence, scan)) => Some((sequence, scan)),
+            Some(ScanEvent::EndOfStream(_)) | None => None,
+        })
+    }
+
+    /// The next scan or end-of-stream marker, waiting up to `timeout`.
+    ///
+    /// # Errors
+    /// [`IpcError::Receive`], or [`IpcError::Malformed`] for an impossible size (the message
+    /// is consumed; the next call reads the one after it).
+    pub fn recv_event_timeout(&self, timeout: Duration) -> Result<Option<ScanEvent>> {
         self.channel
-            .recv_timeout_with(timeout, |m| m.to_scan().map(|scan| (m.sequence, scan)))?
+            .recv_timeout_with(timeout, |m| {
+                if m.is_end_of_stream() {
+                    Ok(ScanEvent::EndOfStream(m.sequence))
+                } else {
+                    m.to_scan().map(|scan| ScanEvent::Scan(m.sequence, scan))
+                }
+            })?
             .transpose()
     }
 
