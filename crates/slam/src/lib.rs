@@ -27,6 +27,7 @@
 
 #![warn(missing_docs)]
 
+mod closure_support;
 pub mod components;
 pub mod config;
 pub mod config_doc;

@@ -9,6 +9,7 @@ use std::time::Instant;
 use crossbeam_channel::{Receiver, Sender};
 use serde::{Deserialize, Serialize};
 
+use crate::closure_support::SupportWindow;
 use crate::components::PlaceRecognition;
 use crate::messages::{GraphJob, KeyframeJob};
 use crate::place_index::PlaceSearch;
@@ -51,15 +52,24 @@ pub struct LoopClosureConfig {
     /// Proximity candidates need at least this embedding similarity. Default 0.9.
     pub proximity_min_similarity: f32,
     /// A registration below the strong thresholds but with at least this inlier weight (and
-    /// at most `weak_max_residual_m`) is accepted only when another such closure within
-    /// `consistency_window` keyframes agrees with it through the odometry between them.
-    /// Default 0.6.
+    /// at most `weak_max_residual_m`) is accepted only when closures within
+    /// `consistency_window` query keyframes agree with it through the odometry between them
+    /// (see `weak_min_support`). Default 0.6.
     pub weak_min_inlier_weight: f64,
     /// Residual limit of such weak closures, metres. Default 0.36.
     pub weak_max_residual_m: f64,
-    /// A weak closure is accepted once at least this many other weak closures in the window
-    /// agree with it (pairs of wrong closures along similar streets do agree). Default 2.
+    /// A weak closure is accepted once closures in the window against at least this many
+    /// distinct earlier keyframes (other than its own match) agree with it (pairs of wrong
+    /// closures along similar streets do agree). Default 2.
     pub weak_min_support: usize,
+    /// Count the support of a weak closure in distinct matched keyframes, excluding its own
+    /// match: registrations against one earlier scan share its ambiguity (a symmetric
+    /// intersection fools them all the same way) and are one piece of evidence. `false`
+    /// counts every agreeing closure (the rule that accepted 2 false closures, 72 m off, on
+    /// the simulated 9 km traversal). Default true.
+    pub weak_support_distinct_matches: bool,
+    /// Strong closures accepted in the window count as support of weak ones. Default true.
+    pub strong_closures_support: bool,
     /// Query keyframes within which weak closures must agree. Default 12.
     pub consistency_window: usize,
     /// Largest disagreement of the cycle closure1 * odometry = odometry * closure2, metres.
@@ -93,6 +103,8 @@ impl Default for LoopClosureConfig {
             weak_min_inlier_weight: 0.6,
             weak_max_residual_m: 0.36,
             weak_min_support: 2,
+            weak_support_distinct_matches: true,
+            strong_closures_support: true,
             consistency_window: 12,
             consistency_max_error_m: 1.0,
             max_closures_per_keyframe: 1,
@@ -152,7 +164,7 @@ pub(crate) fn run<P: PlaceRecognition, S: PlaceSearch>(
     let mut places: Vec<P::Place> = Vec::new();
     // Odometry pose of every keyframe (chained edges), for the consistency of weak closures.
     let mut odometry: Vec<radar_io::Pose2> = Vec::new();
-    let mut weak: std::collections::VecDeque<(LoopClosure, bool)> = Default::default();
+    let mut support = SupportWindow::default();
     for job in jobs {
         let prev = odometry
             .last()
@@ -190,43 +202,15 @@ pub(crate) fn run<P: PlaceRecognition, S: PlaceSearch>(
             candidates = found.candidates;
             closures = std::mem::take(&mut found.accepted);
             rejected = std::mem::take(&mut found.rejected);
+            support.add_strong(&closures);
             for c in std::mem::take(&mut found.weak) {
-                let agreeing: Vec<usize> = weak
+                let taken = closures
                     .iter()
-                    .enumerate()
-                    .filter(|(_, (other, _))| consistent(&config, &odometry, other, &c))
-                    .map(|(i, _)| i)
-                    .collect();
-                let confirmed = agreeing.len() >= config.weak_min_support;
-                if confirmed {
-                    for i in agreeing {
-                        let (other, used) = &mut weak[i];
-                        if !*used {
-                            *used = true;
-                            closures.push(other.clone());
-                        }
-                    }
-                }
-                if confirmed
-                    && !closures
-                        .iter()
-                        .any(|x| x.query_keyframe == c.query_keyframe)
-                {
-                    closures.push(c.clone());
-                }
-                weak.push_back((c, confirmed));
+                    .any(|x| x.query_keyframe == c.query_keyframe);
+                closures.extend(support.offer_weak(&config, &odometry, c, taken));
             }
             // Weak closures that left the window unconfirmed are rejected.
-            while weak
-                .front()
-                .is_some_and(|(w, _)| w.query_keyframe + config.consistency_window < job.keyframe)
-            {
-                if let Some((w, used)) = weak.pop_front() {
-                    if !used {
-                        rejected.push((w, Rejection::Geometry));
-                    }
-                }
-            }
+            rejected.extend(support.expire(&config, job.keyframe));
             indexed.push(IndexedKeyframe {
                 keyframe: job.keyframe,
                 frame: job.frame,
@@ -278,33 +262,6 @@ fn cosine(a: &[f32], b: &[f32]) -> f32 {
     } else {
         0.0
     }
-}
-
-/// Whether two closures agree through the odometry between their keyframes:
-/// `T_m1_q1 * T_q1_q2 = T_m1_m2 * T_m2_q2`.
-fn consistent(
-    config: &LoopClosureConfig,
-    odometry: &[radar_io::Pose2],
-    a: &LoopClosure,
-    b: &LoopClosure,
-) -> bool {
-    let get = |k: usize| odometry.get(k).copied();
-    let (Some(q1), Some(q2), Some(m1), Some(m2)) = (
-        get(a.query_keyframe),
-        get(b.query_keyframe),
-        get(a.match_keyframe),
-        get(b.match_keyframe),
-    ) else {
-        return false;
-    };
-    if a.query_keyframe == b.query_keyframe {
-        return false;
-    }
-    let lhs = a.pose * (q1.inverse() * q2);
-    let rhs = (m1.inverse() * m2) * b.pose;
-    let e = lhs.inverse() * rhs;
-    e.translation.vector.norm() <= config.consistency_max_error_m
-        && e.rotation.angle().abs() <= 2f64.to_radians()
 }
 
 struct Found {
