@@ -1,4 +1,18 @@
-//! `radar-slam run`: run the full SLAM pipeline on a dataset and write every output.
+//! `radar-slam run`: run the full SLAM pipeline on a dataset, or on scans arriving over
+//! shared memory, and write every output.
+//!
+//! Scan sources ([`ScanInput`]), one code path for both:
+//! - a dataset folder, decoded ahead on worker threads;
+//! - `--scans-from <service>`: an iceoryx2 scan service (a radar driver, or
+//!   `cargo run --release -p radar-ipc --example replay -- <dataset> <service> --rate 10`).
+//!   Outputs go to `-o` (default `radar-slam-out/<service>`); gt metrics only with
+//!   `--gt <gt/radar_odometry.csv>`. The run waits for the service, then ends at the
+//!   publisher's end-of-stream marker, when the publisher has gone and every scan it
+//!   delivered is processed, after `--idle-timeout` seconds without a scan (off by default),
+//!   at `--max-scans`, or on Ctrl-C; the outputs are written in every case. Scans the
+//!   publisher dropped because this run fell behind (live sensors, `Overflow::DropOldest`)
+//!   are counted from the sequence-number gaps and reported; a replay (`Overflow::Block`)
+//!   waits for the run instead and drops nothing.
 //!
 //! Outputs (DESIGN.md section 3), in the output folder:
 //! - `odometry.csv`: odometry `T_{k-1,k}` with covariance, gt format, written row by row;
@@ -20,12 +34,12 @@
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::OnceLock;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use radar_io::dataset::{Dataset, StreamOptions};
 use radar_io::gt::OdometryCsvWriter;
-use radar_io::{Pose2, StampedPose};
+use radar_io::{PolarScan, Pose2, RelativePose, StampedPose};
 use radar_slam::{Slam, SlamError, SlamResult};
 
 use crate::output::foxglove::{McapSink, Record};
@@ -42,9 +56,24 @@ use crate::output::summary::{self, SkippedScan, Summary};
 #[derive(clap::Args)]
 pub struct Args {
     /// Dataset folder in the Oxford layout (radar/<timestamp>.png, radar.timestamps, optional
-    /// gt/radar_odometry.csv).
-    pub dataset: PathBuf,
-    /// Output folder (created if needed). Default: `radar-slam-out/<dataset folder name>`.
+    /// gt/radar_odometry.csv). Not with `--scans-from`.
+    #[arg(required_unless_present = "scans_from", conflicts_with = "scans_from")]
+    pub dataset: Option<PathBuf>,
+    /// Read scans from this iceoryx2 scan service instead of a folder (see the module docs
+    /// for how the stream ends).
+    #[arg(long, value_name = "SERVICE")]
+    pub scans_from: Option<String>,
+    /// With `--scans-from`: ground truth (gt/radar_odometry.csv format) for the metrics and
+    /// the plot.
+    #[arg(long, value_name = "CSV", requires = "scans_from")]
+    pub gt: Option<PathBuf>,
+    /// With `--scans-from`: end after this many seconds without a scan (also while waiting
+    /// for the service to appear). Default: wait until the end-of-stream marker, the
+    /// publisher leaving or Ctrl-C.
+    #[arg(long, value_name = "SECONDS", requires = "scans_from")]
+    pub idle_timeout: Option<f64>,
+    /// Output folder (created if needed). Default: `radar-slam-out/<dataset folder name>`
+    /// (`radar-slam-out/<service>` with `--scans-from`, `/` replaced by `_`).
     #[arg(short, long)]
     pub output: Option<PathBuf>,
     /// Configuration file (TOML; `radar-slam config --print-default` shows every key).
@@ -67,16 +96,31 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(p) => RunConfig::read(p)?,
         None => RunConfig::default(),
     };
+    let input = match (&args.dataset, &args.scans_from) {
+        (Some(dataset), None) => ScanInput::Folder(dataset.clone()),
+        (None, Some(service)) => ScanInput::Shared {
+            service: service.clone(),
+            ground_truth: args.gt.clone(),
+            idle_timeout: args
+                .idle_timeout
+                .map(|s| {
+                    Duration::try_from_secs_f64(s)
+                        .map_err(|e| anyhow::anyhow!("--idle-timeout {s}: {e}"))
+                })
+                .transpose()?,
+        },
+        _ => anyhow::bail!("give either a dataset folder or --scans-from <service>"),
+    };
     let output = match &args.output {
         Some(o) => o.clone(),
-        None => default_output(&args.dataset),
+        None => default_output(&input),
     };
     let options = RunOptions {
         publish: args.publish.clone(),
         max_scans: args.max_scans,
         quiet: args.quiet,
     };
-    let outcome = run_dataset(&args.dataset, &output, &config, &options)?;
+    let outcome = run_input(&input, &output, &config, &options)?;
     println!("outputs in {}", output.display());
     if let Some(reason) = outcome.stop_reason {
         anyhow::bail!("{reason}");
@@ -84,13 +128,91 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn default_output(dataset: &Path) -> PathBuf {
-    let name = dataset
-        .canonicalize()
-        .ok()
-        .and_then(|p| p.file_name().map(|n| n.to_owned()))
-        .unwrap_or_else(|| "run".into());
+fn default_output(input: &ScanInput) -> PathBuf {
+    let name = match input {
+        ScanInput::Folder(dataset) => dataset
+            .canonicalize()
+            .ok()
+            .and_then(|p| p.file_name().map(|n| n.to_owned()))
+            .unwrap_or_else(|| "run".into()),
+        ScanInput::Shared { service, .. } => service.replace(['/', '\\'], "_").into(),
+    };
     PathBuf::from("radar-slam-out").join(name)
+}
+
+/// Where `run` takes its scans from.
+#[derive(Debug, Clone)]
+pub enum ScanInput {
+    /// A dataset folder in the Oxford layout (its gt, when present, gives the metrics).
+    Folder(PathBuf),
+    /// An iceoryx2 scan service (radar-ipc `ScanPublisher`).
+    Shared {
+        /// The service name.
+        service: String,
+        /// Ground truth in the gt/radar_odometry.csv format, for metrics and the plot.
+        ground_truth: Option<PathBuf>,
+        /// End after this long without a scan (also while waiting for the service);
+        /// `None`: wait for the end-of-stream marker, the publisher leaving or Ctrl-C.
+        idle_timeout: Option<Duration>,
+    },
+}
+
+/// One item of a scan source: where it is in the stream and the scan, or why it is unusable.
+struct SourceItem {
+    /// Dataset index, or the publisher's sequence number.
+    index: usize,
+    /// The scan's radar timestamp (first row), UNIX us; 0 when unknown.
+    radar_timestamp: i64,
+    scan: Result<PolarScan, String>,
+}
+
+/// What the run loop reads: a folder stream or a shared-memory stream.
+enum ScanSource<'a> {
+    Folder {
+        dataset: &'a Dataset,
+        stream: radar_io::dataset::ScanStream,
+    },
+    Shared(Box<radar_ipc::ScanStream>),
+}
+
+/// Why a source could not go on (the run stops, keeping the outputs for what it processed).
+struct SourceFailed(String);
+
+impl ScanSource<'_> {
+    /// The next scan; `Err` when the source failed for good.
+    fn next_item(&mut self) -> Option<Result<SourceItem, SourceFailed>> {
+        match self {
+            ScanSource::Folder { dataset, stream } => {
+                let (index, decoded) = stream.next()?;
+                Some(Ok(SourceItem {
+                    index,
+                    radar_timestamp: dataset.scans()[index].radar_timestamp,
+                    scan: decoded.map_err(|e| e.to_string()),
+                }))
+            }
+            ScanSource::Shared(stream) => {
+                let next = stream.next()?;
+                let index = stream.received() as usize + stream.dropped() as usize;
+                Some(match next {
+                    Ok(r) => Ok(SourceItem {
+                        index: r.sequence as usize,
+                        radar_timestamp: r.scan.first_timestamp(),
+                        scan: Ok(r.scan),
+                    }),
+                    // A malformed message: skipped, the stream goes on.
+                    Err(e) if stream.end().is_none() => Ok(SourceItem {
+                        index,
+                        radar_timestamp: 0,
+                        scan: Err(e.to_string()),
+                    }),
+                    Err(e) => Err(SourceFailed(format!(
+                        "--scans-from {}: {e}",
+                        stream.service()
+                    ))),
+                })
+            }
+        }
+    }
 }
 
 /// Options of [`run_dataset`] besides the configuration.
@@ -105,9 +227,14 @@ pub struct RunOptions {
 }
 
 /// Publishes poses over shared memory; a failure is reported once and publishing stops, the
-/// run goes on (a slow or absent subscriber never blocks: see radar-ipc).
+/// run goes on (a slow or absent subscriber never blocks: see radar-ipc). Measures its own
+/// cost, which the run reports next to its wall time.
 struct Publisher {
     inner: Option<radar_ipc::PosePublisher>,
+    /// Poses published.
+    sent: u64,
+    /// Time spent in `publish`.
+    spent: Duration,
 }
 
 impl Publisher {
@@ -119,14 +246,24 @@ impl Publisher {
             ),
             None => None,
         };
-        Ok(Publisher { inner })
+        Ok(Publisher {
+            inner,
+            sent: 0,
+            spent: Duration::ZERO,
+        })
     }
 
     fn publish(&mut self, kind: radar_ipc::PoseKind, pose: &StampedPose, progress: &Progress) {
         if let Some(p) = &self.inner {
-            if let Err(e) = p.publish(kind, pose) {
-                progress.println(&format!("pose publishing stopped: {e}"));
-                self.inner = None;
+            let start = Instant::now();
+            let sent = p.publish(kind, pose);
+            self.spent += start.elapsed();
+            match sent {
+                Ok(_) => self.sent += 1,
+                Err(e) => {
+                    progress.println(&format!("pose publishing stopped: {e}"));
+                    self.inner = None;
+                }
             }
         }
     }
@@ -167,19 +304,51 @@ pub fn run_dataset(
     config: &RunConfig,
     options: &RunOptions,
 ) -> anyhow::Result<RunOutcome> {
-    let dataset = Dataset::open(dataset_dir)?;
-    if dataset.is_empty() {
-        anyhow::bail!("{}: no radar scans (radar/*.png)", dataset_dir.display());
-    }
-    std::fs::create_dir_all(output).with_context(|| format!("{}", output.display()))?;
+    run_input(
+        &ScanInput::Folder(dataset_dir.to_path_buf()),
+        output,
+        config,
+        options,
+    )
+}
+
+/// Runs the pipeline over a scan source and writes every output into `output`.
+pub fn run_input(
+    input: &ScanInput,
+    output: &Path,
+    config: &RunConfig,
+    options: &RunOptions,
+) -> anyhow::Result<RunOutcome> {
     let say = |line: &str| {
         if !options.quiet {
             eprintln!("{line}");
         }
     };
-    for p in dataset.problems() {
-        say(&p.to_string());
-    }
+    let dataset = match input {
+        ScanInput::Folder(dir) => {
+            let dataset = Dataset::open(dir)?;
+            if dataset.is_empty() {
+                anyhow::bail!("{}: no radar scans (radar/*.png)", dir.display());
+            }
+            for p in dataset.problems() {
+                say(&p.to_string());
+            }
+            Some(dataset)
+        }
+        ScanInput::Shared { .. } => None,
+    };
+    let ground_truth: Option<Vec<RelativePose>> = match input {
+        ScanInput::Folder(_) => dataset
+            .as_ref()
+            .and_then(|d| d.ground_truth())
+            .map(<[RelativePose]>::to_vec),
+        ScanInput::Shared {
+            ground_truth: Some(csv),
+            ..
+        } => Some(radar_io::gt::read_odometry_csv(csv).context("--gt")?),
+        ScanInput::Shared { .. } => None,
+    };
+    std::fs::create_dir_all(output).with_context(|| format!("{}", output.display()))?;
     let interrupt_ok = install_interrupt_handler();
     INTERRUPTED.store(false, Ordering::SeqCst);
     if !interrupt_ok {
@@ -200,15 +369,44 @@ pub fn run_dataset(
         out.mcap_image_gain,
     );
 
-    let total = options
-        .max_scans
-        .map(|m| m.min(dataset.len()))
-        .unwrap_or(dataset.len());
-    let stream = dataset.stream(StreamOptions {
-        threads: out.decode_threads,
-        end: Some(total),
-        ..Default::default()
-    });
+    let (mut source, total) = match (&dataset, input) {
+        (Some(dataset), _) => {
+            let total = options
+                .max_scans
+                .map(|m| m.min(dataset.len()))
+                .unwrap_or(dataset.len());
+            let stream = dataset.stream(StreamOptions {
+                threads: out.decode_threads,
+                end: Some(total),
+                ..Default::default()
+            });
+            (ScanSource::Folder { dataset, stream }, total)
+        }
+        (
+            None,
+            ScanInput::Shared {
+                service,
+                idle_timeout,
+                ..
+            },
+        ) => {
+            let config = radar_ipc::ScanStreamConfig {
+                connect_timeout: *idle_timeout,
+                idle_timeout: *idle_timeout,
+                ..Default::default()
+            };
+            let stream = radar_ipc::ScanStream::new(service, config)
+                .with_context(|| format!("--scans-from {service}"))?
+                .stop_when(|| INTERRUPTED.load(Ordering::SeqCst));
+            say(&format!("waiting for scans on {service} ..."));
+            // Unknown length: the progress shows the count only.
+            (
+                ScanSource::Shared(Box::new(stream)),
+                options.max_scans.unwrap_or(0),
+            )
+        }
+        (None, ScanInput::Folder(_)) => unreachable!("a folder input always opens a dataset"),
+    };
     let mut progress = Progress::new(total, options.quiet);
     let mut publisher = Publisher::new(options.publish.as_deref(), out.publish_history)?;
     let mut corrections_dirty = false;
@@ -217,15 +415,40 @@ pub fn run_dataset(
     let mut interrupted = false;
     let mut trajectory_dirty = false;
     let mut last_time_us = 0;
+    let mut handled = 0usize;
     let started = Instant::now();
 
-    for (index, decoded) in stream {
+    loop {
         if INTERRUPTED.load(Ordering::SeqCst) {
             interrupted = true;
             progress.println("interrupted: finishing with the scans processed so far");
             break;
         }
-        let radar_timestamp = dataset.scans()[index].radar_timestamp;
+        if matches!(source, ScanSource::Shared(_))
+            && options.max_scans.is_some_and(|m| handled >= m)
+        {
+            break;
+        }
+        let item = match source.next_item() {
+            Some(Ok(item)) => item,
+            Some(Err(SourceFailed(reason))) => {
+                stop_reason = Some(reason);
+                break;
+            }
+            None => {
+                if INTERRUPTED.load(Ordering::SeqCst) {
+                    interrupted = true;
+                    progress.println("interrupted: finishing with the scans processed so far");
+                }
+                break;
+            }
+        };
+        handled += 1;
+        let SourceItem {
+            index,
+            radar_timestamp,
+            scan: decoded,
+        } = item;
         let mut skip = |reason: String, progress: &Progress| {
             progress.println(&format!(
                 "skipped scan {index} ({radar_timestamp}): {reason}"
@@ -239,7 +462,7 @@ pub fn run_dataset(
         let scan = match decoded {
             Ok(s) => s,
             Err(e) => {
-                skip(e.to_string(), &progress);
+                skip(e, &progress);
                 if skipped.len() > out.max_skipped_scans {
                     stop_reason = Some(too_many(skipped.len()));
                     break;
@@ -342,12 +565,39 @@ pub fn run_dataset(
         });
     }
     progress.finish();
+    // What the stream says about itself; disconnecting lets a blocked replayer go on.
+    let (scans_in_input, input_line) = match source {
+        ScanSource::Folder { dataset, .. } => (dataset.len(), None),
+        ScanSource::Shared(stream) => {
+            let seen = (stream.received() + stream.dropped()) as usize;
+            let ended = match stream.end() {
+                Some(end) => end.to_string(),
+                None => "stopped at --max-scans".to_string(),
+            };
+            let line = format!(
+                "scans from {}: {} received, {} dropped (published but never received), ended: {ended}",
+                stream.service(),
+                stream.received(),
+                stream.dropped()
+            );
+            (seen, Some(line))
+        }
+    };
     odometry_csv.finish()?;
     let result = slam.finish()?;
     for p in &result.trajectory {
         publisher.publish(radar_ipc::PoseKind::Optimised, p, &progress);
     }
     let wall_s = started.elapsed().as_secs_f64();
+    let publish_line = (publisher.sent > 0).then(|| {
+        let spent = publisher.spent.as_secs_f64();
+        format!(
+            "published {} poses: {:.2} us/pose, {:.4} % of the run's wall time",
+            publisher.sent,
+            spent * 1e6 / publisher.sent as f64,
+            100.0 * spent / wall_s.max(1e-9)
+        )
+    });
 
     // Final trajectory, closures and their lines.
     poses::write_trajectory_files(output, &result.trajectory)?;
@@ -372,7 +622,7 @@ pub fn run_dataset(
     }
 
     // Metrics against gt.
-    let (odometry_metrics, optimised_metrics) = match dataset.ground_truth() {
+    let (odometry_metrics, optimised_metrics) = match &ground_truth {
         Some(gt) => (
             metrics::evaluate_against(gt, &result.odometry)?,
             metrics::evaluate_against(gt, &poses::relative_poses(&result.trajectory))?,
@@ -386,13 +636,10 @@ pub fn run_dataset(
                 .map(|p| [p.pose.translation.vector.x, p.pose.translation.vector.y])
                 .collect()
         };
-        let gt = ground_truth_positions(&dataset, &result);
+        let gt = ground_truth_positions(&gt_by_timestamp(dataset.as_ref(), &ground_truth), &result);
         let title = format!(
             "{}: {} scans, {} loop closures",
-            dataset_dir
-                .file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_default(),
+            input_name(input),
             result.trajectory.len(),
             result.loop_closures.len()
         );
@@ -428,8 +675,11 @@ pub fn run_dataset(
     let processed = result.trajectory.len();
     let path: Vec<Pose2> = result.trajectory.iter().map(|p| p.pose).collect();
     let summary = Summary {
-        dataset: dataset_dir.display().to_string(),
-        scans_in_dataset: dataset.len(),
+        dataset: match input {
+            ScanInput::Folder(dir) => dir.display().to_string(),
+            ScanInput::Shared { service, .. } => format!("iceoryx2:{service}"),
+        },
+        scans_in_dataset: scans_in_input,
         scans_processed: processed,
         scans_skipped: skipped,
         interrupted: interrupted || stop_reason.is_some(),
@@ -446,6 +696,9 @@ pub fn run_dataset(
     };
     summary::write(&output.join("summary.json"), &summary)?;
     report(&summary);
+    for line in [input_line, publish_line].into_iter().flatten() {
+        println!("{line}");
+    }
     Ok(RunOutcome {
         summary,
         stop_reason,
@@ -512,14 +765,46 @@ fn segment(a: &Pose2, b: &Pose2) -> Option<([f64; 2], [f64; 2])> {
     Some(([a.x, a.y], [b.x, b.y]))
 }
 
+/// The input's name for the plot title: the dataset folder's or the service's.
+fn input_name(input: &ScanInput) -> String {
+    match input {
+        ScanInput::Folder(dir) => dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default(),
+        ScanInput::Shared { service, .. } => service.clone(),
+    }
+}
+
+/// Absolute gt pose of every scan, by radar timestamp: the dataset's trajectory, or for
+/// `--gt` the rows chained in file order (one contiguous chain).
+fn gt_by_timestamp(
+    dataset: Option<&Dataset>,
+    ground_truth: &Option<Vec<RelativePose>>,
+) -> std::collections::HashMap<i64, Pose2> {
+    if let Some(dataset) = dataset {
+        return dataset
+            .gt_trajectory()
+            .iter()
+            .map(|p| (p.radar_timestamp, p.pose))
+            .collect();
+    }
+    let Some(gt) = ground_truth.as_deref().filter(|g| !g.is_empty()) else {
+        return Default::default();
+    };
+    let stamps = std::iter::once(gt[0].destination_radar_timestamp)
+        .chain(gt.iter().map(|r| r.source_radar_timestamp));
+    stamps.zip(radar_io::se2::compose(gt)).collect()
+}
+
 /// Ground-truth positions of the processed scans, in the first processed scan's frame.
-fn ground_truth_positions(dataset: &Dataset, result: &SlamResult) -> Option<Vec<[f64; 2]>> {
-    let gt = dataset.gt_trajectory();
-    if gt.is_empty() {
+fn ground_truth_positions(
+    by_ts: &std::collections::HashMap<i64, Pose2>,
+    result: &SlamResult,
+) -> Option<Vec<[f64; 2]>> {
+    if by_ts.is_empty() {
         return None;
     }
-    let by_ts: std::collections::HashMap<i64, Pose2> =
-        gt.iter().map(|p| (p.radar_timestamp, p.pose)).collect();
     let first = result.trajectory.first()?;
     let origin = by_ts.get(&first.radar_timestamp)?.inverse();
     let out: Vec<[f64; 2]> = result
