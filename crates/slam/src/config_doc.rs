@@ -33,6 +33,7 @@ pub const DOCS: &[(&str, &str)] = &[
     ("loop_closure.proximity_min_similarity", "Proximity candidates need at least this embedding similarity."),
     ("loop_closure.weak_min_inlier_weight", "Weaker registrations (at least this inlier weight) are accepted only when two agree through odometry."),
     ("loop_closure.weak_max_residual_m", "Residual limit of such weak closures, metres."),
+    ("loop_closure.weak_max_offset_m", "Weak closures between keyframes farther apart than this are rejected, metres (less overlap, biased registration)."),
     ("loop_closure.weak_min_support", "A weak closure needs agreeing closures in the window against at least this many distinct earlier keyframes."),
     ("loop_closure.weak_support_distinct_matches", "Count support in distinct matched keyframes other than the closure's own (registrations against one old scan are one piece of evidence)."),
     ("loop_closure.strong_closures_support", "Accepted strong closures in the window count as support of weak ones."),

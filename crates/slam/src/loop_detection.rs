@@ -58,6 +58,12 @@ pub struct LoopClosureConfig {
     pub weak_min_inlier_weight: f64,
     /// Residual limit of such weak closures, metres. Default 0.36.
     pub weak_max_residual_m: f64,
+    /// Weak closures with the two keyframes farther apart than this are rejected (as
+    /// `Distance`), metres: the registration images overlap less as the offset grows and weak
+    /// registrations get biased. On the simulated 9 km traversal weak closures at 30-40 m
+    /// were 7 within 1 m / 3 degrees, 8 off by 1-5 m (three of them accepted, agreeing with
+    /// each other) and 9 false; below 30 m, 97 good and 2 off by 1-5 m. Default 30.0.
+    pub weak_max_offset_m: f64,
     /// A weak closure is accepted once closures in the window against at least this many
     /// distinct earlier keyframes (other than its own match) agree with it (pairs of wrong
     /// closures along similar streets do agree). Default 2.
@@ -102,6 +108,7 @@ impl Default for LoopClosureConfig {
             proximity_min_similarity: 0.9,
             weak_min_inlier_weight: 0.6,
             weak_max_residual_m: 0.36,
+            weak_max_offset_m: 30.0,
             weak_min_support: 2,
             weak_support_distinct_matches: true,
             strong_closures_support: true,
@@ -124,6 +131,7 @@ impl LoopClosureConfig {
             ("max_chi2", self.max_chi2),
             ("covariance_scale", self.covariance_scale),
             ("proximity_radius_m", self.proximity_radius_m),
+            ("weak_max_offset_m", self.weak_max_offset_m),
         ];
         for (key, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -351,10 +359,13 @@ fn detect<P: PlaceRecognition, S: PlaceSearch>(
                     && reg.residual_m <= config.max_residual_m;
                 let weak = reg.inlier_weight >= config.weak_min_inlier_weight
                     && reg.residual_m <= config.weak_max_residual_m;
-                if reg.pose.translation.vector.norm() > config.max_offset_m {
+                let offset_m = reg.pose.translation.vector.norm();
+                if offset_m > config.max_offset_m {
                     found.rejected.push((closure, Rejection::Distance));
                 } else if strong {
                     verified.push(closure);
+                } else if weak && offset_m > config.weak_max_offset_m {
+                    found.rejected.push((closure, Rejection::Distance));
                 } else if weak {
                     found.weak.push(closure);
                 } else {
@@ -374,4 +385,120 @@ fn detect<P: PlaceRecognition, S: PlaceSearch>(
     index.add(&description.embedding);
     found.embedding = description.embedding;
     Ok((description.place, found))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::components::{PlaceDescription, Registration};
+    use nalgebra::Matrix3;
+    use radar_io::{pose_from_xyyaw, PolarScan, Pose2};
+
+    /// Every keyframe looks the same; every registration returns `offset_m` ahead with the
+    /// given support (strong from 0.8).
+    struct Fixed {
+        offset_m: f64,
+        inlier_weight: f64,
+    }
+
+    impl PlaceRecognition for Fixed {
+        type Place = ();
+        fn describe(&mut self, _: &PolarScan) -> crate::Result<PlaceDescription<()>> {
+            Ok(PlaceDescription {
+                embedding: vec![1.0, 0.0],
+                place: (),
+            })
+        }
+        fn register(&mut self, _: &(), _: &()) -> crate::Result<Option<Registration>> {
+            Ok(Some(Registration {
+                pose: pose_from_xyyaw(self.offset_m, 0.0, 0.0),
+                covariance: Matrix3::identity() * 0.01,
+                inlier_weight: self.inlier_weight,
+                // Within the strong limit for strong support, the weak one otherwise.
+                residual_m: if self.inlier_weight >= 0.8 { 0.2 } else { 0.32 },
+            }))
+        }
+    }
+
+    struct All(usize);
+
+    impl PlaceSearch for All {
+        fn add(&mut self, _: &[f32]) {
+            self.0 += 1;
+        }
+        fn query(&self, _: &[f32], exclude_recent: usize, k: usize) -> Vec<(usize, f32)> {
+            (0..self.0.saturating_sub(exclude_recent))
+                .take(k)
+                .map(|i| (i, 1.0))
+                .collect()
+        }
+    }
+
+    fn scan() -> PolarScan {
+        PolarScan {
+            timestamps: vec![0; 4],
+            encoders: vec![0, 1400, 2800, 4200],
+            valid_bytes: vec![255; 4],
+            power: vec![0; 16],
+            bins: 4,
+            range_resolution: 0.0432,
+        }
+    }
+
+    fn detect_one(offset_m: f64, inlier_weight: f64) -> Found {
+        let config = LoopClosureConfig {
+            proximity_candidates: 0,
+            ..Default::default()
+        };
+        let mut recogniser = Fixed {
+            offset_m,
+            inlier_weight,
+        };
+        let old = IndexedKeyframe {
+            keyframe: 0,
+            frame: 0,
+            radar_timestamp: 0,
+            timestamp: 0,
+            estimate: Pose2::identity(),
+            path_m: 0.0,
+            embedding: vec![1.0, 0.0],
+        };
+        let job = KeyframeJob {
+            keyframe: 50,
+            frame: 400,
+            radar_timestamp: 100_000_000,
+            timestamp: 100_000_000,
+            edge: None,
+            scan: None,
+            estimate: Pose2::identity(),
+            path_m: 500.0,
+        };
+        let (_, found) = detect(
+            &config,
+            &mut recogniser,
+            &mut All(1),
+            &[old],
+            &[()],
+            &job,
+            &scan(),
+        )
+        .unwrap();
+        found
+    }
+
+    #[test]
+    fn weak_registrations_far_apart_are_rejected_strong_ones_are_not() {
+        let config = LoopClosureConfig::default();
+        let near = detect_one(config.weak_max_offset_m - 5.0, 0.65);
+        assert_eq!(near.weak.len(), 1);
+        let far = detect_one(config.weak_max_offset_m + 5.0, 0.65);
+        assert!(far.weak.is_empty());
+        assert_eq!(far.rejected.len(), 1);
+        assert_eq!(far.rejected[0].1, Rejection::Distance);
+        // A strong registration at the same offset is verified (within max_offset_m).
+        let strong = detect_one(config.weak_max_offset_m + 5.0, 0.9);
+        assert_eq!(strong.accepted.len(), 1);
+        let too_far = detect_one(config.max_offset_m + 1.0, 0.9);
+        assert_eq!(too_far.rejected[0].1, Rejection::Distance);
+    }
 }

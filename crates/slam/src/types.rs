@@ -38,7 +38,8 @@ pub struct LoopClosure {
 pub enum Rejection {
     /// Registration found too little support or too large a residual.
     Geometry,
-    /// The registered offset is farther than the radar could overlap.
+    /// The registered offset is farther than the radar could overlap (`max_offset_m`), or a
+    /// weak registration's farther than `weak_max_offset_m`.
     Distance,
     /// After optimisation the closure disagrees with the rest of the graph (chi-square test).
     Consistency,
