@@ -9,14 +9,16 @@ use radar_nn::{Expectation, LoadOptions, MaskModel, Representation};
 use crate::error::OdomError;
 use crate::mask::ImageMask;
 
-/// A single-input Cartesian mask model: `image *= model(image)`.
+/// A Cartesian mask model: single input (`image *= model(image)`) or dual input (the
+/// matched pair `(earlier, later)` in channels 0 and 1, each multiplied by its output
+/// channel).
 pub struct LearnedMask {
     model: MaskModel,
     input: Array4<f32>,
 }
 
 impl LearnedMask {
-    /// Loads `path` and checks that it is a single-input Cartesian mask model on the
+    /// Loads `path` and checks that it is a single- or dual-input Cartesian mask model on the
     /// matcher's grid (`resolution_m`, `width_px`); the error says what differs. ONNX
     /// Runtime is located as `radar_nn::ensure_onnxruntime` describes.
     pub fn load(path: &Path, resolution_m: f64, width_px: usize) -> Result<Self, OdomError> {
@@ -31,23 +33,15 @@ impl LearnedMask {
         };
         let model =
             MaskModel::load_with(path, &options).map_err(|e| OdomError::Mask(e.to_string()))?;
-        if model.channels() != 1 {
-            return Err(OdomError::Unsupported(format!(
-                "{}: dual-input (C = {}) mask models are not supported by the dense odometry; \
-                 export a single-input model",
-                path.display(),
-                model.channels()
-            )));
-        }
+        let channels = model.channels();
         Ok(Self {
             model,
-            input: Array4::zeros((1, 1, width_px, width_px)),
+            input: Array4::zeros((1, channels, width_px, width_px)),
         })
     }
-}
 
-impl ImageMask for LearnedMask {
-    fn apply(&mut self, image: &mut Array2<f32>) -> Result<(), OdomError> {
+    /// Copies `image` (clamped to `[0, 1]`) into input channel `c`, checking its size.
+    fn load_channel(&mut self, c: usize, image: &Array2<f32>) -> Result<(), OdomError> {
         let (h, w) = image.dim();
         if self.input.shape()[2..] != [h, w] {
             return Err(OdomError::InvalidInput(format!(
@@ -56,13 +50,50 @@ impl ImageMask for LearnedMask {
             )));
         }
         self.input
-            .slice_mut(s![0, 0, .., ..])
+            .slice_mut(s![0, c, .., ..])
             .zip_mut_with(image, |d, &v| *d = v.clamp(0.0, 1.0));
+        Ok(())
+    }
+
+    /// Runs the model on the loaded input and multiplies each image by its output channel.
+    fn run_into(&mut self, images: &mut [&mut Array2<f32>]) -> Result<(), OdomError> {
         let mask = self
             .model
             .run(&self.input)
             .map_err(|e| OdomError::Mask(e.to_string()))?;
-        image.zip_mut_with(&mask.slice(s![0, 0, .., ..]), |v, &m| *v *= m);
+        for (c, image) in images.iter_mut().enumerate() {
+            image.zip_mut_with(&mask.slice(s![0, c, .., ..]), |v, &m| *v *= m);
+        }
         Ok(())
+    }
+}
+
+impl ImageMask for LearnedMask {
+    fn apply(&mut self, image: &mut Array2<f32>) -> Result<(), OdomError> {
+        if self.inputs() != 1 {
+            return Err(OdomError::InvalidInput(
+                "a dual-input mask model masks a pair of scans, not one".into(),
+            ));
+        }
+        self.load_channel(0, image)?;
+        self.run_into(&mut [image])
+    }
+
+    fn inputs(&self) -> usize {
+        self.input.shape()[1]
+    }
+
+    fn apply_pair(
+        &mut self,
+        earlier: &mut Array2<f32>,
+        later: &mut Array2<f32>,
+    ) -> Result<(), OdomError> {
+        if self.inputs() == 1 {
+            self.apply(earlier)?;
+            return self.apply(later);
+        }
+        self.load_channel(0, earlier)?;
+        self.load_channel(1, later)?;
+        self.run_into(&mut [earlier, later])
     }
 }

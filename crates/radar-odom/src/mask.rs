@@ -83,9 +83,30 @@ impl Default for ClassicalMaskConfig {
 
 /// A mask that works on the Cartesian image (the hook for learned masks): multiplies the
 /// `w x w` image of power in `[0, 1]` by a mask in `[0, 1]`, in place.
+///
+/// A single-input mask looks at each scan alone ([`Self::apply`]); a dual-input mask
+/// ([`Self::inputs`] = 2) looks at the pair being matched and masks both together
+/// ([`Self::apply_pair`]), so the same scan is masked differently as the later image of one
+/// match and the earlier image of the next.
 pub trait ImageMask: Send {
-    /// Applies the mask to one Cartesian image.
+    /// Applies the mask to one Cartesian image (single-input masks).
     fn apply(&mut self, image: &mut Array2<f32>) -> Result<(), OdomError>;
+
+    /// Scans the mask looks at together: 1 (default) or 2 (earlier, later).
+    fn inputs(&self) -> usize {
+        1
+    }
+
+    /// Masks the pair `(earlier, later)` of one match in place. The default masks each
+    /// image alone with [`Self::apply`].
+    fn apply_pair(
+        &mut self,
+        earlier: &mut Array2<f32>,
+        later: &mut Array2<f32>,
+    ) -> Result<(), OdomError> {
+        self.apply(earlier)?;
+        self.apply(later)
+    }
 }
 
 /// Writes the masked power (`power / 255`, or 0 where masked out) of bins

@@ -103,11 +103,16 @@ pub struct DenseOdometry {
     previous: Option<Stamp>,
     last_motion: Option<(Pose2, TimestampUs)>,
     last_match: Option<MatchResult>,
+    /// Dual-input masks only: the previous scan's image before the image mask, and scratch
+    /// for the current one (a dual mask sees each scan twice, paired differently).
+    pair_previous: Array2<f32>,
+    pair_earlier: Array2<f32>,
+    pair_pending: Array2<f32>,
 }
 
 impl DenseOdometry {
-    /// Builds the matcher for `config`; a `learned` mask loads its ONNX model (which must
-    /// be a single-input Cartesian model on the matcher's grid).
+    /// Builds the matcher for `config`; a `learned` mask loads its ONNX model (a single- or
+    /// dual-input Cartesian model on the matcher's grid).
     pub fn new(config: DenseOdometryConfig) -> Result<Self, OdomError> {
         if let MaskConfig::Learned { model } = &config.mask {
             config.validate()?;
@@ -148,6 +153,11 @@ impl DenseOdometry {
             None => None,
         };
         let w = matcher.width_px();
+        let pair = if image_mask.as_ref().is_some_and(|m| m.inputs() == 2) {
+            (w, w)
+        } else {
+            (0, 0)
+        };
         Ok(Self {
             config,
             matcher,
@@ -160,6 +170,9 @@ impl DenseOdometry {
             previous: None,
             last_motion: None,
             last_match: None,
+            pair_previous: Array2::zeros(pair),
+            pair_earlier: Array2::zeros(pair),
+            pair_pending: Array2::zeros(pair),
         })
     }
 
@@ -178,7 +191,9 @@ impl DenseOdometry {
         self.last_match.as_ref()
     }
 
-    /// The masked Cartesian image of the last scan processed (`w x w`, SDK layout).
+    /// The masked Cartesian image of the last scan processed (`w x w`, SDK layout); with a
+    /// dual-input mask, as the later image of its match (the first scan: before the image
+    /// mask).
     pub fn last_image(&self) -> &Array2<f32> {
         &self.image
     }
@@ -190,8 +205,14 @@ impl DenseOdometry {
         self.last_match = None;
     }
 
+    /// Whether the image mask looks at scan pairs (a dual-input model).
+    fn dual(&self) -> bool {
+        self.image_mask.as_ref().is_some_and(|m| m.inputs() == 2)
+    }
+
     /// Masks and converts `scan` into [`Self::last_image`] (motion-compensated with the
-    /// previous estimate's velocity when configured).
+    /// previous estimate's velocity when configured). A dual-input image mask is applied
+    /// later, to the pair, by [`Self::process`].
     pub fn prepare(&mut self, scan: &PolarScan) -> Result<(), OdomError> {
         scan.validate(Path::new("<scan>"))?;
         let res = self.config.matcher.resolution_m;
@@ -241,7 +262,7 @@ impl DenseOdometry {
             }
             grid.convert(&self.polar, &mut self.image)?;
         }
-        if let Some(m) = self.image_mask.as_mut() {
+        if let Some(m) = self.image_mask.as_mut().filter(|m| m.inputs() == 1) {
             m.apply(&mut self.image)?;
         }
         Ok(())
@@ -257,7 +278,11 @@ impl DenseOdometry {
             mid: scan.mid_timestamp(),
         };
         let Some(prev) = self.previous else {
-            self.matcher.set_reference(&self.image)?;
+            if self.dual() {
+                self.pair_previous.assign(&self.image);
+            } else {
+                self.matcher.set_reference(&self.image)?;
+            }
             self.previous = Some(stamp);
             return Ok(None);
         };
@@ -274,7 +299,21 @@ impl DenseOdometry {
         } else {
             None
         };
-        let m = self.matcher.match_next(&self.image, prior.as_ref())?;
+        let m = match self.image_mask.as_mut().filter(|m| m.inputs() == 2) {
+            Some(mask) => {
+                // mask the pair together, then match it; the unmasked image is kept for
+                // the next pair only once the match succeeded
+                self.pair_earlier.assign(&self.pair_previous);
+                self.pair_pending.assign(&self.image);
+                mask.apply_pair(&mut self.pair_earlier, &mut self.image)?;
+                let m =
+                    self.matcher
+                        .match_images(&self.pair_earlier, &self.image, prior.as_ref())?;
+                std::mem::swap(&mut self.pair_previous, &mut self.pair_pending);
+                m
+            }
+            None => self.matcher.match_next(&self.image, prior.as_ref())?,
+        };
         self.previous = Some(stamp);
         self.last_motion = Some((m.pose, dt));
         self.last_match = Some(m);

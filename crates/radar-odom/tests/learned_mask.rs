@@ -49,10 +49,61 @@ fn learned_mask_model_runs_in_the_odometry_and_misfits_are_clear_errors() {
         .expect("wrong width must fail");
     println!("{e}");
     assert!(matches!(e, OdomError::Mask(_)));
-    let mut dual = cfg;
+    dual_mask_sees_the_pair(&cfg, &models.join("mask_dual.onnx"));
+}
+
+/// The dual test model (`scripts/make_test_models.py`) masks the later image with
+/// `sigmoid(-2 x0 + 5 x1 - 1)`, `x0` the earlier image and `x1` the later one: the odometry
+/// must feed it the matched pair in that order, and still find the motion.
+fn dual_mask_sees_the_pair(cfg: &DenseOdometryConfig, model: &std::path::Path) {
+    let mut dual = cfg.clone();
     dual.mask = MaskConfig::Learned {
-        model: models.join("mask_dual.onnx"),
+        model: model.to_path_buf(),
     };
-    let e = DenseOdometry::new(dual).err().expect("dual must fail");
-    assert!(e.to_string().contains("dual"), "{e}");
+    let mut odo = DenseOdometry::new(dual).unwrap();
+    let mut raw = DenseOdometry::new(DenseOdometryConfig {
+        mask: MaskConfig::Raw,
+        ..cfg.clone()
+    })
+    .unwrap();
+    let world = World::random(22, 400, 60.0);
+    let poses = [
+        Pose2::identity(),
+        Pose2::new(nalgebra::Vector2::new(1.5, 0.1), (-0.8f64).to_radians()),
+        Pose2::new(nalgebra::Vector2::new(3.1, 0.1), (-1.4f64).to_radians()),
+    ];
+    let mut earlier: Option<ndarray::Array2<f32>> = None;
+    for (k, pose) in poses.iter().enumerate() {
+        let scan = world.scan(pose, 1500, 250_000 * k as i64);
+        let r = odo.process(&scan).unwrap();
+        raw.process(&scan).unwrap();
+        let later = raw.last_image().clone();
+        if let (Some(x0), Some(r)) = (earlier.as_ref(), r) {
+            let mut worst = 0.0f32;
+            for ((&a, &b), &got) in x0.iter().zip(&later).zip(odo.last_image()) {
+                let (a, b) = (a.clamp(0.0, 1.0), b.clamp(0.0, 1.0));
+                let want = later_value(a, b);
+                worst = worst.max((got - want).abs());
+            }
+            assert!(worst < 1e-5, "scan {k}: dual mask off by {worst}");
+            let truth = poses[k - 1].inverse() * pose;
+            let (x, y, yaw) = xyyaw(&r.pose);
+            let (tx, ty, tyaw) = xyyaw(&truth);
+            println!(
+                "dual: ({x:.3}, {y:.3}, {:.3} deg) vs ({tx:.3}, {ty:.3}, {:.3} deg)",
+                yaw.to_degrees(),
+                tyaw.to_degrees()
+            );
+            assert!(((x - tx).powi(2) + (y - ty).powi(2)).sqrt() < 0.12);
+            assert!((yaw - tyaw).to_degrees().abs() < 0.25);
+        } else {
+            assert!(r.is_none());
+        }
+        earlier = Some(later);
+    }
+}
+
+/// The later image's value after the dual test model: `x1 * sigmoid(-2 x0 + 5 x1 - 1)`.
+fn later_value(x0: f32, x1: f32) -> f32 {
+    x1 / (1.0 + (-(-2.0 * x0 + 5.0 * x1 - 1.0)).exp())
 }
