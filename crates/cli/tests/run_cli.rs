@@ -249,7 +249,12 @@ fn the_mcap_opens_in_python_with_the_expected_channels_and_counts() {
     let s = summary(&out);
     let n = s["scans_processed"].as_u64().unwrap();
     let expect = [
-        ("/radar/image", "foxglove.CompressedImage", Some(n)),
+        // One image every output.mcap_image_every_scans (default 4) scans.
+        (
+            "/radar/image",
+            "foxglove.CompressedImage",
+            Some(n.div_ceil(4)),
+        ),
         ("/slam/pose", "foxglove.PoseInFrame", Some(n)),
         ("/slam/odometry_pose", "foxglove.PoseInFrame", Some(n)),
         ("/radar/keypoints", "foxglove.PointCloud", Some(n)),

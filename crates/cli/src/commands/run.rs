@@ -363,11 +363,7 @@ pub fn run_input(
     } else {
         None
     };
-    let mut imager = ScanImager::new(
-        out.mcap_image_width_px,
-        out.mcap_image_resolution_m,
-        out.mcap_image_gain,
-    );
+    let mut imager = ScanImager::from_config(out);
 
     let (mut source, total) = match (&dataset, input) {
         (Some(dataset), _) => {

@@ -15,7 +15,9 @@ use serde::{Deserialize, Serialize};
 pub struct OutputConfig {
     /// Write `run.mcap` (Foxglove). Default true.
     pub mcap: bool,
-    /// Put a Cartesian scan image into the MCAP every this many scans (0: never). Default 1.
+    /// Put a Cartesian scan image into the MCAP every this many scans (0: never). Default 4
+    /// (1 Hz at the Navtech's 4 Hz: the images are most of the file and of the writer's
+    /// work; 1 gives every scan, about 4x the file size).
     pub mcap_image_every_scans: usize,
     /// Width and height of that image, pixels. Default 256.
     pub mcap_image_width_px: usize,
@@ -23,6 +25,10 @@ pub struct OutputConfig {
     pub mcap_image_resolution_m: f64,
     /// Display gain: pixel = min(255, power / 255 * gain * 255). Default 3.0.
     pub mcap_image_gain: f64,
+    /// The image's noise floor, as a percentile of its pixels, is subtracted and the rest
+    /// stretched to 0..255 (0: no floor). Default 75.0 (most of a radar image is background;
+    /// the PNG gets about half as large).
+    pub mcap_image_noise_percentile: f64,
     /// Publish the keyframe trajectory (foxglove.PosesInFrame) every this many scans, and at
     /// the end. Default 40 (10 s at 4 Hz).
     pub mcap_trajectory_every_scans: usize,
@@ -47,10 +53,11 @@ impl Default for OutputConfig {
     fn default() -> Self {
         OutputConfig {
             mcap: true,
-            mcap_image_every_scans: 1,
+            mcap_image_every_scans: 4,
             mcap_image_width_px: 256,
             mcap_image_resolution_m: 0.5,
             mcap_image_gain: 3.0,
+            mcap_image_noise_percentile: 75.0,
             mcap_trajectory_every_scans: 40,
             mcap_max_keypoints: 500,
             plot: true,
@@ -78,6 +85,10 @@ impl OutputConfig {
             if !(v.is_finite() && v > 0.0) {
                 anyhow::bail!("output.{key} must be > 0, got {v}");
             }
+        }
+        let p = self.mcap_image_noise_percentile;
+        if !(0.0..=100.0).contains(&p) {
+            anyhow::bail!("output.mcap_image_noise_percentile must be in 0..=100, got {p}");
         }
         if self.decode_threads == 0 {
             anyhow::bail!("output.decode_threads must be >= 1");
@@ -136,7 +147,7 @@ const OUTPUT_DOCS: &[(&str, &str)] = &[
     ("output.mcap", "Write run.mcap (Foxglove)."),
     (
         "output.mcap_image_every_scans",
-        "A Cartesian scan image every this many scans (0: never).",
+        "A Cartesian scan image every this many scans (0: never; 4 = 1 Hz at 4 Hz).",
     ),
     (
         "output.mcap_image_width_px",
@@ -149,6 +160,10 @@ const OUTPUT_DOCS: &[(&str, &str)] = &[
     (
         "output.mcap_image_gain",
         "Display gain: pixel = min(255, power * gain).",
+    ),
+    (
+        "output.mcap_image_noise_percentile",
+        "Subtract this percentile of the image's pixels (its noise floor), stretch the rest (0: none).",
     ),
     (
         "output.mcap_trajectory_every_scans",
