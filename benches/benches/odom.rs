@@ -1,5 +1,5 @@
 //! Dense odometry speed: exact (whole volume) and fast mode side by side on the same real
-//! scans, 0.4 m/px, +-50 m, 61 yaw candidates; then a speed/accuracy table over resolution
+//! scans, 0.4 m/px, +-50 m, 61 yaw candidates (and fast mode with motion compensation); then a speed/accuracy table over resolution
 //! and yaw step on the 10 real pairs (like the thesis' Fig. 5).
 //!
 //! `cargo bench -p radar-benches --bench odom -- --warm-up-time 1 --measurement-time 3`
@@ -62,8 +62,16 @@ fn bench_odometry(c: &mut Criterion) {
     };
     let mut group = c.benchmark_group("dense_odometry_0.4m_50m_61rot");
     group.sample_size(10);
-    for (name, mode) in [("exact", MatchMode::Exact), ("fast", MatchMode::Fast)] {
-        let mut odo = DenseOdometry::new(config(mode, 0.4, std::f64::consts::PI / 360.0)).unwrap();
+    for (name, mode, compensate) in [
+        ("exact", MatchMode::Exact, false),
+        ("fast", MatchMode::Fast, false),
+        ("fast_motion_compensated", MatchMode::Fast, true),
+    ] {
+        let mut cfg = config(mode, 0.4, std::f64::consts::PI / 360.0);
+        if compensate {
+            cfg.motion_compensation = Some(Default::default());
+        }
+        let mut odo = DenseOdometry::new(cfg).unwrap();
         let mut i = 0usize;
         // streaming over the real sequence (wrapping around), one scan per iteration
         group.bench_function(name, |b| {

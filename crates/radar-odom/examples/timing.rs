@@ -14,6 +14,9 @@ fn main() {
             let mut cfg = DenseOdometryConfig::default();
             cfg.matcher.mode = mode;
             cfg.mask = mask.clone();
+            if std::env::var("MC").is_ok() {
+                cfg.motion_compensation = Some(Default::default());
+            }
             cfg.matcher.fast.theta_half_window = std::env::var("HW")
                 .ok()
                 .and_then(|v| v.parse().ok())

@@ -226,8 +226,10 @@ struct ScanTiming {
 }
 
 impl ScanTiming {
+    /// Timing of `scan` whose polar data holds the first `bins` bins of every row.
     fn new(
         scan: &PolarScan,
+        bins: usize,
         velocity: &Velocity,
         reference_us: TimestampUs,
     ) -> Result<Self, MotionError> {
@@ -261,7 +263,7 @@ impl ScanTiming {
             .collect();
         Ok(ScanTiming {
             rows,
-            bins: scan.bins,
+            bins,
             range_resolution: scan.range_resolution,
             az0: azimuths[0],
             az_step,
@@ -344,8 +346,9 @@ impl MotionCompensatedGrid {
         Ok(out)
     }
 
-    /// Converts polar values `polar` (`rows x bins` of `scan`'s layout, e.g. a masked power)
-    /// into `out` (replaced by a `(w, w)` array if it has another shape), each pixel being a
+    /// Converts polar values `polar` (row-major `rows x b` in `scan`'s layout, e.g. a
+    /// masked power: the first `b <= bins` bins of every row, farther ones count as 0) into
+    /// `out` (replaced by a `(w, w)` array if it has another shape), each pixel being a
     /// position in the sensor frame at `reference_us`.
     pub fn convert_into<T: PolarSample>(
         &self,
@@ -355,7 +358,9 @@ impl MotionCompensatedGrid {
         reference_us: TimestampUs,
         out: &mut Array2<f32>,
     ) -> Result<(), MotionError> {
-        if polar.len() != scan.rows() * scan.bins {
+        let rows = scan.rows().max(1);
+        let bins = polar.len() / rows;
+        if polar.len() != rows * bins || bins > scan.bins || bins == 0 {
             return Err(MotionError::Mismatch(format!(
                 "polar data has {} values, the scan is {} rows x {} bins",
                 polar.len(),
@@ -369,7 +374,7 @@ impl MotionCompensatedGrid {
         } else {
             Velocity::zero()
         };
-        let timing = ScanTiming::new(scan, &velocity, reference_us)?;
+        let timing = ScanTiming::new(scan, bins, &velocity, reference_us)?;
         let moving = velocity != Velocity::zero();
         let iterations = if moving { self.config.iterations } else { 0 };
         let w = self.cartesian.width_px;
@@ -381,10 +386,20 @@ impl MotionCompensatedGrid {
         let crossover = self.cartesian.interpolate_crossover;
         let dst = out.as_slice_mut().expect("standard layout");
         let angles = &self.pixel_angles;
+        // pixels whose return would lie beyond the data (allowing for the motion during
+        // the sweep) are 0 without the search
+        let sweep_s = (scan.last_timestamp() - scan.first_timestamp()).max(0) as f64 * 1e-6;
+        let reach = (bins as f64 + 1.0) * timing.range_resolution
+            + velocity.vx.hypot(velocity.vy) * sweep_s;
+        let reach2 = reach * reach;
         dst.par_chunks_mut(w).enumerate().for_each(|(i, row_out)| {
             let x = (c - i as f64) * res;
             for (j, o) in row_out.iter_mut().enumerate() {
                 let q = (x, (j as f64 - c) * res);
+                if q.0 * q.0 + q.1 * q.1 > reach2 {
+                    *o = 0.0;
+                    continue;
+                }
                 let q_angle = angles[i * w + j];
                 // find the row whose pose sees q at that row's own azimuth
                 let mut p = q;

@@ -95,8 +95,10 @@ pub struct DenseOdometry {
     matcher: DenseMatcher,
     grid: Option<PolarToCartesian>,
     compensated: Option<MotionCompensatedGrid>,
-    /// Full-range masked polar power, range-smoothed (motion-compensated path only).
+    /// Masked polar power out to the compensated image's reach, range-smoothed
+    /// (motion-compensated path only), and a row of scratch for the smoothing.
     polar_full: Vec<f32>,
+    row_scratch: Vec<f32>,
     image_mask: Option<Box<dyn ImageMask>>,
     polar: Vec<f32>,
     image: Array2<f32>,
@@ -164,6 +166,7 @@ impl DenseOdometry {
             grid: None,
             compensated,
             polar_full: Vec::new(),
+            row_scratch: Vec::new(),
             image_mask,
             polar: Vec::new(),
             image: Array2::zeros((w, w)),
@@ -227,21 +230,22 @@ impl DenseOdometry {
         };
         let near = (self.config.min_range_m / scan.range_resolution).ceil() as usize;
         if let Some(mc) = &self.compensated {
-            // full-range masked polar, box-averaged along range over one pixel (the
-            // compensated conversion samples bins bilinearly)
-            let bins = scan.bins;
-            self.polar_full.resize(scan.rows() * bins, 0.0);
-            apply_polar_mask(&self.config.mask, scan, 0, bins, &mut self.polar_full)?;
-            let pool = ((res / scan.range_resolution).round() as usize).max(1);
-            let mut row_buf = vec![0.0f32; bins];
-            for row in self.polar_full.chunks_exact_mut(bins) {
-                row[..near.min(bins)].fill(0.0);
-                box_average(row, pool, &mut row_buf);
-            }
+            // the same masked bins as the plain path (so both see the same returns),
+            // box-averaged along range over one pixel (the compensated conversion samples
+            // bins bilinearly)
             let velocity = match self.last_motion {
                 Some((p, dt)) if dt > 0 => Velocity::from_relative_pose(&p, dt as f64 * 1e-6),
                 _ => Velocity::zero(),
             };
+            let bins = grid.used_bins().min(scan.bins);
+            self.polar_full.resize(scan.rows() * bins, 0.0);
+            apply_polar_mask(&self.config.mask, scan, 0, bins, &mut self.polar_full)?;
+            let pool = ((res / scan.range_resolution).round() as usize).max(1);
+            self.row_scratch.resize(bins, 0.0);
+            for row in self.polar_full.chunks_exact_mut(bins) {
+                row[..near.min(bins)].fill(0.0);
+                box_average(row, pool, &mut self.row_scratch);
+            }
             mc.convert_into(
                 scan,
                 &self.polar_full,
