@@ -1,13 +1,16 @@
 //! Scan input over shared memory (issue 8): a dataset folder replayed through a scan service
 //! arrives scan for scan identical to reading the folder, at 10x real time with nothing
-//! dropped, and a slow consumer slows the replay down instead of losing scans.
+//! dropped, and a slow consumer slows the replay down instead of losing scans; a live-like
+//! source (`Overflow::DropOldest`) keeps time instead and the consumer counts what it lost.
 
 use std::path::Path;
 use std::time::Duration;
 
 use radar_io::{Dataset, PolarScan};
 use radar_ipc::replay::{replay_dataset, ReplayOptions, ReplayReport};
-use radar_ipc::{Overflow, ScanPublisher, ScanSubscriber};
+use radar_ipc::{
+    Overflow, ScanPublisher, ScanStream, ScanStreamConfig, ScanSubscriber, StreamEnd, SCAN_BUFFER,
+};
 
 fn unique_service(test: &str) -> String {
     let nanos = std::time::SystemTime::now()
@@ -124,5 +127,63 @@ fn real_oxford_scans_replay_unchanged() {
         report.wall_s,
         report.speed(),
         report.late
+    );
+}
+
+#[test]
+fn a_live_source_keeps_time_and_a_slow_consumer_counts_the_scans_it_lost() {
+    let dir = tempfile::tempdir().unwrap();
+    let n = 16;
+    let dataset = synthetic_dataset(dir.path(), n);
+    let service = unique_service("live");
+    let mut publisher = ScanPublisher::new(&service, Overflow::DropOldest).unwrap();
+    let config = ScanStreamConfig {
+        connect_timeout: Some(Duration::from_secs(10)),
+        idle_timeout: Some(Duration::from_secs(20)),
+        ..ScanStreamConfig::default()
+    };
+    let mut stream = ScanStream::new(&service, config).unwrap();
+    stream.connect_now().unwrap();
+    // 40x real time: a scan every 6.25 ms; the consumer needs 30 ms per scan.
+    let (report, received) = std::thread::scope(|s| {
+        let replay = s.spawn(|| {
+            let options = ReplayOptions {
+                speed: 40.0,
+                ..ReplayOptions::default()
+            };
+            replay_dataset(&dataset, &mut publisher, &options).unwrap()
+        });
+        let mut received = Vec::new();
+        for r in stream.by_ref() {
+            received.push(r.unwrap());
+            std::thread::sleep(Duration::from_millis(30));
+        }
+        (replay.join().unwrap(), received)
+    });
+    assert_eq!(
+        stream.end(),
+        Some(StreamEnd::EndOfStream {
+            published: n as u64
+        })
+    );
+    assert_eq!(stream.received() as usize, received.len());
+    assert_eq!(stream.received() + stream.dropped(), n as u64);
+    // The consumer alone would take n x 30 ms = 480 ms; it fell behind by far more than its
+    // buffer, so scans were lost (at least n - the scans it read during the replay - buffer).
+    assert!(stream.dropped() > 0, "{report:?}");
+    assert!(received.len() >= SCAN_BUFFER);
+    // The replay kept (about) its own pace instead of waiting for the consumer.
+    assert!(report.wall_s < 0.4, "the live source waited: {report:?}");
+    // What did arrive is in order and intact.
+    for pair in received.windows(2) {
+        assert!(pair[0].sequence < pair[1].sequence);
+    }
+    for r in &received {
+        assert!(r.scan == dataset.read_scan(r.sequence as usize).unwrap());
+    }
+    eprintln!(
+        "{report:?}: {} received, {} dropped",
+        stream.received(),
+        stream.dropped()
     );
 }

@@ -3,13 +3,14 @@
 //!
 //! ```text
 //! cargo run --release -p radar-ipc --example replay -- <dataset> <service> \
-//!     [--rate <N>|max] [--drop] [--max-scans <N>] [--wait <seconds>] [--no-end]
+//!     [--rate <N>|max] [--drop] [--buffer <scans>] [--max-scans <N>] [--wait <seconds>] [--no-end]
 //! ```
 //! - `--rate`: multiple of real time (default 1; `max` = as fast as the consumer goes).
 //! - Back-pressure: by default nothing is dropped: the replay waits when the consumer's
 //!   buffer is full (`Overflow::Block`) and reports how many scans went out late. `--drop`
 //!   behaves like a live sensor instead: the replay keeps time and a slow consumer loses its
-//!   oldest scans (it counts them from the gaps in the sequence numbers).
+//!   oldest scans (it counts them from the gaps in the sequence numbers). `--buffer`: scans
+//!   each consumer buffers (default `SCAN_BUFFER` = 4).
 //! - Waits up to `--wait` seconds (default 10) for a consumer before the first scan.
 //! - After the last scan it sends the end-of-stream marker (`--no-end`: it does not, and
 //!   the consumer ends when it sees the publisher gone or on its idle timeout).
@@ -19,15 +20,16 @@
 use std::time::Duration;
 
 use radar_ipc::replay::{replay_dataset, ReplayOptions};
-use radar_ipc::{Overflow, ScanPublisher};
+use radar_ipc::{Overflow, ScanPublisher, SCAN_BUFFER};
 
-const USAGE: &str = "usage: replay <dataset> <service> [--rate <N>|max] [--drop] [--max-scans <N>] [--wait <seconds>] [--no-end]";
+const USAGE: &str = "usage: replay <dataset> <service> [--rate <N>|max] [--drop] [--buffer <scans>] [--max-scans <N>] [--wait <seconds>] [--no-end]";
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
     let mut positional = Vec::new();
     let mut options = ReplayOptions::default();
     let mut overflow = Overflow::Block;
+    let mut buffer = SCAN_BUFFER;
     while let Some(arg) = args.next() {
         let mut value = || {
             args.next()
@@ -41,6 +43,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 }
             }
             "--drop" => overflow = Overflow::DropOldest,
+            "--buffer" => buffer = value()?.parse()?,
             "--max-scans" => options.max_scans = Some(value()?.parse()?),
             "--wait" => {
                 options.wait_for_subscriber = Some(Duration::from_secs_f64(value()?.parse()?))
@@ -58,10 +61,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         return Err(USAGE.into());
     };
     let dataset = radar_io::Dataset::open(dataset.as_str())?;
-    let mut publisher = ScanPublisher::new(service, overflow)?;
+    let mut publisher = ScanPublisher::with_buffer(service, overflow, buffer)?;
     let total = options.max_scans.unwrap_or(usize::MAX).min(dataset.len());
     eprintln!(
-        "replaying {total} scans into {service} at {}x real time ({overflow:?}) ...",
+        "replaying {total} scans into {service} at {}x real time ({overflow:?}, {buffer} buffered) ...",
         options.speed
     );
     let report = replay_dataset(&dataset, &mut publisher, &options)?;

@@ -35,7 +35,9 @@ pub const MAX_ROWS: usize = 512;
 /// Most range bins per row a scan message holds (Oxford: 3768).
 pub const MAX_BINS: usize = 4096;
 
-/// Scans each subscriber buffers.
+/// Scans each subscriber buffers by default ([`ScanPublisher::new`]; about 8.4 MB of shared
+/// memory per consumer). At 4 Hz that is 1 s of slack for a live consumer, at 10x real time
+/// 100 ms; [`ScanPublisher::with_buffer`] sets another depth.
 pub const SCAN_BUFFER: usize = 4;
 
 /// One polar scan in shared memory (`#[repr(C)]`, fixed size ~2.1 MB; only `rows` x `bins`
@@ -110,9 +112,19 @@ impl ScanPublisher {
     /// # Errors
     /// As [`crate::PosePublisher::new`].
     pub fn new(service: &str, overflow: Overflow) -> Result<Self> {
+        Self::with_buffer(service, overflow, SCAN_BUFFER)
+    }
+
+    /// As [`ScanPublisher::new`] with `buffer` scans buffered per consumer (at least 1; each
+    /// takes ~2.1 MB of shared memory per consumer): under [`Overflow::DropOldest`] a deeper
+    /// buffer absorbs longer stalls of the consumer before a scan is lost.
+    ///
+    /// # Errors
+    /// As [`crate::PosePublisher::new`].
+    pub fn with_buffer(service: &str, overflow: Overflow, buffer: usize) -> Result<Self> {
         let config = ChannelConfig {
             history: 0,
-            subscriber_buffer: SCAN_BUFFER,
+            subscriber_buffer: buffer.max(1),
             max_subscribers: 2,
             overflow,
         };

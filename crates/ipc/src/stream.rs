@@ -378,6 +378,21 @@ mod tests {
     }
 
     #[test]
+    fn a_deeper_buffer_keeps_more_of_a_stalled_consumers_scans() {
+        let service = unique("deeper");
+        let mut publisher = ScanPublisher::with_buffer(&service, Overflow::DropOldest, 10).unwrap();
+        let mut stream = ScanStream::new(&service, quick()).unwrap();
+        stream.connect_now().unwrap();
+        for k in 0..20 {
+            publisher.publish(&scan(k)).unwrap();
+        }
+        publisher.end_of_stream().unwrap();
+        // 10 buffered: 9 scans and the marker.
+        assert_eq!(sequences(&mut stream), (11..20).collect::<Vec<u64>>());
+        assert_eq!(stream.dropped(), 11);
+    }
+
+    #[test]
     fn block_never_drops_however_slow_the_consumer() {
         let service = unique("block");
         let mut publisher = ScanPublisher::new(&service, Overflow::Block).unwrap();
