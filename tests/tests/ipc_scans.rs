@@ -111,6 +111,7 @@ fn a_slow_consumer_slows_the_replay_instead_of_losing_scans() {
         report.wall_s > 0.2,
         "replay did not wait for the consumer: {report:?}"
     );
+    assert_eq!(report.late, 0, "nothing is late at the consumer's pace");
 }
 
 #[test]

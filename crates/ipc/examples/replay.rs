@@ -64,8 +64,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut publisher = ScanPublisher::with_buffer(service, overflow, buffer)?;
     let total = options.max_scans.unwrap_or(usize::MAX).min(dataset.len());
     eprintln!(
-        "replaying {total} scans into {service} at {}x real time ({overflow:?}, {buffer} buffered) ...",
-        options.speed
+        "replaying {total} scans into {service} at {} ({overflow:?}, {buffer} buffered) ...",
+        if options.speed.is_finite() {
+            format!("{}x real time", options.speed)
+        } else {
+            "the consumer's pace".to_string()
+        }
     );
     let report = replay_dataset(&dataset, &mut publisher, &options)?;
     println!(

@@ -52,7 +52,8 @@ pub struct ReplayReport {
     /// Recording time covered (last minus first radar timestamp), seconds.
     pub recording_s: f64,
     /// Scans whose send started later than their due time by more than one scan period
-    /// (the consumer or the decoder could not keep up with `speed`).
+    /// (the consumer or the decoder could not keep up with `speed`; the replay catches up,
+    /// so the overall speed can still be met). Always 0 at infinite speed.
     pub late: usize,
 }
 
@@ -120,7 +121,7 @@ pub fn replay_dataset(
         let now = start.elapsed();
         if let Some(wait) = due.checked_sub(now) {
             std::thread::sleep(wait);
-        } else if i > 0 {
+        } else if i > 0 && options.speed.is_finite() {
             let period = (entry.radar_timestamp - entries[i - 1].radar_timestamp) as f64 * 1e-6
                 / options.speed;
             if (now - due).as_secs_f64() > period {
