@@ -184,7 +184,8 @@ pub struct SensorConfig {
     /// Closest range at which the sensor sees anything (the roof-mounted beam passes over
     /// nearer objects), metres. Default 4.5.
     pub min_range_m: f64,
-    /// Power of a normal-incidence concrete wall at 10 m, in output bytes. Default 104.
+    /// Power of a normal-incidence concrete wall at 10 m, in output bytes. Default 116
+    /// (fitted with the other defaults to the real scans' percentiles and range bands).
     pub reference_wall_byte: f64,
     /// Bytes per decade of power in the logarithmic output (`byte = k log10(power)`).
     /// Default 20.3 (fits the quantisation steps 6, 9, 12, 14, 15, 17... of the real sensor).
@@ -212,7 +213,7 @@ impl Default for SensorConfig {
             packet_phase: 2,
             range_exponent: 2.0,
             min_range_m: 4.5,
-            reference_wall_byte: 104.0,
+            reference_wall_byte: 116.0,
             bytes_per_decade: 20.3,
             max_byte: 136,
             range_psf_fwhm_bins: 6.0,
@@ -309,26 +310,26 @@ pub enum DistortionTime {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct WorldConfig {
-    /// Fraction of road frontage with building facades (rest: fences, hedges, open). Default 0.65.
+    /// Fraction of road frontage with building facades (rest: fences, hedges, open). Default 0.5.
     pub facade_fraction: f64,
     /// Fraction of road frontage that is open (parks, wide junctions, car parks). Default 0.1.
     pub open_fraction: f64,
     /// Facade setback from the road centre line, metres. Default [8.0, 14.0].
     pub facade_setback_m: [f64; 2],
-    /// Mean spacing of poles and signs along each side, metres. Default 28.0.
+    /// Mean spacing of poles and signs along each side, metres. Default 15.0.
     pub pole_spacing_m: f64,
-    /// Probability that a stretch of kerb has parked cars. Default 0.35.
+    /// Probability that a stretch of kerb has parked cars. Default 0.6.
     pub parked_car_fraction: f64,
     /// Mean spacing of roadside trees where there are trees, metres. Default 14.0.
     pub tree_spacing_m: f64,
     /// Weak ground clutter scatterers per 100 m^2 near roads. Default 4.0.
     pub clutter_density: f64,
-    /// Background buildings (beyond the frontage) per hectare within 200 m of a road. Default 3.0.
+    /// Background buildings (beyond the frontage) per hectare within 200 m of a road. Default 6.0.
     pub background_density: f64,
     /// Distributed ground clutter (verges, lawns, kerbs, rough ground) off the roads:
     /// peak power per bin (at 25 m, where the beam meets the ground) relative to a
     /// concrete wall at 10 m, linear, scaled by the patchy clutter map (0 disables).
-    /// Default 0.001.
+    /// Default 0.0005 (more makes open ground glow, unlike the real scans).
     pub ground_clutter: f64,
     /// Side length of the ray-casting grid cells, metres. Default 4.0.
     pub grid_cell_m: f64,
@@ -337,15 +338,15 @@ pub struct WorldConfig {
 impl Default for WorldConfig {
     fn default() -> Self {
         WorldConfig {
-            facade_fraction: 0.65,
+            facade_fraction: 0.5,
             open_fraction: 0.1,
             facade_setback_m: [8.0, 14.0],
-            pole_spacing_m: 28.0,
-            parked_car_fraction: 0.35,
+            pole_spacing_m: 15.0,
+            parked_car_fraction: 0.6,
             tree_spacing_m: 14.0,
             clutter_density: 4.0,
-            background_density: 3.0,
-            ground_clutter: 0.001,
+            background_density: 6.0,
+            ground_clutter: 0.0005,
             grid_cell_m: 4.0,
         }
     }
@@ -464,10 +465,15 @@ impl TrafficConfig {
 #[serde(default)]
 pub struct ArtefactConfig {
     /// Mean noise power (linear units where `byte = k log10(power)`; below 2 the output is
-    /// an exact zero). Default 3.0 (about 45% zeros in empty range).
+    /// an exact zero). Default 2.5 (about 50% zeros in empty range, as the real sensor).
     pub noise_power: f64,
-    /// Standard deviation of the per-row log noise level (natural log). Default 0.2.
+    /// Standard deviation of the per-row log noise level (natural log). Default 0.08 (the
+    /// real rows' far-range means vary little).
     pub noise_row_sigma: f64,
+    /// Independent looks averaged in the receiver noise (its power is Gamma distributed
+    /// with this shape; returns from the scene keep fully developed speckle). Default 2
+    /// (fits the real sensor's far-range histogram: 51% zeros, 20% sixes, 12% nines).
+    pub noise_looks: usize,
     /// Depth over which returns from structure behind a surface decay (window recesses,
     /// interiors, foliage: walls look thick, as on the real sensor), metres.
     /// Default 0.4 (0 disables).
@@ -491,8 +497,9 @@ pub struct ArtefactConfig {
 impl Default for ArtefactConfig {
     fn default() -> Self {
         ArtefactConfig {
-            noise_power: 3.3,
-            noise_row_sigma: 0.2,
+            noise_power: 2.5,
+            noise_row_sigma: 0.08,
+            noise_looks: 2,
             volume_tail_m: 0.4,
             housing_peak_byte: 46.0,
             range_sidelobe_db: 40.0,
@@ -531,6 +538,12 @@ impl ArtefactConfig {
             }
         };
         nonneg("noise_power", self.noise_power)?;
+        if !(1..=16).contains(&self.noise_looks) {
+            return Err(SimError::Config(format!(
+                "artefacts.noise_looks = {}: need 1..=16",
+                self.noise_looks
+            )));
+        }
         nonneg("noise_row_sigma", self.noise_row_sigma)?;
         nonneg("housing_peak_byte", self.housing_peak_byte)?;
         nonneg("volume_tail_m", self.volume_tail_m)?;

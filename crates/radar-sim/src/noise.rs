@@ -77,6 +77,30 @@ impl SpeckleBank {
             *o = a * a + b * b;
         }
     }
+
+    /// Unit-mean receiver-noise multipliers averaged over independent looks: the mean of
+    /// the powers of bank slices at one position per key (Gamma distributed with shape
+    /// `keys.len()`: the sensor averages noise over several chirps, while the speckle of a
+    /// static scene stays the same from chirp to chirp).
+    pub fn looks_into(&self, keys: &[u64], out: &mut [f32]) {
+        let mask = self.values.len() - 1;
+        let n = keys.len().max(1) as f32;
+        out.fill(0.0);
+        for &k in keys {
+            let s = (rng::mix(k) as usize) & mask;
+            let end = (s + out.len()).min(mask + 1);
+            let (head, tail) = out.split_at_mut(end - s);
+            for (o, v) in head.iter_mut().zip(&self.values[s..end]) {
+                *o += v[0] * v[0] + v[1] * v[1];
+            }
+            for (o, v) in tail.iter_mut().zip(&self.values) {
+                *o += v[0] * v[0] + v[1] * v[1];
+            }
+        }
+        for o in out.iter_mut() {
+            *o /= n;
+        }
+    }
 }
 
 /// Power to output byte: `0` below 2, else `min(max, floor(k log10(floor(p))))`.
@@ -156,6 +180,29 @@ mod tests {
             num / den
         };
         assert!(corr(1) > 0.8 && corr(20).abs() < 0.1);
+    }
+
+    #[test]
+    fn noise_looks_average_to_a_narrower_unit_mean_distribution() {
+        let bank = SpeckleBank::new(1 << 16, 6.0, 2);
+        let (mut one, mut two) = (vec![0f32; 1 << 16], vec![0f32; 1 << 16]);
+        bank.looks_into(&[11], &mut one);
+        bank.looks_into(&[11, 12], &mut two);
+        let stats = |v: &[f32]| {
+            let m = v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64;
+            let var = v.iter().map(|&x| (x as f64 - m).powi(2)).sum::<f64>() / v.len() as f64;
+            (m, var)
+        };
+        let ((m1, v1), (m2, v2)) = (stats(&one), stats(&two));
+        assert!(
+            (m1 - 1.0).abs() < 0.05 && (m2 - 1.0).abs() < 0.05,
+            "{m1} {m2}"
+        );
+        // exponential: variance 1; mean of two independent looks: 1/2
+        assert!(
+            (v1 - 1.0).abs() < 0.1 && (v2 - 0.5).abs() < 0.06,
+            "{v1} {v2}"
+        );
     }
 
     #[test]

@@ -87,7 +87,17 @@ pub(crate) struct SensorModel {
     ground_clutter: f64,
     /// Range sidelobe envelope `(8 / d)^1.5` for `d` = 8, 9, ... bins.
     range_side_kernel: Vec<f32>,
+    /// Receiver gain of the bins inside the minimum range (`(k / k_min)^4`, then 1).
+    near_gain: Vec<f32>,
+    /// Largest illuminated-area factor of a grazing surface return.
+    area_gain_max: f64,
+    /// Exponent of the beam-width growth of the illuminated area with range (1: the beam
+    /// covers `r dtheta` of a wall, so surfaces fade as `r^(1 - range_exponent)`).
+    surface_area_exponent: f64,
 }
+
+/// Range at which surface returns are calibrated (`reference_wall_byte`), metres.
+const SURFACE_REFERENCE_RANGE_M: f64 = 10.0;
 
 /// First bin offset of the range sidelobes (inside it, the main lobe dominates).
 const RANGE_SIDELOBE_START: isize = 8;
@@ -160,7 +170,14 @@ impl SensorModel {
         let range_side_kernel = (RANGE_SIDELOBE_START..400)
             .map(|d| (RANGE_SIDELOBE_START as f32 / d as f32).powf(1.5))
             .collect();
+        let k_min = sensor.min_range_m / sensor.range_resolution_m;
+        let near_gain = (0..(k_min.ceil() as usize).min(sensor.bins))
+            .map(|k| ((k as f64 + 0.5) / k_min).min(1.0).powi(4) as f32)
+            .collect();
         SensorModel {
+            near_gain,
+            area_gain_max: 16.0,
+            surface_area_exponent: 1.0,
             tail_decay,
             ground_clutter,
             range_side_kernel,
@@ -324,11 +341,14 @@ impl SensorModel {
         if let Some((vt, cos, rem, through)) = vehicle {
             if tr > 1e-4 && vt < max_range {
                 let m = Material::Metal;
-                let e = tr * self.range_power(vt, m.props().reflectivity * m.incidence_gain(cos));
+                let (extent, area) = self.footprint(vt, cos, rem);
+                let e = tr
+                    * area
+                    * self.range_power(vt, m.props().reflectivity * m.incidence_gain(cos));
                 hits.push(Hit {
                     range: vt as f32,
                     energy: e as f32,
-                    extent: self.footprint(vt, cos, rem),
+                    extent,
                     tail: m.props().volume as f32,
                     moving: true,
                 });
@@ -354,13 +374,24 @@ impl SensorModel {
         (hits, end as f32)
     }
 
-    /// Range extent (bins) of a ray's footprint on a surface: the surface length it covers
-    /// (`r dtheta / cos`, at most what is left of the surface) projected on the ray.
-    fn footprint(&self, r: f64, cos: f64, remaining: f64) -> f32 {
+    /// Range extent (bins) of a ray's footprint on a surface, and its illuminated-area
+    /// factor. The footprint is the surface length the ray covers (`r dtheta / cos`, at
+    /// most what is left of the surface) projected on the ray; the return from a rough
+    /// surface grows with the illuminated area, so its energy is scaled by that length
+    /// relative to the normal-incidence footprint `r dtheta` (1 at normal incidence; up to
+    /// `1 / cos` along a long wall at grazing incidence, as the corridor of a street).
+    fn footprint(&self, r: f64, cos: f64, remaining: f64) -> (f32, f64) {
         let dtheta = self.daz / self.sensor.rays_per_azimuth as f64;
         let c = cos.clamp(0.02, 1.0);
-        let along = (r * dtheta / c).min(remaining);
-        ((along * (1.0 - c * c).sqrt()) / self.sensor.range_resolution_m).min(600.0) as f32
+        let normal = r * dtheta;
+        let along = (normal / c).min(remaining);
+        let extent =
+            ((along * (1.0 - c * c).sqrt()) / self.sensor.range_resolution_m).min(600.0) as f32;
+        let grazing = (along / normal.max(1e-9)).clamp(1.0, self.area_gain_max);
+        (
+            extent,
+            grazing * (r / SURFACE_REFERENCE_RANGE_M).powf(self.surface_area_exponent),
+        )
     }
 
     /// Static returns along the ray for `t` in `[t0, t1]`, starting with two-way
@@ -384,7 +415,9 @@ impl SensorModel {
         let noise = self.artefacts.noise_power;
         f.world.cast(o, d, t0, t1, |h, surf| {
             let props = surf.material.props();
+            let (extent, area) = self.footprint(h.t, h.cos_incidence, h.remaining_m);
             let e = tr
+                * area
                 * self.range_power(
                     h.t,
                     props.reflectivity * surf.material.incidence_gain(h.cos_incidence),
@@ -392,7 +425,7 @@ impl SensorModel {
             hits.push(Hit {
                 range: h.t as f32,
                 energy: e as f32,
-                extent: self.footprint(h.t, h.cos_incidence, h.remaining_m),
+                extent,
                 tail: props.volume as f32,
                 moving: false,
             });
@@ -648,6 +681,11 @@ impl SensorModel {
                 }
             }
         }
+        // the receiver's high-pass range gain suppresses everything inside the minimum
+        // range (sidelobes and PSF tails of the nearest returns included)
+        for (v, &g) in ext.iter_mut().zip(&self.near_gain) {
+            *v *= g;
+        }
         // per-row randomness
         let mut rng = rng::stream(
             f.seed,
@@ -672,12 +710,19 @@ impl SensorModel {
             ],
             &mut speckle,
         );
+        // receiver noise: independent per row, averaged over looks
+        let mut noise_mult = vec![0f32; bins];
+        let look_keys: Vec<u64> = (0..a.noise_looks.max(1) as u64)
+            .map(|l| rng::mix(row_key(ii) ^ (0x9e37_79b9 + l)))
+            .collect();
+        self.bank.looks_into(&look_keys, &mut noise_mult);
         let saturated = rng.gen::<f64>() < a.saturated_row_probability;
         let dropped = rng.gen::<f64>() < a.dropped_row_probability;
         let (b0, b1) = (rng.gen_range(70.0..92.0f64), rng.gen_range(25.0..45.0f64));
         let mut out = vec![0u8; bins];
         for (k, &x) in speckle.iter().enumerate() {
-            let mut p = (ext[k] + n_row) * x + pt[k] + self.housing[k] * (0.6 + 0.4 * x);
+            let mut p =
+                ext[k] * x + n_row * noise_mult[k] + pt[k] + self.housing[k] * (0.6 + 0.4 * x);
             if saturated {
                 let b = b0 + (b1 - b0) * k as f64 / bins as f64;
                 p += self.quant.power_of_byte(b) as f32 * x;

@@ -249,4 +249,14 @@ impl Simulator {
     pub fn scans_parallel(&self, range: std::ops::Range<usize>) -> Vec<SimScan> {
         range.into_par_iter().map(|k| self.scan(k)).collect()
     }
+
+    /// The scans with the given indices synthesised in parallel, in the given order.
+    /// Indices at or beyond [`Simulator::len`] are skipped.
+    pub fn scans_parallel_at(&self, indices: &[usize]) -> Vec<SimScan> {
+        indices
+            .par_iter()
+            .filter(|&&k| k < self.scans)
+            .map(|&k| self.scan(k))
+            .collect()
+    }
 }

@@ -21,13 +21,14 @@ pub enum Material {
     Glass,
     /// Railings, containers, vans and buses: very strong, specular, opaque.
     Metal,
-    /// Car bodies: strong and specular, but the roof-mounted beam partly passes over them.
+    /// Car bodies: strong and specular, but the roof-mounted beam mostly passes over them.
     Car,
     /// Low garden walls: like brick, but the beam partly passes over them.
     LowWall,
-    /// Wooden fences: weak, partly transparent.
+    /// Wooden fences: weak, partly transparent (low: the roof-mounted beam passes over).
     Wood,
-    /// Hedges and tree canopies: weak diffuse clutter, mostly transparent.
+    /// Hedges and tree canopies: weak diffuse clutter, mostly transparent (the real data
+    /// was recorded in January: bare trees).
     Vegetation,
     /// Kerbs, bins, bollards, grass tufts: very weak diffuse clutter.
     Clutter,
@@ -55,10 +56,10 @@ impl Material {
             Material::Brick => (0.7, 0.3, 0.0, 0.06),
             Material::Glass => (0.5, 0.85, 0.25, 0.15),
             Material::Metal => (2.5, 0.8, 0.0, 0.02),
-            Material::Car => (2.0, 0.7, 0.5, 0.05),
+            Material::Car => (2.0, 0.7, 0.85, 0.05),
             Material::LowWall => (0.5, 0.3, 0.6, 0.05),
-            Material::Wood => (0.25, 0.2, 0.35, 0.06),
-            Material::Vegetation => (0.06, 0.0, 0.8, 0.3),
+            Material::Wood => (0.25, 0.2, 0.6, 0.06),
+            Material::Vegetation => (0.06, 0.0, 0.96, 0.3),
             Material::Clutter => (0.04, 0.0, 0.95, 0.0),
         };
         MaterialProps {
@@ -323,8 +324,10 @@ mod tests {
                 && (ts[1] - 10.0).abs() < 1e-9
                 && (ts[2] - 20.0).abs() < 1e-9
         );
+        // two-way through one bush
         let tr = w.transmission([0.0, 0.0], [1.0, 0.0], 0.0, 8.0);
-        assert!((tr - 0.64).abs() < 1e-9, "{tr}");
+        let one_way = Material::Vegetation.props().transmission;
+        assert!((tr - one_way * one_way).abs() < 1e-9 && tr < 1.0, "{tr}");
         assert_eq!(w.transmission([0.0, 0.0], [1.0, 0.0], 0.0, 15.0), 0.0);
         // a ray missing everything
         let mut n = 0;

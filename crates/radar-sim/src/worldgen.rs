@@ -271,6 +271,77 @@ fn box_corners(c: [f64; 2], h: f64, len: f64, wid: f64) -> [[f64; 2]; 4] {
     ]
 }
 
+/// The shape of an urban building along a road: front setback `d` and `depth` (metres),
+/// front material, and the number of front pieces (small protrusions between them).
+#[derive(Clone, Copy)]
+struct FacadeSpec {
+    d: f64,
+    depth: f64,
+    front: Material,
+    pieces: usize,
+}
+
+/// An urban building from arc length `s` to `s + w` along `road` on `side`: a front facade
+/// in `pieces` parts joined by short stubs, with facade details, and closed sides and back.
+fn facade_building(
+    road: &Polyline,
+    side: f64,
+    s: f64,
+    w: f64,
+    spec: FacadeSpec,
+    rng: &mut impl Rng,
+) -> Proposal {
+    let FacadeSpec {
+        d,
+        depth,
+        front,
+        pieces,
+    } = spec;
+    let sides = if front == Material::Glass {
+        Material::Concrete
+    } else {
+        front
+    };
+    let mut p = Proposal::default();
+    let mut prev: Option<[f64; 2]> = None;
+    let mut first = [0.0; 2];
+    for k in 0..pieces {
+        let sa = s + w * k as f64 / pieces as f64;
+        let sb = s + w * (k + 1) as f64 / pieces as f64;
+        let dk = d + rng.gen_range(-0.5..0.5);
+        let a = local(road, sa, dk, side);
+        let b = local(road, sb, dk, side);
+        if let Some(q) = prev {
+            p.segment(q, a, sides);
+        } else {
+            first = a;
+        }
+        p.segment(a, b, front);
+        let road_side = local(road, 0.5 * (sa + sb), 0.0, side);
+        let spec = Details {
+            out: 0.25,
+            spacing: (0.6, 2.0),
+            rcs: (0.1, 3.0),
+        };
+        p.details(a, b, road_side, spec, rng);
+        prev = Some(b);
+    }
+    let last = prev.unwrap_or(first);
+    let back_a = local(road, s, d + depth, side);
+    let back_b = local(road, s + w, d + depth, side);
+    p.segment(last, back_b, sides);
+    p.segment(back_b, back_a, sides);
+    p.segment(back_a, first, sides);
+    // interior footprint
+    for i in 0..=(w as usize) {
+        for j in 0..=(depth as usize) {
+            p.footprint
+                .push(local(road, s + i as f64, d + 0.5 + j as f64, side));
+        }
+    }
+    p
+}
+
 enum Zone {
     Urban,
     Residential,
@@ -369,51 +440,34 @@ impl Generator<'_> {
                 4..=7 => Material::Concrete,
                 _ => Material::Glass,
             };
-            let sides = if front == Material::Glass {
-                Material::Concrete
-            } else {
-                front
+            let spec = FacadeSpec {
+                d,
+                depth,
+                front,
+                pieces: rng.gen_range(1..=3usize),
             };
-            let mut p = Proposal::default();
-            // front facade in 1-3 pieces with small protrusions, joined by short stubs
-            let pieces = rng.gen_range(1..=3usize);
-            let mut prev: Option<[f64; 2]> = None;
-            let mut first = [0.0; 2];
-            for k in 0..pieces {
-                let sa = s + w * k as f64 / pieces as f64;
-                let sb = s + w * (k + 1) as f64 / pieces as f64;
-                let dk = d + rng.gen_range(-0.5..0.5);
-                let a = local(road, sa, dk, side);
-                let b = local(road, sb, dk, side);
-                if let Some(q) = prev {
-                    p.segment(q, a, sides);
-                } else {
-                    first = a;
-                }
-                p.segment(a, b, front);
-                let road_side = local(road, 0.5 * (sa + sb), 0.0, side);
-                let spec = Details {
-                    out: 0.25,
-                    spacing: (0.8, 2.5),
-                    rcs: (0.05, 1.5),
-                };
-                p.details(a, b, road_side, spec, rng);
-                prev = Some(b);
-            }
-            let last = prev.unwrap_or(first);
-            let back_a = local(road, s, d + depth, side);
-            let back_b = local(road, s + w, d + depth, side);
-            p.segment(last, back_b, sides);
-            p.segment(back_b, back_a, sides);
-            p.segment(back_a, first, sides);
-            // interior footprint
-            for i in 0..=((w / 1.0) as usize) {
-                for j in 0..=((depth / 1.0) as usize) {
-                    p.footprint
-                        .push(local(road, s + i as f64, d + 0.5 + j as f64, side));
+            // near junctions and other plots the full building may not fit: a shallower
+            // one, then half-width ones (corner buildings), keep the frontage continuous
+            let placed = [(s, w, depth), (s, w, 6.0)]
+                .into_iter()
+                .any(|(sa, wa, da)| {
+                    let p =
+                        facade_building(road, side, sa, wa, FacadeSpec { depth: da, ..spec }, rng);
+                    self.place_in_group(p, ROAD_CLEARANCE_M + 1.0, true, group)
+                });
+            if !placed && w >= 8.0 {
+                for sa in [s, s + 0.5 * w] {
+                    let p = facade_building(
+                        road,
+                        side,
+                        sa,
+                        0.5 * w,
+                        FacadeSpec { depth: 6.0, ..spec },
+                        rng,
+                    );
+                    self.place_in_group(p, ROAD_CLEARANCE_M + 1.0, true, group);
                 }
             }
-            self.place_in_group(p, ROAD_CLEARANCE_M + 1.0, true, group);
             s += w;
             // driveway or alley gap
             if rng.gen::<f64>() < 0.25 {
@@ -476,7 +530,7 @@ impl Generator<'_> {
             let mut p = Proposal::default();
             let corners = box_corners(c, h, w, depth);
             p.closed_box(corners, m, m);
-            p.box_details(corners, (1.5, 4.0), (0.03, 0.4), rng);
+            p.box_details(corners, (1.0, 3.0), (0.05, 1.0), rng);
             self.place(p, ROAD_CLEARANCE_M + 1.0, true);
             s += w + rng.gen_range(2.0..7.0);
         }
@@ -547,11 +601,10 @@ impl Generator<'_> {
                 let (_, h) = road.at(s + 2.2);
                 let c = local(road, s + 2.2, 5.4, side);
                 let mut p = Proposal::default();
-                p.closed_box(
-                    box_corners(c, h, 4.4, 1.8),
-                    Material::Metal,
-                    Material::Metal,
-                );
+                let corners = box_corners(c, h, 4.4, 1.8);
+                p.closed_box(corners, Material::Car, Material::Car);
+                // wheels, wheel arches, mirrors, number plates: strong at any aspect
+                p.box_details(corners, (0.8, 1.8), (0.3, 4.0), rng);
                 self.place(p, ROAD_CLEARANCE_M, true);
             }
             s += 4.4 + rng.gen_range(0.8..3.0);
@@ -603,7 +656,7 @@ impl Generator<'_> {
             let mut p = Proposal::default();
             let corners = box_corners(c, h, len, wid);
             p.closed_box(corners, m, m);
-            p.box_details(corners, (2.0, 5.0), (0.03, 0.5), rng);
+            p.box_details(corners, (1.0, 3.0), (0.1, 2.0), rng);
             self.place(p, 10.0, true);
         }
     }
