@@ -2,16 +2,20 @@
 //!
 //! A registration below the strong thresholds is only accepted when other closures found
 //! within `consistency_window` query keyframes agree with it through the odometry between
-//! them (the cycle `T_m1_q1 * T_q1_q2 = T_m1_m2 * T_m2_q2`). Support is counted in *distinct
-//! earlier keyframes*, never the weak closure's own match: two registrations against the same
-//! earlier scan share that scan's ambiguity (a symmetric intersection fools both the same
-//! way), so they are one piece of evidence, not two. Accepted strong closures in the window
-//! count as support too.
+//! them (the cycle `T_m1_q1 * T_q1_q2 = T_m1_m2 * T_m2_q2`), and (by default) at least one of
+//! them is a strong closure: weak registrations alone never open a new link between two parts
+//! of the map, they only add to a link a strong registration made.
 //!
-//! Why (simulated 9 km traversal along Oxford full_seq_1, session 2): the only false closures
-//! accepted were weak closures of query keyframes 1516, 1518 and 1520, all matched to keyframe
-//! 22, 72 m and 92 degrees off, which "supported" each other; true weak closures are supported
-//! by registrations against several different old keyframes.
+//! Support is counted in *distinct earlier keyframes*, never the weak closure's own match:
+//! two registrations against the same earlier scan share that scan's ambiguity (a symmetric
+//! intersection fools both the same way), so they are one piece of evidence, not two.
+//!
+//! Why (simulated 9 km traversal along Oxford full_seq_1, session 2): weak closures that
+//! confirmed each other were the only false closures accepted, in two forms: queries 1516,
+//! 1518 and 1520 all matched to keyframe 22 (72 m / 92 degrees off), and, with support
+//! counted per distinct keyframe, an aliased street: queries 1574-1586 against the
+//! consecutive old keyframes 52-56, all consistently 225 m / 80 degrees off. No strong
+//! registration was false (none of about 450 over three runs).
 
 use std::collections::{BTreeSet, VecDeque};
 
@@ -53,14 +57,12 @@ impl SupportWindow {
             .filter(|(_, (other, _))| independent_agreement(config, odometry, other, &closure))
             .map(|(i, _)| i)
             .collect();
-        let agreeing_strong: Vec<&LoopClosure> = if config.strong_closures_support {
-            self.strong
-                .iter()
-                .filter(|s| independent_agreement(config, odometry, s, &closure))
-                .collect()
-        } else {
-            Vec::new()
-        };
+        let agreeing_strong: Vec<&LoopClosure> = self
+            .strong
+            .iter()
+            .filter(|s| independent_agreement(config, odometry, s, &closure))
+            .collect();
+        let anchored = !config.weak_needs_strong_anchor || !agreeing_strong.is_empty();
         let matches = agreeing_weak
             .iter()
             .map(|&i| &self.weak[i].0)
@@ -71,7 +73,7 @@ impl SupportWindow {
         } else {
             matches.count()
         };
-        let confirmed = support >= config.weak_min_support;
+        let confirmed = anchored && support >= config.weak_min_support;
         let mut out = Vec::new();
         if confirmed {
             for i in agreeing_weak {
@@ -198,7 +200,18 @@ mod tests {
         odometry: &[Pose2],
         offers: Vec<LoopClosure>,
     ) -> Vec<LoopClosure> {
+        anchored_by(config, odometry, &[], offers)
+    }
+
+    /// As [`accepted`] with strong closures in the window first.
+    fn anchored_by(
+        config: &LoopClosureConfig,
+        odometry: &[Pose2],
+        strong: &[LoopClosure],
+        offers: Vec<LoopClosure>,
+    ) -> Vec<LoopClosure> {
         let mut window = SupportWindow::default();
+        window.add_strong(strong);
         let mut out: Vec<LoopClosure> = Vec::new();
         for c in offers {
             window.expire(config, c.query_keyframe);
@@ -236,6 +249,8 @@ mod tests {
         assert!(consistent(&config, &odometry, &planted[0], &planted[2]));
         let old_rule = LoopClosureConfig {
             weak_support_distinct_matches: false,
+            weak_needs_strong_anchor: false,
+            weak_min_support: 2,
             ..config.clone()
         };
         assert_eq!(accepted(&old_rule, &odometry, planted.clone()).len(), 3);
@@ -244,9 +259,8 @@ mod tests {
     }
 
     #[test]
-    fn true_weak_closures_against_different_old_scans_are_accepted() {
+    fn true_weak_closures_next_to_a_strong_one_are_accepted() {
         let odometry = street();
-        let config = LoopClosureConfig::default();
         // Revisit of keyframes 20.. by keyframes 120..: small registration errors.
         let offers: Vec<LoopClosure> = (0..4)
             .map(|i| {
@@ -254,19 +268,29 @@ mod tests {
                 closure(&odometry, 120 + 2 * i, 20 + 2 * i, e)
             })
             .collect();
-        let got = accepted(&config, &odometry, offers);
-        // The third confirms itself and the first two; the fourth is confirmed by them.
+        let strong = closure(&odometry, 118, 18, Pose2::identity());
+        let config = LoopClosureConfig::default();
+        let got = anchored_by(&config, &odometry, &[strong], offers.clone());
+        let queries: Vec<usize> = got.iter().map(|c| c.query_keyframe).collect();
+        assert_eq!(queries, vec![120, 122, 124, 126]);
+        // Without the strong closure they are not enough on their own...
+        assert!(accepted(&config, &odometry, offers.clone()).is_empty());
+        // ... unless the anchor is switched off: then the third confirms itself and the
+        // first two, and the fourth is confirmed by them.
+        let unanchored = LoopClosureConfig {
+            weak_needs_strong_anchor: false,
+            weak_min_support: 2,
+            ..Default::default()
+        };
+        let got = accepted(&unanchored, &odometry, offers);
         let queries: Vec<usize> = got.iter().map(|c| c.query_keyframe).collect();
         assert_eq!(queries, vec![120, 122, 124, 126]);
     }
 
     #[test]
-    fn a_strong_closure_supports_a_weak_one_but_not_a_contradicting_one() {
+    fn a_strong_closure_anchors_a_weak_one_but_not_a_contradicting_one() {
         let odometry = street();
-        let config = LoopClosureConfig {
-            weak_min_support: 1,
-            ..Default::default()
-        };
+        let config = LoopClosureConfig::default();
         let mut window = SupportWindow::default();
         window.add_strong(&[closure(&odometry, 120, 20, Pose2::identity())]);
         let wrong = closure(&odometry, 122, 24, pose_from_xyyaw(3.0, 0.0, 0.0));
@@ -275,16 +299,39 @@ mod tests {
             .is_empty());
         let right = closure(&odometry, 124, 26, pose_from_xyyaw(0.2, 0.1, 0.0));
         assert_eq!(window.offer_weak(&config, &odometry, right, false).len(), 1);
-        let no_strong = LoopClosureConfig {
-            strong_closures_support: false,
-            ..config.clone()
+    }
+
+    #[test]
+    fn an_aliased_street_of_weak_closures_needs_a_strong_anchor() {
+        let odometry = street();
+        // A new street (queries 150..) that looks like the old one at keyframes 40.. seen
+        // rotated by 80 degrees: every query matches another old keyframe, all consistently.
+        let alias = pose_from_xyyaw(0.0, 0.0, 80f64.to_radians());
+        let offers: Vec<LoopClosure> = (0..4)
+            .map(|i| {
+                let (q, m) = (150 + 2 * i, 40 + 2 * i);
+                let mut c = closure(&odometry, q, m, Pose2::identity());
+                let along = odometry[150].inverse() * odometry[q];
+                c.pose = odometry[m].inverse() * odometry[40] * alias * along;
+                c
+            })
+            .collect();
+        assert!(consistent(
+            &LoopClosureConfig::default(),
+            &odometry,
+            &offers[0],
+            &offers[3]
+        ));
+        // Counting distinct matches alone accepts it...
+        let unanchored = LoopClosureConfig {
+            weak_needs_strong_anchor: false,
+            weak_min_support: 2,
+            ..Default::default()
         };
-        let mut window = SupportWindow::default();
-        window.add_strong(&[closure(&odometry, 120, 20, Pose2::identity())]);
-        let right = closure(&odometry, 124, 26, pose_from_xyyaw(0.2, 0.1, 0.0));
-        assert!(window
-            .offer_weak(&no_strong, &odometry, right, false)
-            .is_empty());
+        assert_eq!(accepted(&unanchored, &odometry, offers.clone()).len(), 4);
+        // ... the anchor rule does not.
+        let config = LoopClosureConfig::default();
+        assert!(accepted(&config, &odometry, offers).is_empty());
     }
 
     #[test]

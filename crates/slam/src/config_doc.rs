@@ -36,7 +36,7 @@ pub const DOCS: &[(&str, &str)] = &[
     ("loop_closure.weak_max_offset_m", "Weak closures between keyframes farther apart than this are rejected, metres (less overlap, biased registration)."),
     ("loop_closure.weak_min_support", "A weak closure needs agreeing closures in the window against at least this many distinct earlier keyframes."),
     ("loop_closure.weak_support_distinct_matches", "Count support in distinct matched keyframes other than the closure's own (registrations against one old scan are one piece of evidence)."),
-    ("loop_closure.strong_closures_support", "Accepted strong closures in the window count as support of weak ones."),
+    ("loop_closure.weak_needs_strong_anchor", "At least one agreeing closure must be strong: weak registrations alone never link two parts of the map."),
     ("loop_closure.consistency_window", "Query keyframes within which two weak closures must agree."),
     ("loop_closure.consistency_max_error_m", "Largest disagreement of the two closures' cycle, metres (and 2 degrees)."),
     ("loop_closure.max_closures_per_keyframe", "Accept at most this many closures per query keyframe."),

@@ -65,17 +65,20 @@ pub struct LoopClosureConfig {
     /// each other) and 9 false; below 30 m, 97 good and 2 off by 1-5 m. Default 30.0.
     pub weak_max_offset_m: f64,
     /// A weak closure is accepted once closures in the window against at least this many
-    /// distinct earlier keyframes (other than its own match) agree with it (pairs of wrong
-    /// closures along similar streets do agree). Default 2.
+    /// distinct earlier keyframes (other than its own match) agree with it. Default 1 (with
+    /// `weak_needs_strong_anchor`, that one must be a strong closure).
     pub weak_min_support: usize,
     /// Count the support of a weak closure in distinct matched keyframes, excluding its own
     /// match: registrations against one earlier scan share its ambiguity (a symmetric
     /// intersection fools them all the same way) and are one piece of evidence. `false`
-    /// counts every agreeing closure (the rule that accepted 2 false closures, 72 m off, on
-    /// the simulated 9 km traversal). Default true.
+    /// counts every agreeing closure. Default true.
     pub weak_support_distinct_matches: bool,
-    /// Strong closures accepted in the window count as support of weak ones. Default true.
-    pub strong_closures_support: bool,
+    /// At least one agreeing closure must be strong: weak registrations alone never open a
+    /// new link between two parts of the map (an aliased street gives a whole cluster of
+    /// mutually consistent weak closures against consecutive old keyframes: 225 m / 80
+    /// degrees off on the simulated 9 km traversal; no strong registration was false there).
+    /// Default true.
+    pub weak_needs_strong_anchor: bool,
     /// Query keyframes within which weak closures must agree. Default 12.
     pub consistency_window: usize,
     /// Largest disagreement of the cycle closure1 * odometry = odometry * closure2, metres.
@@ -109,9 +112,9 @@ impl Default for LoopClosureConfig {
             weak_min_inlier_weight: 0.6,
             weak_max_residual_m: 0.36,
             weak_max_offset_m: 30.0,
-            weak_min_support: 2,
+            weak_min_support: 1,
             weak_support_distinct_matches: true,
-            strong_closures_support: true,
+            weak_needs_strong_anchor: true,
             consistency_window: 12,
             consistency_max_error_m: 1.0,
             max_closures_per_keyframe: 1,
