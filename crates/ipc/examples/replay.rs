@@ -15,7 +15,8 @@
 //! - After the last scan it sends the end-of-stream marker (`--no-end`: it does not, and
 //!   the consumer ends when it sees the publisher gone or on its idle timeout).
 //!
-//! Prints one line: scans sent, wall time, achieved rate (x real time, scans/s), late scans.
+//! Prints one line: scans sent, wall time, achieved rate (x real time, scans/s), late scans
+//! and the most the replay fell behind its schedule.
 
 use std::time::Duration;
 
@@ -73,12 +74,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     let report = replay_dataset(&dataset, &mut publisher, &options)?;
     println!(
-        "sent {} scans in {:.2} s: {:.2}x real time, {:.1} scans/s, {} late",
+        "sent {} scans in {:.2} s: {:.2}x real time, {:.1} scans/s, {} late, most behind {:.3} s",
         report.scans,
         report.wall_s,
         report.speed(),
         report.scans as f64 / report.wall_s.max(1e-9),
-        report.late
+        report.late,
+        report.max_lag_s
     );
     Ok(())
 }

@@ -12,6 +12,7 @@
 //!   [`ScanStream`] is the consuming side as an iterator that ends on the publisher's
 //!   end-of-stream marker ([`StreamEnd`]) and counts dropped scans.
 //!   [`replay::replay_dataset`] and `crates/ipc/examples/replay.rs` replay a dataset folder.
+//! - `crates/ipc/examples/latency.rs` measures publish -> receive between two processes.
 //!
 //! Needs a writable `/dev/shm`. iceoryx2's "no config file" warning is silenced (a config file
 //! is still honoured); `IOX2_LOG_LEVEL` sets its log level (default: warnings).

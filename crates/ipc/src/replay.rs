@@ -51,10 +51,13 @@ pub struct ReplayReport {
     pub wall_s: f64,
     /// Recording time covered (last minus first radar timestamp), seconds.
     pub recording_s: f64,
-    /// Scans whose send started later than their due time by more than one scan period
-    /// (the consumer or the decoder could not keep up with `speed`; the replay catches up,
-    /// so the overall speed can still be met). Always 0 at infinite speed.
+    /// Scans delivered later than their due time by more than one scan period (the consumer
+    /// or the decoder could not keep up with `speed`). Due times are absolute, so once the
+    /// replay is behind, the following scans count until it has caught up. Always 0 at
+    /// infinite speed.
     pub late: usize,
+    /// The most any scan was delivered after its due time, seconds (0 at infinite speed).
+    pub max_lag_s: f64,
 }
 
 impl ReplayReport {
@@ -105,11 +108,13 @@ pub fn replay_dataset(
             wall_s: 0.0,
             recording_s: 0.0,
             late: 0,
+            max_lag_s: 0.0,
         });
     };
     let t0 = first.radar_timestamp;
     let start = Instant::now();
     let mut late = 0;
+    let mut max_lag_s: f64 = 0.0;
     for (i, entry) in entries.iter().enumerate() {
         let scan = dataset.read_scan(i).map_err(|e| IpcError::Read {
             path: entry.path.clone(),
@@ -118,17 +123,21 @@ pub fn replay_dataset(
         let due = Duration::from_secs_f64(
             ((entry.radar_timestamp - t0) as f64 * 1e-6 / options.speed).max(0.0),
         );
-        let now = start.elapsed();
-        if let Some(wait) = due.checked_sub(now) {
+        if let Some(wait) = due.checked_sub(start.elapsed()) {
             std::thread::sleep(wait);
-        } else if i > 0 && options.speed.is_finite() {
-            let period = (entry.radar_timestamp - entries[i - 1].radar_timestamp) as f64 * 1e-6
-                / options.speed;
-            if (now - due).as_secs_f64() > period {
+        }
+        publisher.publish(&scan)?;
+        if options.speed.is_finite() {
+            let lag = start.elapsed().saturating_sub(due).as_secs_f64();
+            max_lag_s = max_lag_s.max(lag);
+            let period = match i {
+                0 => 0.0,
+                _ => (entry.radar_timestamp - entries[i - 1].radar_timestamp) as f64 * 1e-6,
+            } / options.speed;
+            if i > 0 && lag > period {
                 late += 1;
             }
         }
-        publisher.publish(&scan)?;
     }
     let wall_s = start.elapsed().as_secs_f64();
     if options.end_of_stream {
@@ -140,5 +149,6 @@ pub fn replay_dataset(
         wall_s,
         recording_s: (last - t0) as f64 * 1e-6,
         late,
+        max_lag_s,
     })
 }
