@@ -1,5 +1,7 @@
 //! Shared-memory pose publishing (issue 8): the publisher's cost per pose, and the latency
-//! from `publish` in one thread to `try_recv` returning it in another (ping-pong / 2).
+//! from `publish` to `try_recv` returning it in another thread and in another process
+//! (ping-pong / 2; the bench binary starts a copy of itself as the echo process). Per-pose
+//! percentiles: `cargo run --release -p radar-ipc --example latency`.
 //!
 //! `cargo bench -p radar-benches --bench ipc -- --warm-up-time 1 --measurement-time 3`
 
@@ -7,7 +9,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, Criterion};
 use radar_io::se2::{pose_from_xyyaw, StampedPose};
 use radar_ipc::{
     ChannelConfig, PoseKind, PoseMessage, PosePublisher, PoseSubscriber, FLAG_HAS_COVARIANCE,
@@ -123,5 +125,86 @@ fn latency(c: &mut Criterion) {
     echo.join().unwrap();
 }
 
-criterion_group!(benches, publisher_cost, latency);
-criterion_main!(benches);
+/// Environment variable that turns this binary into the echo process: "<ping> <pong>".
+const ECHO_PROCESS: &str = "RADAR_IPC_BENCH_ECHO";
+
+/// The echo process: republishes every pose from `ping` on `pong` until the `ping`
+/// publisher has gone.
+fn echo_process(spec: &str) {
+    let (ping, pong) = spec.split_once(' ').expect("<ping> <pong>");
+    let config = ChannelConfig {
+        history: 0,
+        ..ChannelConfig::default()
+    };
+    let back = PosePublisher::with_config(pong, &config).unwrap();
+    let from_main = PoseSubscriber::new(ping).unwrap();
+    let mut idle = Instant::now();
+    loop {
+        if let Some(m) = from_main.try_recv().unwrap() {
+            back.publish_message(m).unwrap();
+            idle = Instant::now();
+        } else if !from_main.publisher_connected() || idle.elapsed() > Duration::from_secs(60) {
+            return;
+        } else {
+            std::thread::yield_now();
+        }
+    }
+}
+
+/// One-way latency between processes, as [`latency`] but with the echo in a child process.
+fn latency_process(c: &mut Criterion) {
+    let ping = service("process_ping");
+    let pong = service("process_pong");
+    let config = ChannelConfig {
+        history: 0,
+        ..ChannelConfig::default()
+    };
+    let to_echo = PosePublisher::with_config(&ping, &config).unwrap();
+    let mut child = std::process::Command::new(std::env::current_exe().unwrap())
+        .env(ECHO_PROCESS, format!("{ping} {pong}"))
+        .spawn()
+        .expect("start the echo process");
+    let start = Instant::now();
+    let from_echo = loop {
+        match PoseSubscriber::new(&pong) {
+            Ok(s) if to_echo.subscribers() > 0 => break s,
+            _ if start.elapsed() > Duration::from_secs(20) => {
+                let _ = child.kill();
+                panic!("the echo process never connected");
+            }
+            _ => std::thread::sleep(Duration::from_millis(5)),
+        }
+    };
+    to_echo.update_connections().unwrap();
+    let mut k = 0;
+    c.bench_function("ipc_latency_one_way_process", |b| {
+        b.iter_custom(|iterations| {
+            let mut total = Duration::ZERO;
+            for _ in 0..iterations {
+                k += 1;
+                let start = Instant::now();
+                to_echo.publish_message(message(k)).unwrap();
+                while from_echo.try_recv().unwrap().is_none() {
+                    std::thread::yield_now();
+                }
+                total += start.elapsed();
+            }
+            total / 2
+        })
+    });
+    drop(to_echo);
+    if child.wait().is_err() {
+        let _ = child.kill();
+    }
+}
+
+criterion_group!(benches, publisher_cost, latency, latency_process);
+
+fn main() {
+    if let Ok(spec) = std::env::var(ECHO_PROCESS) {
+        echo_process(&spec);
+        return;
+    }
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}
