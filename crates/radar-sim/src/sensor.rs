@@ -652,9 +652,18 @@ impl SensorModel {
         if !tail.is_empty() {
             // one-pole decay along range: exp(-d / depth) behind each surface
             let mut acc = 0f32;
-            for (k, v) in tail.iter().enumerate() {
+            // (flushed to zero far below the noise: a decaying f32 would otherwise become
+            // subnormal, which made this loop and everything downstream many times slower)
+            let floor = 1e-4 * a.noise_power.max(1e-3) as f32;
+            for (e, &v) in ext.iter_mut().zip(&tail) {
+                if acc == 0.0 && v == 0.0 {
+                    continue;
+                }
                 acc = acc * self.tail_decay + v;
-                ext[k] += acc;
+                if acc < floor {
+                    acc = 0.0;
+                }
+                *e += acc;
             }
         }
         if let (Some(mb), Some(mvb)) = (mv_boxes.as_ref(), mv.as_mut()) {
