@@ -2,7 +2,8 @@
 //! simulated dataset folder into a scan service (radar-ipc's replay, as
 //! `crates/ipc/examples/replay.rs` does) while the `radar-slam` binary consumes it. The
 //! trajectory must be the one `radar-slam run <folder>` computes, bit for bit; a replayer
-//! that dies mid-stream and a silent service must still end the run with valid outputs.
+//! that goes away or is killed mid-stream and a silent service must still end the run with
+//! valid outputs.
 //!
 //! (Here rather than in `tests/tests/`: only this package's tests get the freshly built
 //! binary, `CARGO_BIN_EXE_radar-slam`.)
@@ -211,6 +212,79 @@ fn a_replayer_dying_mid_stream_or_a_silent_service_still_ends_with_valid_outputs
     assert!(!out.status.success(), "no service is an error: {stdout}");
     assert!(stderr.contains("no service"), "{stderr}");
     assert_eq!(summary(&silent)["scans_processed"], 0);
+}
+
+/// Environment variables of the replayer child process (this test binary started again).
+const REPLAYER_DATASET: &str = "RADAR_SCANS_FROM_REPLAYER_DATASET";
+const REPLAYER_SERVICE: &str = "RADAR_SCANS_FROM_REPLAYER_SERVICE";
+
+/// The replayer child: replays its dataset at real time without an end-of-stream marker,
+/// until killed. A normal test run does nothing here.
+#[test]
+fn replayer_child_process() {
+    let (Ok(data), Ok(service)) = (
+        std::env::var(REPLAYER_DATASET),
+        std::env::var(REPLAYER_SERVICE),
+    ) else {
+        return;
+    };
+    let dataset = Dataset::open(data).unwrap();
+    let mut publisher = ScanPublisher::new(&service, Overflow::Block).unwrap();
+    let options = ReplayOptions {
+        speed: 1.0,
+        wait_for_subscriber: Some(Duration::from_secs(30)),
+        max_scans: None,
+        end_of_stream: false,
+    };
+    replay_dataset(&dataset, &mut publisher, &options).unwrap();
+    std::thread::sleep(Duration::from_secs(60));
+}
+
+#[test]
+fn a_killed_replayer_process_ends_the_run_with_valid_outputs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = small_sim(tmp.path());
+    let service = unique_service("killed");
+    let out_dir = tmp.path().join("killed");
+    let consumer = spawn_consumer(&service, &out_dir, &[]);
+    let mut replayer = Command::new(std::env::current_exe().unwrap())
+        .args(["replayer_child_process", "--exact", "--nocapture"])
+        .env(REPLAYER_DATASET, &data)
+        .env(REPLAYER_SERVICE, &service)
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill it (SIGKILL: no clean-up) once the run has processed a few scans.
+    let start = Instant::now();
+    let rows = || {
+        std::fs::read_to_string(out_dir.join("odometry.csv"))
+            .map(|t| t.lines().count().saturating_sub(1))
+            .unwrap_or(0)
+    };
+    while rows() < 3 {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the run never got scans"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    replayer.kill().unwrap();
+    replayer.wait().unwrap();
+    let killed_at = Instant::now();
+    let out = finish(consumer, Duration::from_secs(30));
+    assert_ok(&out, "radar-slam run --scans-from (publisher killed)");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("ended: the publisher has gone"), "{stdout}");
+    // Found dead within the dead-node check period plus a poll, not on a timeout.
+    assert!(
+        killed_at.elapsed() < radar_ipc::DEAD_NODE_CHECK * 5 + Duration::from_secs(3),
+        "{:?}",
+        killed_at.elapsed()
+    );
+    let processed = summary(&out_dir)["scans_processed"].as_u64().unwrap();
+    assert!(processed >= 4, "{processed} scans");
+    let poses = std::fs::read_to_string(out_dir.join("poses.csv")).unwrap();
+    assert_eq!(poses.lines().count() as u64, processed);
 }
 
 #[test]

@@ -196,7 +196,7 @@ impl Default for ReceiveConfig {
 pub(crate) struct ChannelSubscriber<M: Debug + ZeroCopySend + 'static> {
     subscriber: Subscriber<Flavour, M, ()>,
     service: PortFactory<Flavour, M, ()>,
-    _node: Node<Flavour>,
+    node: Node<Flavour>,
     name: String,
     poll_interval: Duration,
 }
@@ -230,7 +230,7 @@ impl<M: Debug + ZeroCopySend + 'static> ChannelSubscriber<M> {
         Ok(Self {
             subscriber,
             service: factory,
-            _node: node,
+            node,
             name: service.to_string(),
             poll_interval: config.poll_interval,
         })
@@ -286,6 +286,12 @@ impl<M: Debug + ZeroCopySend + 'static> ChannelSubscriber<M> {
     /// Publishers connected to the service now (0: the publisher has gone).
     pub(crate) fn publishers(&self) -> usize {
         self.service.dynamic_config().number_of_publishers()
+    }
+
+    /// Removes the resources of iceoryx2 nodes whose process died without cleaning up (a
+    /// killed publisher then no longer counts as connected); returns how many were removed.
+    pub(crate) fn cleanup_dead_nodes(&self) -> u64 {
+        self.node.try_cleanup_dead_nodes().cleanups
     }
 
     pub(crate) fn name(&self) -> &str {

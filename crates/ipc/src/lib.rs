@@ -37,4 +37,4 @@ pub use scan::{
     ScanEvent, ScanMessage, ScanPublisher, ScanSubscriber, FLAG_END_OF_STREAM, MAX_BINS, MAX_ROWS,
     SCAN_BUFFER, SCAN_MESSAGE_TYPE,
 };
-pub use stream::{ReceivedScan, ScanStream, ScanStreamConfig, StreamEnd};
+pub use stream::{ReceivedScan, ScanStream, ScanStreamConfig, StreamEnd, DEAD_NODE_CHECK};

@@ -259,9 +259,16 @@ impl ScanSubscriber {
             .transpose()
     }
 
-    /// Whether the publisher is still connected.
+    /// Whether the publisher is still connected. A publisher whose process was killed still
+    /// counts until its node is cleaned up ([`ScanSubscriber::cleanup_dead_nodes`]).
     pub fn publisher_connected(&self) -> bool {
         self.channel.publishers() > 0
+    }
+
+    /// Removes the shared-memory resources of iceoryx2 nodes whose process died (for example
+    /// a killed replayer), so that they no longer count as connected; returns how many.
+    pub fn cleanup_dead_nodes(&self) -> u64 {
+        self.channel.cleanup_dead_nodes()
     }
 }
 

@@ -5,7 +5,9 @@
 //! scans it never received (gaps in the publisher's sequence numbers) and ends, saying why
 //! ([`StreamEnd`]), at the first of:
 //! - the publisher's end-of-stream marker ([`ScanPublisher::end_of_stream`](crate::ScanPublisher::end_of_stream));
-//! - the publisher has gone and every scan it delivered has been read (a crashed replayer);
+//! - the publisher has gone and every scan it delivered has been read (also a killed
+//!   replayer: while no scan arrives the stream cleans up dead iceoryx2 nodes every
+//!   [`DEAD_NODE_CHECK`], after which a dead publisher no longer counts);
 //! - no scan for [`ScanStreamConfig::idle_timeout`] (off by default: a live sensor may pause);
 //! - the stop condition ([`ScanStream::stop_when`], e.g. Ctrl-C), checked at least every
 //!   [`ScanStreamConfig::poll_slice`] while waiting;
@@ -18,6 +20,9 @@ use radar_io::PolarScan;
 use crate::error::{IpcError, Result};
 use crate::node::service_name;
 use crate::scan::{ScanEvent, ScanSubscriber};
+
+/// How often a waiting [`ScanStream`] looks for publishers whose process died.
+pub const DEAD_NODE_CHECK: Duration = Duration::from_secs(1);
 
 /// How a [`ScanStream`] waits and when it gives up.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -113,6 +118,7 @@ pub struct ScanStream {
     subscriber: Option<ScanSubscriber>,
     created: Instant,
     last_message: Instant,
+    last_dead_node_check: Instant,
     seen_publisher: bool,
     next_sequence: u64,
     received: u64,
@@ -135,6 +141,7 @@ impl ScanStream {
             subscriber: None,
             created: now,
             last_message: now,
+            last_dead_node_check: now,
             seen_publisher: false,
             next_sequence: 0,
             received: 0,
@@ -286,6 +293,12 @@ impl Iterator for ScanStream {
                     if self.seen_publisher && !publisher_now {
                         self.finish(StreamEnd::PublisherGone);
                         return None;
+                    }
+                    if publisher_now && self.last_dead_node_check.elapsed() >= DEAD_NODE_CHECK {
+                        // A killed publisher counts as connected until its node is removed;
+                        // the next round then sees it gone (after reading what it sent).
+                        subscriber.cleanup_dead_nodes();
+                        self.last_dead_node_check = Instant::now();
                     }
                     if self
                         .config
