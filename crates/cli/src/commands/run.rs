@@ -59,8 +59,10 @@ pub struct Args {
     /// gt/radar_odometry.csv). Not with `--scans-from`.
     #[arg(required_unless_present = "scans_from", conflicts_with = "scans_from")]
     pub dataset: Option<PathBuf>,
-    /// Read scans from this iceoryx2 scan service instead of a folder (see the module docs
-    /// for how the stream ends).
+    /// Read scans from this iceoryx2 scan service instead of a folder, until the publisher's
+    /// end-of-stream marker, the publisher leaving, `--idle-timeout` or Ctrl-C. Replay a
+    /// folder into it with `cargo run --release -p radar-ipc --example replay -- <dataset>
+    /// <service> --rate 10`.
     #[arg(long, value_name = "SERVICE")]
     pub scans_from: Option<String>,
     /// With `--scans-from`: ground truth (gt/radar_odometry.csv format) for the metrics and
