@@ -31,7 +31,7 @@ pub const DOCS: &[(&str, &str)] = &[
     ("loop_closure.proximity_radius_m", "Base radius of proximity candidates, metres."),
     ("loop_closure.proximity_drift_fraction", "Radius growth per metre travelled since the candidate (allowed drift)."),
     ("loop_closure.proximity_min_similarity", "Proximity candidates need at least this embedding similarity."),
-    ("loop_closure.weak_min_inlier_weight", "Weaker registrations (at least this inlier weight) are accepted only when two agree through odometry."),
+    ("loop_closure.weak_min_inlier_weight", "Weaker registrations (at least this inlier weight) are accepted only with agreeing support (weak_min_support, weak_needs_strong_anchor)."),
     ("loop_closure.weak_max_residual_m", "Residual limit of such weak closures, metres."),
     ("loop_closure.weak_max_offset_m", "Weak closures between keyframes farther apart than this are rejected, metres (less overlap, biased registration)."),
     ("loop_closure.weak_min_support", "A weak closure needs agreeing closures in the window against at least this many distinct earlier keyframes."),
