@@ -63,42 +63,76 @@ impl SpeckleBank {
     /// neighbouring azimuths sharing part of the beam.
     pub fn speckle_into(&self, keys: &[(u64, f32)], out: &mut [f32]) {
         let mask = self.values.len() - 1;
-        let starts: Vec<(usize, f32)> = keys
-            .iter()
-            .map(|&(k, w)| ((rng::mix(k) as usize) & mask, w))
-            .collect();
-        for (i, o) in out.iter_mut().enumerate() {
-            let (mut a, mut b) = (0f32, 0f32);
-            for &(s, w) in &starts {
-                let v = self.values[(s + i) & mask];
-                a += w * v[0];
-                b += w * v[1];
+        // accumulate the real parts in `out` and the imaginary parts in `im`, slice by
+        // contiguous slice (vectorises; the bank wraps at most once per key)
+        let mut im = vec![0f32; out.len()];
+        out.fill(0.0);
+        for &(k, w) in keys {
+            let start = (rng::mix(k) as usize) & mask;
+            for (offset, slice) in wrapped(&self.values, start, out.len()) {
+                let n = slice.len();
+                let (re_out, im_out) = (&mut out[offset..offset + n], &mut im[offset..offset + n]);
+                for ((a, b), v) in re_out.iter_mut().zip(im_out.iter_mut()).zip(slice) {
+                    *a += w * v[0];
+                    *b += w * v[1];
+                }
             }
-            *o = a * a + b * b;
+        }
+        for (a, b) in out.iter_mut().zip(&im) {
+            *a = *a * *a + b * b;
         }
     }
 
-    /// Unit-mean receiver-noise multipliers averaged over independent looks: the mean of
-    /// the powers of bank slices at one position per key (Gamma distributed with shape
-    /// `keys.len()`: the sensor averages noise over several chirps, while the speckle of a
-    /// static scene stays the same from chirp to chirp).
-    pub fn looks_into(&self, keys: &[u64], out: &mut [f32]) {
-        let mask = self.values.len() - 1;
-        let n = keys.len().max(1) as f32;
-        out.fill(0.0);
-        for &k in keys {
-            let s = (rng::mix(k) as usize) & mask;
-            let end = (s + out.len()).min(mask + 1);
-            let (head, tail) = out.split_at_mut(end - s);
-            for (o, v) in head.iter_mut().zip(&self.values[s..end]) {
-                *o += v[0] * v[0] + v[1] * v[1];
-            }
-            for (o, v) in tail.iter_mut().zip(&self.values) {
-                *o += v[0] * v[0] + v[1] * v[1];
-            }
+    /// A bank of unit-mean receiver-noise multipliers averaged over `looks` independent
+    /// looks (Gamma distributed with shape `looks`), precomputed from this bank.
+    pub fn noise_bank(&self, looks: usize) -> NoiseBank {
+        let n = self.values.len();
+        let looks = looks.max(1);
+        let values = (0..n)
+            .map(|i| {
+                let sum: f32 = (0..looks)
+                    .map(|l| {
+                        // looks far apart in the bank: independent
+                        let v = self.values[(i + l * (n / looks + 7919)) & (n - 1)];
+                        v[0] * v[0] + v[1] * v[1]
+                    })
+                    .sum();
+                sum / looks as f32
+            })
+            .collect();
+        NoiseBank { values }
+    }
+}
+
+/// The contiguous pieces of `len` values of `bank` (non-empty) from `start`, wrapping at
+/// its end as often as needed: `(offset in the output, slice)`.
+fn wrapped<T>(bank: &[T], start: usize, len: usize) -> impl Iterator<Item = (usize, &[T])> {
+    let mut pos = start % bank.len();
+    let mut done = 0;
+    std::iter::from_fn(move || {
+        if done >= len {
+            return None;
         }
-        for o in out.iter_mut() {
-            *o /= n;
+        let n = (bank.len() - pos).min(len - done);
+        let piece = (done, &bank[pos..pos + n]);
+        done += n;
+        pos = 0;
+        Some(piece)
+    })
+}
+
+/// Precomputed unit-mean receiver-noise multipliers (see [`SpeckleBank::noise_bank`]).
+#[derive(Debug, Clone)]
+pub struct NoiseBank {
+    values: Vec<f32>,
+}
+
+impl NoiseBank {
+    /// Noise multipliers for one row, read from a position derived from `key` (wrapping).
+    pub fn fill(&self, key: u64, out: &mut [f32]) {
+        let start = (rng::mix(key) as usize) & (self.values.len() - 1);
+        for (offset, slice) in wrapped(&self.values, start, out.len()) {
+            out[offset..offset + slice.len()].copy_from_slice(slice);
         }
     }
 }
@@ -186,8 +220,8 @@ mod tests {
     fn noise_looks_average_to_a_narrower_unit_mean_distribution() {
         let bank = SpeckleBank::new(1 << 16, 6.0, 2);
         let (mut one, mut two) = (vec![0f32; 1 << 16], vec![0f32; 1 << 16]);
-        bank.looks_into(&[11], &mut one);
-        bank.looks_into(&[11, 12], &mut two);
+        bank.noise_bank(1).fill(11, &mut one);
+        bank.noise_bank(2).fill(11, &mut two);
         let stats = |v: &[f32]| {
             let m = v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64;
             let var = v.iter().map(|&x| (x as f64 - m).powi(2)).sum::<f64>() / v.len() as f64;
@@ -203,6 +237,21 @@ mod tests {
             (v1 - 1.0).abs() < 0.1 && (v2 - 0.5).abs() < 0.06,
             "{v1} {v2}"
         );
+    }
+
+    #[test]
+    fn speckle_rows_wrap_around_the_bank() {
+        let bank = SpeckleBank::new(1 << 10, 6.0, 3);
+        // longer than the bank: wraps more than once
+        let mut v = vec![0f32; 2500];
+        bank.speckle_into(&[(5, 1.0)], &mut v);
+        assert!(v.iter().all(|x| x.is_finite() && *x >= 0.0));
+        // the row repeats the bank with its period
+        assert_eq!(v[..500], v[1024..1524]);
+        assert!(v[2000..].iter().any(|&x| x > 0.0));
+        let mut n = vec![0f32; 2500];
+        bank.noise_bank(2).fill(5, &mut n);
+        assert!(n.iter().all(|x| x.is_finite() && *x >= 0.0));
     }
 
     #[test]

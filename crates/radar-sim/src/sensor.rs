@@ -17,7 +17,7 @@ use rand_distr::StandardNormal;
 use rayon::prelude::*;
 
 use crate::config::{ArtefactConfig, SensorConfig};
-use crate::noise::{Quantiser, SpeckleBank};
+use crate::noise::{NoiseBank, Quantiser, SpeckleBank};
 use crate::rng;
 use crate::route::Route;
 use crate::traffic::Traffic;
@@ -62,6 +62,8 @@ pub(crate) struct SensorModel {
     artefacts: ArtefactConfig,
     quant: Quantiser,
     bank: SpeckleBank,
+    /// Receiver-noise multipliers (averaged looks).
+    noise_bank: NoiseBank,
     /// Housing band power per bin.
     housing: Vec<f32>,
     /// Gaussian range PSF taps for 16 sub-bin phases.
@@ -184,6 +186,7 @@ impl SensorModel {
             sensor: sensor.clone(),
             artefacts: artefacts.clone(),
             quant,
+            noise_bank: bank.noise_bank(artefacts.noise_looks),
             bank,
             housing,
             psf,
@@ -721,10 +724,8 @@ impl SensorModel {
         );
         // receiver noise: independent per row, averaged over looks
         let mut noise_mult = vec![0f32; bins];
-        let look_keys: Vec<u64> = (0..a.noise_looks.max(1) as u64)
-            .map(|l| rng::mix(row_key(ii) ^ (0x9e37_79b9 + l)))
-            .collect();
-        self.bank.looks_into(&look_keys, &mut noise_mult);
+        self.noise_bank
+            .fill(rng::mix(row_key(ii) ^ 0x9e37_79b9), &mut noise_mult);
         let saturated = rng.gen::<f64>() < a.saturated_row_probability;
         let dropped = rng.gen::<f64>() < a.dropped_row_probability;
         let (b0, b1) = (rng.gen_range(70.0..92.0f64), rng.gen_range(25.0..45.0f64));
