@@ -26,12 +26,15 @@ fn table(seconds: f64, seed: u64) -> Vec<(String, EvaluationReport)> {
     eprintln!("{} scans, {length:.0} m", scans.len());
     eprintln!("mask | drift % | deg/100 m | per-frame rmse m | rmse deg | ATE m | mean d2");
     let mut rows = Vec::new();
-    for (name, mask) in [
-        ("raw", MaskConfig::Raw),
-        ("classical", MaskConfig::default()),
+    for (name, mask, compensate) in [
+        ("raw", MaskConfig::Raw, false),
+        ("classical", MaskConfig::default(), false),
+        ("raw + motion comp.", MaskConfig::Raw, true),
+        ("classical + motion comp.", MaskConfig::default(), true),
     ] {
         let config = DenseOdometryConfig {
             mask,
+            motion_compensation: compensate.then(Default::default),
             ..Default::default()
         };
         let est = run(&scans, config);

@@ -205,13 +205,26 @@ pub fn undistorted_points(
 /// `y = (j - c) * res`, `c = (w - 1) / 2`; bilinear between range bins and azimuth rows,
 /// with interpolation across the wrap-around between the last and first rows when the
 /// configuration asks for it; zero outside the data.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct MotionCompensatedGrid {
     cartesian: CartesianConfig,
     config: MotionCompensationConfig,
-    /// Sensor-frame angle `atan2(y, x)` of every pixel centre, row-major (the static
-    /// first guess of each pixel's azimuth).
-    pixel_angles: Vec<f64>,
+    /// Spacing of the exactly located pixels under motion (default 4; 1 = every pixel).
+    node_spacing_px: usize,
+    /// Scratch for the coarse grid of exactly located pixels (reused across scans).
+    nodes: std::sync::Mutex<Vec<(f64, f64)>>,
+}
+
+impl Clone for MotionCompensatedGrid {
+    /// The same converter (with its own scratch).
+    fn clone(&self) -> Self {
+        Self {
+            cartesian: self.cartesian,
+            config: self.config,
+            node_spacing_px: self.node_spacing_px,
+            nodes: std::sync::Mutex::new(Vec::new()),
+        }
+    }
 }
 
 /// Per-scan quantities the conversion needs.
@@ -278,26 +291,27 @@ impl ScanTiming {
         if a < 0.0 {
             a += std::f64::consts::TAU;
         }
-        ((a - self.az0) / self.az_step).rem_euclid(self.rows as f64)
+        let rows = self.rows as f64;
+        let v = (a - self.az0) / self.az_step;
+        // angles are within a turn of az0, so one wrap suffices (and avoids fmod, a libm
+        // call on this hot path)
+        if v < 0.0 {
+            v + rows
+        } else if v >= rows {
+            (v - rows).min(rows - 1e-9)
+        } else {
+            v
+        }
     }
 
-    /// `T^-1 q` for the sensor pose `T` at fractional row `v` (linear between rows; across
-    /// the wrap-around, the nearer row's): the point `q` of the reference frame as seen from
-    /// the sensor at that row's time.
+    /// `T^-1 q` for the sensor pose `T` of the row nearest fractional row `v`: the point `q`
+    /// of the reference frame as seen from the sensor at that row's time. (Rows are 0.6 ms
+    /// apart, 6 mm at 10 m/s: interpolating between them changed nothing measurable and
+    /// cost a third of the conversion.)
     fn to_row_frame(&self, v: f64, q: (f64, f64)) -> (f64, f64) {
-        let i = (v.floor() as usize).min(self.rows - 1);
-        let f = v - i as f64;
-        let p = if i + 1 < self.rows {
-            let (a, b) = (self.row_poses[i], self.row_poses[i + 1]);
-            let lerp = |k: usize| a[k] + f * (b[k] - a[k]);
-            let (c, s) = (lerp(2), lerp(3));
-            let norm = (c * c + s * s).sqrt();
-            [lerp(0), lerp(1), c / norm, s / norm]
-        } else if f < 0.5 {
-            self.row_poses[i]
-        } else {
-            self.row_poses[0]
-        };
+        // v >= 0: truncation of v + 0.5 rounds (and is not a libm call)
+        let i = (v + 0.5) as usize;
+        let p = self.row_poses[if i < self.rows { i } else { 0 }];
         let (dx, dy) = (q.0 - p[0], q.1 - p[1]);
         (p[2] * dx + p[3] * dy, -p[3] * dx + p[2] * dy)
     }
@@ -317,15 +331,11 @@ impl MotionCompensatedGrid {
                 cartesian.width_px, cartesian.resolution_m
             )));
         }
-        let w = cartesian.width_px;
-        let c = (w as f64 - 1.0) / 2.0;
-        let pixel_angles = (0..w * w)
-            .map(|k| ((k % w) as f64 - c).atan2(c - (k / w) as f64))
-            .collect();
         Ok(MotionCompensatedGrid {
             cartesian,
             config,
-            pixel_angles,
+            node_spacing_px: 4,
+            nodes: std::sync::Mutex::new(Vec::new()),
         })
     }
 
@@ -385,36 +395,83 @@ impl MotionCompensatedGrid {
         let res = self.cartesian.resolution_m;
         let crossover = self.cartesian.interpolate_crossover;
         let dst = out.as_slice_mut().expect("standard layout");
-        let angles = &self.pixel_angles;
         // pixels whose return would lie beyond the data (allowing for the motion during
         // the sweep) are 0 without the search
         let sweep_s = (scan.last_timestamp() - scan.first_timestamp()).max(0) as f64 * 1e-6;
         let reach = (bins as f64 + 1.0) * timing.range_resolution
             + velocity.vx.hypot(velocity.vy) * sweep_s;
         let reach2 = reach * reach;
+        // where each pixel samples the polar data, (range, fractional row): exact on a
+        // coarse grid of nodes, bilinear in between (the map is smooth there; 1/16 of the
+        // searches); near the sensor and across the azimuth seam every pixel is exact
+        let locate = |i: f64, j: f64| {
+            let q = ((c - i) * res, (j - c) * res);
+            let q_angle = q.1.atan2(q.0);
+            // find the row whose pose sees q at that row's own azimuth
+            let mut p = q;
+            let mut angle = q_angle;
+            for _ in 0..iterations {
+                p = timing.to_row_frame(timing.row_of(angle), q);
+                angle = q_angle + angle_between(q, p);
+            }
+            ((p.0 * p.0 + p.1 * p.1).sqrt(), timing.row_of(angle))
+        };
+        // not moving: the plain polar map, every pixel exact (the SDK's conversion)
+        let k = if moving { self.node_spacing_px } else { 1 };
+        let nodes_per_side = (w - 1) / k + 2;
+        let mut nodes = self
+            .nodes
+            .lock()
+            .map_err(|_| MotionError::Mismatch("node buffer poisoned".into()))?;
+        nodes.resize(nodes_per_side * nodes_per_side, (0.0, 0.0));
+        nodes
+            .par_chunks_mut(nodes_per_side)
+            .enumerate()
+            .for_each(|(a, row)| {
+                for (b, n) in row.iter_mut().enumerate() {
+                    *n = locate((a * k) as f64, (b * k) as f64);
+                }
+            });
+        let nodes = &*nodes;
+        let half_turn = rows as f64 / 2.0;
+        let exact_within = EXACT_WITHIN_M;
         dst.par_chunks_mut(w).enumerate().for_each(|(i, row_out)| {
             let x = (c - i as f64) * res;
+            let (a, fi) = (i / k, (i % k) as f64 / k as f64);
             for (j, o) in row_out.iter_mut().enumerate() {
-                let q = (x, (j as f64 - c) * res);
-                if q.0 * q.0 + q.1 * q.1 > reach2 {
+                let y = (j as f64 - c) * res;
+                if x * x + y * y > reach2 {
                     *o = 0.0;
                     continue;
                 }
-                let q_angle = angles[i * w + j];
-                // find the row whose pose sees q at that row's own azimuth
-                let mut p = q;
-                let mut angle = q_angle;
-                for _ in 0..iterations {
-                    p = timing.to_row_frame(timing.row_of(angle), q);
-                    angle = q_angle + angle_between(q, p);
-                }
-                let range = (p.0 * p.0 + p.1 * p.1).sqrt();
-                *o = sample(polar, &timing, range, timing.row_of(angle), crossover);
+                let (b, fj) = (j / k, (j % k) as f64 / k as f64);
+                let corner = |da: usize, db: usize| nodes[(a + da) * nodes_per_side + b + db];
+                let (n00, n01, n10, n11) = (corner(0, 0), corner(0, 1), corner(1, 0), corner(1, 1));
+                let (vmin, vmax) = (
+                    n00.1.min(n01.1).min(n10.1).min(n11.1),
+                    n00.1.max(n01.1).max(n10.1).max(n11.1),
+                );
+                let near = n00.0.min(n01.0).min(n10.0).min(n11.0) < exact_within;
+                let (range, v) = if near || vmax - vmin > half_turn {
+                    locate(i as f64, j as f64)
+                } else {
+                    let lerp = |f: fn(&(f64, f64)) -> f64| {
+                        let top = f(&n00) + (f(&n01) - f(&n00)) * fj;
+                        let bottom = f(&n10) + (f(&n11) - f(&n10)) * fj;
+                        top + (bottom - top) * fi
+                    };
+                    (lerp(|n| n.0), lerp(|n| n.1))
+                };
+                *o = sample(polar, &timing, range, v, crossover);
             }
         });
         Ok(())
     }
 }
+
+/// Pixels nearer the sensor than this are located exactly (the polar map curves too much
+/// there for bilinear interpolation between nodes), metres.
+const EXACT_WITHIN_M: f64 = 8.0;
 
 /// The signed angle from direction `a` to direction `b` (radians): a short series when the
 /// angle is small (the usual case: a point seen from a nearby pose), `atan2` otherwise.
@@ -441,7 +498,9 @@ fn sample<T: PolarSample>(
 ) -> f32 {
     let res = timing.range_resolution;
     let u = ((range - res / 2.0) / res).max(0.0);
-    let (u0, fu) = (u.floor() as usize, (u - u.floor()) as f32);
+    // u >= 0: truncation is floor
+    let u0 = u as usize;
+    let fu = (u - u0 as f64) as f32;
     if u0 >= timing.bins {
         return 0.0;
     }
@@ -455,7 +514,7 @@ fn sample<T: PolarSample>(
         };
         (1.0 - fu) * a + fu * b
     };
-    let r0 = (v.floor() as usize).min(timing.rows - 1);
+    let r0 = (v as usize).min(timing.rows - 1);
     let fv = (v - r0 as f64) as f32;
     let r1 = if r0 + 1 < timing.rows {
         r0 + 1
@@ -530,6 +589,50 @@ mod tests {
             grid.convert_into(&scan, &short, &Velocity::zero(), 0, &mut out),
             Err(MotionError::Mismatch(_))
         ));
+    }
+
+    #[test]
+    fn interpolated_locations_match_exact_ones_under_motion() {
+        let Some(tiny) = radar_io::test_data::oxford_tiny() else {
+            return;
+        };
+        let path = std::fs::read_dir(tiny.join("radar"))
+            .unwrap()
+            .next()
+            .unwrap()
+            .unwrap()
+            .path();
+        let scan = PolarScan::read_png(path).unwrap();
+        let config = CartesianConfig {
+            resolution_m: 0.4,
+            width_px: 251,
+            interpolate_crossover: true,
+        };
+        let v = Velocity {
+            vx: 12.0,
+            vy: 0.3,
+            yaw_rate: 0.6,
+        };
+        let interpolated = MotionCompensatedGrid::new(config, Default::default()).unwrap();
+        let mut exact = interpolated.clone();
+        exact.node_spacing_px = 1;
+        let a = interpolated.convert(&scan, &v).unwrap();
+        let b = exact.convert(&scan, &v).unwrap();
+        let diff: f32 = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).sum();
+        let total: f32 = b.iter().sum();
+        let plain = MotionCompensatedGrid::new(config, Default::default())
+            .unwrap()
+            .convert(&scan, &Velocity::zero())
+            .unwrap();
+        let moved: f32 = plain.iter().zip(&b).map(|(x, y)| (x - y).abs()).sum();
+        eprintln!(
+            "interpolated vs exact: {:.4} of the image; compensation itself moves {:.4}",
+            diff / total,
+            moved / total
+        );
+        // interpolation error far below the compensation it approximates (raw speckle
+        // changes from bin to bin, so even centimetres show in the raw image's difference)
+        assert!(diff < 0.05 * moved, "{diff} vs {moved}");
     }
 
     #[test]
