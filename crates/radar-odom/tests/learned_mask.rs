@@ -56,6 +56,12 @@ fn learned_mask_model_runs_in_the_odometry_and_misfits_are_clear_errors() {
 /// `sigmoid(-2 x0 + 5 x1 - 1)`, `x0` the earlier image and `x1` the later one: the odometry
 /// must feed it the matched pair in that order, and still find the motion.
 fn dual_mask_sees_the_pair(cfg: &DenseOdometryConfig, model: &std::path::Path) {
+    // without motion compensation, so that the raw reference run's images are the same
+    // (compensation would use each run's own velocity estimate)
+    let cfg = &DenseOdometryConfig {
+        motion_compensation: None,
+        ..cfg.clone()
+    };
     let mut dual = cfg.clone();
     dual.mask = MaskConfig::Learned {
         model: model.to_path_buf(),
