@@ -91,6 +91,12 @@ pub struct RouteConfig {
     pub stop_duration_s: [f64; 2],
     /// Procedural loop: block side length range, metres. Default [80.0, 140.0].
     pub block_size_m: [f64; 2],
+    /// Ground-truth routes: spacing range of the side streets crossing straight stretches
+    /// (junctions for the world and for crossing traffic), metres. Default [120.0, 250.0].
+    pub side_street_spacing_m: [f64; 2],
+    /// Ground-truth routes: length of crossing streets on either side of a junction,
+    /// metres. Default 150.0.
+    pub crossing_street_length_m: f64,
 }
 
 impl Default for RouteConfig {
@@ -103,6 +109,8 @@ impl Default for RouteConfig {
             stop_probability: 0.3,
             stop_duration_s: [2.0, 8.0],
             block_size_m: [80.0, 140.0],
+            side_street_spacing_m: [120.0, 250.0],
+            crossing_street_length_m: 150.0,
         }
     }
 }
@@ -139,6 +147,13 @@ impl RouteConfig {
                 "route.block_size_m = [{a}, {b}]: need 40 <= min <= max"
             )));
         }
+        let [a, b] = self.side_street_spacing_m;
+        if !(a.is_finite() && b.is_finite() && 40.0 <= a && a <= b) {
+            return Err(SimError::Config(format!(
+                "route.side_street_spacing_m = [{a}, {b}]: need 40 <= min <= max"
+            )));
+        }
+        pos("crossing_street_length_m", self.crossing_street_length_m)?;
         Ok(())
     }
 }

@@ -240,6 +240,70 @@ impl Route {
         )
     }
 
+    /// Adds junctions and crossing streets to a route driven along a lone path (a
+    /// ground-truth route, whose only road is the path itself), for the world (gaps and
+    /// side-street frontage at junctions) and for crossing traffic:
+    ///
+    /// - at every turn of the path (heading change above 45 deg within 40 m of path) the
+    ///   straight continuations of the incoming and the outgoing leg, `length_m` long;
+    /// - every `spacing_m` (uniform in the range, deterministic in `seed`) along stretches
+    ///   that are straight (heading within 15 deg over 60 m), a side street crossing at 60 to
+    ///   120 deg, `length_m` on either side.
+    ///
+    /// Junctions closer than 30 m to an earlier one are skipped, so a re-driven street gets
+    /// its junctions once and the world stays the same on every revisit. Does nothing to a
+    /// route that already has junctions (a procedural loop).
+    pub fn add_crossing_streets(&mut self, spacing_m: [f64; 2], length_m: f64, seed: u64) {
+        if !self.junctions.is_empty() || self.path.length() < 100.0 {
+            return;
+        }
+        let mut rng = rng::stream(seed, rng::tag::ROUTE, 1);
+        let len = self.path.length();
+        let step = 5.0;
+        let heading = |s: f64| self.path.at(s.clamp(0.0, len)).1;
+        let turn = |s: f64, half: f64| wrap_angle(heading(s + half) - heading(s - half));
+        let mut junctions: Vec<[f64; 2]> = Vec::new();
+        let mut roads: Vec<Polyline> = Vec::new();
+        let far_from = |js: &[[f64; 2]], p: [f64; 2]| {
+            js.iter().all(|q| (q[0] - p[0]).hypot(q[1] - p[1]) >= 30.0)
+        };
+        let ray = |p: [f64; 2], h: f64, d: f64| [p[0] + d * h.cos(), p[1] + d * h.sin()];
+        // turns: the local maxima of the heading change over +-20 m
+        let mut s = 20.0;
+        while s < len - 20.0 {
+            let dh = turn(s, 20.0).abs();
+            let is_peak = dh > std::f64::consts::FRAC_PI_4
+                && dh >= turn(s - step, 20.0).abs()
+                && dh >= turn(s + step, 20.0).abs();
+            let (p, _) = self.path.at(s);
+            if is_peak && far_from(&junctions, p) {
+                let (h_in, h_out) = (heading(s - 20.0), heading(s + 20.0));
+                junctions.push(p);
+                roads.push(Polyline::new(&[p, ray(p, h_in, length_m)]));
+                roads.push(Polyline::new(&[ray(p, h_out, -length_m), p]));
+                s += 20.0;
+            } else {
+                s += step;
+            }
+        }
+        // side streets along straight stretches
+        let [lo, hi] = spacing_m;
+        let mut s = rng.gen_range(0.0..hi.max(1.0));
+        while s < len - 30.0 {
+            let (p, h) = self.path.at(s);
+            let straight = s > 30.0 && turn(s, 30.0).abs() < 15f64.to_radians();
+            let angle: f64 = rng.gen_range(60f64..120.0).to_radians();
+            if straight && far_from(&junctions, p) {
+                let d = h + angle;
+                junctions.push(p);
+                roads.push(Polyline::new(&[ray(p, d, -length_m), ray(p, d, length_m)]));
+            }
+            s += rng.gen_range(lo..=hi.max(lo));
+        }
+        self.junctions = junctions;
+        self.roads.extend(roads);
+    }
+
     /// A procedural closed urban loop on a jittered street grid (about 2 km): junctions,
     /// stops, one stretch re-driven in the same direction and several in the opposite one.
     /// `laps` repeats the loop.
@@ -654,6 +718,17 @@ fn drive(
     out
 }
 
+/// `a` wrapped to (-pi, pi].
+fn wrap_angle(a: f64) -> f64 {
+    let tau = std::f64::consts::TAU;
+    let w = a - tau * (a / tau).round();
+    if w <= -std::f64::consts::PI {
+        w + tau
+    } else {
+        w
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -677,6 +752,79 @@ mod tests {
             prev = s;
             t += 0.01;
         }
+    }
+
+    /// An L-shaped drive: 300 m east, a right turn, 300 m south (x forward = east, y right
+    /// = south), sampled every 0.5 s at 10 m/s.
+    fn l_route() -> Route {
+        let mut samples = Vec::new();
+        let (mut t, mut x, mut y, mut yaw) = (0.0, 0.0, 0.0, 0.0f64);
+        let turn_start = 300.0;
+        let radius = 10.0;
+        let mut s = 0.0;
+        while s < 600.0 + radius * std::f64::consts::FRAC_PI_2 {
+            samples.push(TrajectorySample {
+                t,
+                x,
+                y,
+                yaw,
+                s: 0.0,
+            });
+            let ds = 5.0;
+            let in_turn = s >= turn_start && s < turn_start + radius * std::f64::consts::FRAC_PI_2;
+            if in_turn {
+                yaw += ds / radius;
+            }
+            x += ds * yaw.cos();
+            y += ds * yaw.sin();
+            s += ds;
+            t += 0.5;
+        }
+        Route::from_samples(0, samples, RouteKind::Samples).unwrap()
+    }
+
+    #[test]
+    fn crossing_streets_at_turns_and_along_straights() {
+        let mut r = l_route();
+        assert_eq!(r.roads.len(), 1);
+        r.add_crossing_streets([100.0, 150.0], 120.0, 7);
+        // the turn near (300, 0) .. (310, 10) is a junction with both legs continued
+        let turn = r
+            .junctions
+            .iter()
+            .find(|j| (j[0] - 307.0).hypot(j[1] - 3.0) < 15.0)
+            .copied();
+        assert!(turn.is_some(), "junctions {:?}", r.junctions);
+        // side streets along both straights, spaced as asked, none doubled
+        assert!(r.junctions.len() >= 4, "{} junctions", r.junctions.len());
+        for (i, a) in r.junctions.iter().enumerate() {
+            for b in &r.junctions[i + 1..] {
+                assert!((a[0] - b[0]).hypot(a[1] - b[1]) >= 30.0);
+            }
+        }
+        assert!(r.roads.len() > r.junctions.len());
+        // every crossing street passes through its junction and leaves the path
+        for road in &r.roads[1..] {
+            let far = road
+                .points
+                .iter()
+                .map(|p| {
+                    r.path
+                        .resample(2.0)
+                        .iter()
+                        .map(|(q, _)| (q[0] - p[0]).hypot(q[1] - p[1]))
+                        .fold(f64::INFINITY, f64::min)
+                })
+                .fold(0.0, f64::max);
+            assert!(far > 60.0, "a crossing street stays on the path");
+        }
+        // deterministic, and a second call changes nothing
+        let mut again = l_route();
+        again.add_crossing_streets([100.0, 150.0], 120.0, 7);
+        assert_eq!(again.junctions, r.junctions);
+        let n = r.roads.len();
+        r.add_crossing_streets([100.0, 150.0], 120.0, 7);
+        assert_eq!(r.roads.len(), n);
     }
 
     #[test]

@@ -62,7 +62,15 @@ impl Simulator {
                     _ => one,
                 }
             }
-            RouteSource::GroundTruth(path) => Route::from_ground_truth_csv(path)?,
+            RouteSource::GroundTruth(path) => {
+                let mut route = Route::from_ground_truth_csv(path)?;
+                route.add_crossing_streets(
+                    config.route.side_street_spacing_m,
+                    config.route.crossing_street_length_m,
+                    config.seed,
+                );
+                route
+            }
         };
         let duration = config
             .duration_s

@@ -259,6 +259,42 @@ fn nearest_on(line: &Polyline, p: [f64; 2]) -> (f64, f64) {
 mod tests {
     use super::*;
     use crate::config::RouteConfig;
+    use crate::route::{RouteKind, TrajectorySample};
+
+    #[test]
+    fn traffic_crosses_at_the_junctions_of_a_ground_truth_route() {
+        // a lone straight path, as read from a gt CSV: 1 km east at 8 m/s
+        let samples: Vec<TrajectorySample> = (0..=250)
+            .map(|i| TrajectorySample {
+                t: 0.5 * i as f64,
+                x: 4.0 * i as f64,
+                y: 0.0,
+                yaw: 0.0,
+                s: 0.0,
+            })
+            .collect();
+        let mut route = Route::from_samples(0, samples, RouteKind::Samples).unwrap();
+        let none = Traffic::generate(&TrafficConfig::default(), &route, 120.0, 3);
+        assert!(none.vehicles.iter().all(|v| v.road.is_none()));
+        route.add_crossing_streets([120.0, 200.0], 150.0, 3);
+        assert!(route.junctions.len() >= 4);
+        let cfg = TrafficConfig {
+            vehicles_in_range: 6.0,
+            crossing_fraction: 0.5,
+            ..TrafficConfig::default()
+        };
+        let tr = Traffic::generate(&cfg, &route, 120.0, 3);
+        // crossing vehicles drive side streets through the path (from one side to the other)
+        let crossing: Vec<&Vehicle> = tr.vehicles.iter().filter(|v| v.road.is_some()).collect();
+        assert!(crossing.len() >= 2, "{} crossing vehicles", crossing.len());
+        let crosses = |v: &Vehicle| {
+            let ys: Vec<f64> = (0..240)
+                .filter_map(|k| v.state_at(&route, 0.5 * k as f64).map(|(c, _)| c[1]))
+                .collect();
+            ys.iter().any(|&y| y < -5.0) && ys.iter().any(|&y| y > 5.0)
+        };
+        assert!(crossing.iter().any(|v| crosses(v)));
+    }
 
     #[test]
     fn traffic_fills_the_view_and_never_hits_the_ego() {
