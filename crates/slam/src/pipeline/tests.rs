@@ -218,3 +218,102 @@ fn backwards_scans_are_rejected_and_the_pipeline_goes_on() {
 }
 
 use crate::frontends::NoPlaceRecognition;
+
+/// The oracle, except that along one street (`frames`) the true overlap is gone and a
+/// look-alike street takes its place: registrations there return weak, mutually consistent
+/// and wrong poses, as the aliased street on the simulated 9 km traversal did. Here the alias
+/// is 2.5 m and 2.5 degrees off, at the first revisit, so that the optimiser's chi-square
+/// check cannot tell (on the 9 km traversal the drift's covariance hid 225 m / 80 degrees).
+struct AliasedStreet {
+    oracle: Oracle,
+    frames: std::ops::Range<usize>,
+    alias: Pose2,
+}
+
+impl PlaceRecognition for AliasedStreet {
+    type Place = usize;
+
+    fn describe(&mut self, scan: &PolarScan) -> Result<PlaceDescription<usize>> {
+        self.oracle.describe(scan)
+    }
+
+    fn register(&mut self, query: &usize, candidate: &usize) -> Result<Option<Registration>> {
+        if !self.frames.contains(query) {
+            return self.oracle.register(query, candidate);
+        }
+        let gt = &self.oracle.gt;
+        let pose = gt[*candidate].inverse() * self.alias * gt[*query];
+        if pose.translation.vector.norm() > 15.0 {
+            return Ok(None);
+        }
+        Ok(Some(Registration {
+            pose,
+            covariance: diagonal_covariance(0.05, 0.002),
+            inlier_weight: 0.7,
+            residual_m: 0.32,
+        }))
+    }
+}
+
+fn run_aliased(config: SlamConfig) -> (SlamResult, Vec<Pose2>, std::ops::Range<usize>) {
+    let gt = square_drive(3);
+    let frames = 165..200;
+    let middle = gt[182];
+    let alias = middle * pose_from_xyyaw(0.0, 2.5, 2.5f64.to_radians()) * middle.inverse();
+    let recogniser = AliasedStreet {
+        oracle: Oracle {
+            gt: gt.clone(),
+            calls: Default::default(),
+        },
+        frames: frames.clone(),
+        alias,
+    };
+    let odometry = BiasedOdometry {
+        gt: gt.clone(),
+        previous: None,
+    };
+    let mut slam = Slam::with_components(config, Box::new(odometry), recogniser).unwrap();
+    for i in 0..gt.len() {
+        slam.process(scan(i)).unwrap();
+    }
+    (slam.finish().unwrap(), gt, frames)
+}
+
+#[test]
+fn an_aliased_street_of_weak_closures_is_not_accepted() {
+    let (result, gt, frames) = run_aliased(SlamConfig::default());
+    let in_street = |c: &LoopClosure| frames.contains(&c.query_frame);
+    assert!(
+        !result.loop_closures.iter().any(in_street),
+        "aliased closures accepted"
+    );
+    let rejected = result
+        .rejected_closures
+        .iter()
+        .filter(|(c, _)| in_street(c))
+        .count();
+    assert!(rejected > 3, "only {rejected} aliased candidates were seen");
+    // The true closures elsewhere still remove the drift.
+    assert!(result.loop_closures.len() > 10, "{:?}", result.stats);
+    let before = position_error(&gt, &result.odometry_trajectory);
+    let after = position_error(&gt, &result.trajectory);
+    assert!(after < before / 3.0, "error {before} -> {after}");
+    // Counting agreeing weak closures alone (the rule that let the aliased street through on
+    // the 9 km simulation) accepts them: the test can tell the two rules apart.
+    let mut unanchored = SlamConfig::default();
+    unanchored.loop_closure.weak_needs_strong_anchor = false;
+    unanchored.loop_closure.weak_min_support = 2;
+    let (result, _, frames) = run_aliased(unanchored);
+    let accepted = result
+        .loop_closures
+        .iter()
+        .filter(|c| frames.contains(&c.query_frame))
+        .count();
+    let why: Vec<_> = result
+        .rejected_closures
+        .iter()
+        .filter(|(c, _)| frames.contains(&c.query_frame))
+        .map(|(c, r)| (c.query_frame, c.match_frame, *r))
+        .collect();
+    assert!(accepted > 0, "{:?} {why:?}", result.stats);
+}
