@@ -3,6 +3,7 @@
 //! - [`PolarScan`]: one radar sweep decoded from (and encodable back to) the Oxford polar PNG.
 //! - [`cartesian`]: polar -> Cartesian conversion with the official SDK's conventions.
 //! - [`raster`]: `.npy` (float32) and 16-bit PNG files of Cartesian images.
+//! - [`assembler`]: live input, scans assembled from the radar's azimuth packets one at a time.
 //! - [`dataset`]: a folder in the Oxford layout, scans in time order, streaming reads.
 //! - [`gt`]: the `radar_odometry.csv` format (ground truth and our own odometry output).
 //! - [`se2`]: SE(2) poses, relative poses with covariance, timestamps.
@@ -13,6 +14,7 @@
 
 #![warn(missing_docs)]
 
+pub mod assembler;
 pub mod cartesian;
 pub mod dataset;
 pub mod error;
@@ -22,6 +24,7 @@ pub mod raster;
 pub mod se2;
 pub mod test_data;
 
+pub use assembler::{packets, AssemblerConfig, AssemblyError, AzimuthPacket, ScanAssembler};
 pub use cartesian::{CartesianConfig, CartesianGrid, PolarSample};
 pub use dataset::{Dataset, Problem, ScanEntry, ScanStream, Severity, StreamOptions};
 pub use error::{IoError, Result};
