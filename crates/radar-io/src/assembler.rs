@@ -673,7 +673,7 @@ mod tests {
                         .map(|i| if i == 7 && k == 1 { 3 } else { 255 })
                         .collect(),
                     power: (0..ROWS * BINS)
-                        .map(|j| ((j * 37 + k * 11) % 256) as u8)
+                        .map(|j| ((j as u64 * 2_654_435_761 + k as u64 * 97) >> 11) as u8)
                         .collect(),
                     bins: BINS,
                     range_resolution: DEFAULT_RANGE_RESOLUTION_M,
