@@ -597,17 +597,20 @@ impl SensorModel {
                     }
                     let pos = h.range / res - 0.5;
                     if h.tail > 0.0 && !tail.is_empty() {
-                        let k = (pos + 0.5 * h.extent).round().max(0.0) as usize;
+                        let k = pos.round().max(0.0) as usize;
                         if k < bins {
                             // tail integral = tail fraction of the return's integral
                             tail[k] += e * h.tail * self.psf_area * (1.0 - self.tail_decay);
                         }
                     }
                     if h.extent > 3.0 {
+                        // the ray stands for the middle of its azimuth slice: its footprint
+                        // on the surface is centred on the hit
                         let height = e * self.psf_area / h.extent;
-                        deposit_box(&mut boxes, pos, h.extent, height);
+                        let start = pos - 0.5 * h.extent;
+                        deposit_box(&mut boxes, start, h.extent, height);
                         if let (true, Some(mb)) = (h.moving, mv_boxes.as_mut()) {
-                            deposit_box(mb, pos, h.extent, height);
+                            deposit_box(mb, start, h.extent, height);
                         }
                     } else {
                         self.deposit(&mut ext, pos, e);
