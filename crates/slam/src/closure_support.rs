@@ -190,6 +190,8 @@ mod tests {
             similarity: 0.92,
             inlier_weight: 0.62,
             residual_m: 0.31,
+            odometry_prediction: odometry[matched].inverse() * odometry[query],
+            path_between_m: 2.0 * (query - matched) as f64,
         }
     }
 

@@ -196,8 +196,11 @@ pub(crate) fn run<P: PlaceRecognition, S: PlaceSearch>(
                 &config,
                 &mut recogniser,
                 &mut index,
-                &indexed,
-                &places,
+                Known {
+                    indexed: &indexed,
+                    places: &places,
+                    odometry: &odometry,
+                },
                 &job,
                 scan,
             );
@@ -283,15 +286,29 @@ struct Found {
     rejected: Vec<(LoopClosure, Rejection)>,
 }
 
+/// What the loop thread knows about the keyframes before the query.
+struct Known<'a, Place> {
+    /// Indexed (queried) keyframes, in time order.
+    indexed: &'a [IndexedKeyframe],
+    /// Their places, same order.
+    places: &'a [Place],
+    /// Dead-reckoned pose of every keyframe so far, the query's included.
+    odometry: &'a [radar_io::Pose2],
+}
+
 fn detect<P: PlaceRecognition, S: PlaceSearch>(
     config: &LoopClosureConfig,
     recogniser: &mut P,
     index: &mut S,
-    indexed: &[IndexedKeyframe],
-    places: &[P::Place],
+    known: Known<'_, P::Place>,
     job: &KeyframeJob,
     scan: &radar_io::PolarScan,
 ) -> crate::Result<(P::Place, Found)> {
+    let Known {
+        indexed,
+        places,
+        odometry,
+    } = known;
     let description = recogniser.describe(scan)?;
     let mut found = Found {
         weak: Vec::new(),
@@ -357,6 +374,14 @@ fn detect<P: PlaceRecognition, S: PlaceSearch>(
                     similarity,
                     inlier_weight: reg.inlier_weight,
                     residual_m: reg.residual_m,
+                    odometry_prediction: match (
+                        odometry.get(candidate.keyframe),
+                        odometry.get(job.keyframe),
+                    ) {
+                        (Some(m), Some(q)) => m.inverse() * q,
+                        _ => radar_io::Pose2::identity(),
+                    },
+                    path_between_m: (job.path_m - candidate.path_m).max(0.0),
                 };
                 let strong = reg.inlier_weight >= config.min_inlier_weight
                     && reg.residual_m <= config.max_residual_m;
@@ -476,12 +501,16 @@ mod tests {
             estimate: Pose2::identity(),
             path_m: 500.0,
         };
+        let odometry = vec![Pose2::identity(); 51];
         let (_, found) = detect(
             &config,
             &mut recogniser,
             &mut All(1),
-            &[old],
-            &[()],
+            Known {
+                indexed: &[old],
+                places: &[()],
+                odometry: &odometry,
+            },
             &job,
             &scan(),
         )

@@ -30,6 +30,11 @@ pub struct LoopClosure {
     pub inlier_weight: f64,
     /// Registration residual, metres (RMS over inliers).
     pub residual_m: f64,
+    /// `T_match_query` as dead-reckoned odometry alone predicts it (chained keyframe edges),
+    /// metres and radians: how far the closure corrects the odometry.
+    pub odometry_prediction: Pose2,
+    /// Odometry path length between the two keyframes, metres.
+    pub path_between_m: f64,
 }
 
 /// Why a loop-closure candidate was not used.
