@@ -154,3 +154,98 @@ fn diag_per_frame() {
         }
     }
 }
+
+/// Per-frame forward scale and mean yaw error (deg/frame, positive = estimate turns right
+/// more than the truth) of `est` against `gt`, matched by source timestamp.
+fn bias(gt: &[radar_io::RelativePose], est: &[radar_io::RelativePose]) -> (f64, f64) {
+    let (mut num, mut den, mut yaw, mut n) = (0.0, 0.0, 0.0, 0.0);
+    for e in est {
+        let Some(g) = gt.iter().find(|g| g.source_timestamp == e.source_timestamp) else {
+            continue;
+        };
+        let gv = g.pose.translation.vector;
+        if gv.norm() > 0.5 {
+            num += e.pose.translation.vector.dot(&gv) / gv.norm();
+            den += gv.norm();
+        }
+        yaw += (e.pose.rotation * g.pose.rotation.inverse()).angle();
+        n += 1.0;
+    }
+    (num / den, yaw.to_degrees() / n)
+}
+
+/// Drift of keypoint odometry with and without motion compensation beside the dense matcher
+/// (classical mask + motion compensation) on the same 100 s simulated drive with traffic.
+/// Heavy: --ignored (`cargo test --release -p radar-tests --test keypoints_sim -- --ignored
+/// drift_beside_dense --nocapture`).
+#[test]
+#[ignore]
+fn drift_beside_dense_on_a_100_s_drive() {
+    use radar_eval::{evaluate, match_to_ground_truth, EvalOptions};
+    let seconds: f64 = std::env::var("KP_DRIFT_SECS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(100.0);
+    let sim = Simulator::new(SimConfig::quick(seconds, 3, 4.0)).unwrap();
+    let scans = sim.scans_parallel(0..sim.len());
+    let gt = sim.ground_truth();
+    let mean_abs_yaw = gt
+        .iter()
+        .map(|r| r.pose.rotation.angle().abs().to_degrees())
+        .sum::<f64>()
+        / gt.len() as f64;
+    eprintln!(
+        "{} scans, mean |yaw| {mean_abs_yaw:.3} deg/frame",
+        scans.len()
+    );
+    eprintln!(
+        "method | drift % | deg/100 m | ATE m | forward scale | yaw bias deg/frame | ms/frame"
+    );
+    let report = |name: &str, est: &[radar_io::RelativePose], secs: f64| {
+        let m = match_to_ground_truth(&gt, est);
+        let r = evaluate(&m.sequences, &EvalOptions::default()).unwrap();
+        let (scale, yaw) = bias(&gt, est);
+        let d = r.drift.pooled;
+        eprintln!(
+            "{name} | {} | {} | {:.3} | {scale:.5} | {yaw:+.4} | {:.1}",
+            d.map_or("n/a".into(), |d| format!("{:.3}", d.translation_pct)),
+            d.map_or("n/a".into(), |d| format!("{:.3}", d.rotation_deg_per_100m)),
+            r.ate_rmse_m,
+            1e3 * secs / est.len().max(1) as f64
+        );
+    };
+    let only: Option<String> = std::env::var("KP_DRIFT_ONLY").ok();
+    for (name, compensate) in [("keypoints + motion comp.", true), ("keypoints", false)] {
+        if only.as_deref().is_some_and(|o| !name.contains(o)) {
+            continue;
+        }
+        let mut odo = KeypointOdometry::new(KeypointOdometryConfig {
+            motion_compensation: compensate,
+            ..Default::default()
+        })
+        .unwrap();
+        let t0 = std::time::Instant::now();
+        let est: Vec<_> = scans
+            .iter()
+            .filter_map(|s| odo.process(&s.scan).unwrap())
+            .collect();
+        report(name, &est, t0.elapsed().as_secs_f64());
+    }
+    if std::env::var("KP_DRIFT_DENSE").is_ok() {
+        let mut odo = radar_odom::DenseOdometry::new(radar_odom::DenseOdometryConfig {
+            motion_compensation: Some(Default::default()),
+            ..Default::default()
+        })
+        .unwrap();
+        let t0 = std::time::Instant::now();
+        let est: Vec<_> = scans
+            .iter()
+            .filter_map(|s| odo.process(&s.scan).unwrap())
+            .collect();
+        report(
+            "dense classical + motion comp.",
+            &est,
+            t0.elapsed().as_secs_f64(),
+        );
+    }
+}

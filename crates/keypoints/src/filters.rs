@@ -13,44 +13,85 @@ const BOX_SIGMA_PX: f32 = 1.5;
 /// returns a copy.
 ///
 /// Both axes run as column passes (vectorisable row-vector arithmetic) with a transpose in
-/// between.
+/// between (see [`blur_transposed`]).
 pub fn gaussian_blur(img: &Array2<f32>, sigma_px: f32) -> Array2<f32> {
     if sigma_px <= 0.0 {
         return img.clone();
     }
     let (h, w) = img.dim();
     let src = img.as_standard_layout();
-    let mut a = src.as_slice().expect("standard layout").to_vec();
-    let mut b = vec![0.0f32; h * w];
-    let pass = |src: &mut Vec<f32>, tmp: &mut Vec<f32>, rows: usize, cols: usize| {
-        if sigma_px < BOX_SIGMA_PX {
-            convolve_cols(src, tmp, rows, cols, &gaussian_kernel(sigma_px));
-            std::mem::swap(src, tmp);
-        } else {
-            // Three boxes of width 2r+1 have variance 3 ((2r+1)^2 - 1) / 12.
-            let r = (((4.0 * sigma_px * sigma_px + 1.0).sqrt() - 1.0) / 2.0).round() as usize;
-            for _ in 0..3 {
-                box_cols(src, tmp, rows, cols, r.max(1));
-                std::mem::swap(src, tmp);
-            }
+    let (mut t, mut out, mut scratch) = (Vec::new(), Vec::new(), Vec::new());
+    blur_transposed(
+        src.as_slice().expect("standard layout"),
+        h,
+        w,
+        sigma_px,
+        &mut t,
+        &mut scratch,
+    );
+    // blur(x)^T blurred again would blur twice: transpose back instead.
+    out.resize(h * w, 0.0);
+    transpose(&t, &mut out, w, h);
+    Array2::from_shape_vec((h, w), out).expect("shape")
+}
+
+/// The Gaussian blur of the row-major `rows x cols` image `src`, written transposed
+/// (`cols x rows`) into `out`: a column pass, one transpose, a column pass.
+///
+/// Because the blur is isotropic, `blur_transposed(x^T)` is `blur(x)` in the normal layout,
+/// so a pipeline that keeps one transposed copy of its input needs one transpose per blur.
+/// `out` and `scratch` are resized as needed and reused (no allocation once they are big
+/// enough); `sigma_px <= 0` only transposes.
+pub fn blur_transposed(
+    src: &[f32],
+    rows: usize,
+    cols: usize,
+    sigma_px: f32,
+    out: &mut Vec<f32>,
+    scratch: &mut Vec<f32>,
+) {
+    let n = rows * cols;
+    let src = &src[..n];
+    for buf in [&mut *out, &mut *scratch] {
+        if buf.len() != n {
+            buf.resize(n, 0.0);
         }
-    };
-    pass(&mut a, &mut b, h, w);
-    transpose(&a, &mut b, h, w);
-    std::mem::swap(&mut a, &mut b);
-    pass(&mut a, &mut b, w, h);
-    transpose(&a, &mut b, w, h);
-    Array2::from_shape_vec((h, w), b).expect("shape")
+    }
+    if sigma_px <= 0.0 {
+        transpose(src, out, rows, cols);
+        return;
+    }
+    if sigma_px < BOX_SIGMA_PX {
+        let kernel = gaussian_kernel(sigma_px);
+        convolve_cols(src, out, rows, cols, &kernel);
+        transpose(out, scratch, rows, cols);
+        convolve_cols(scratch, out, cols, rows, &kernel);
+    } else {
+        // Three boxes of width 2r+1 have variance 3 ((2r+1)^2 - 1) / 12.
+        let r = (((4.0 * sigma_px * sigma_px + 1.0).sqrt() - 1.0) / 2.0).round() as usize;
+        let r = r.max(1);
+        box_cols(src, out, rows, cols, r);
+        box_cols(out, scratch, rows, cols, r);
+        box_cols(scratch, out, rows, cols, r);
+        transpose(out, scratch, rows, cols);
+        box_cols(scratch, out, cols, rows, r);
+        box_cols(out, scratch, cols, rows, r);
+        box_cols(scratch, out, cols, rows, r);
+    }
 }
 
 /// Transposes a row-major `h x w` image into `dst` (`w x h`), in cache-friendly blocks.
-fn transpose(src: &[f32], dst: &mut [f32], h: usize, w: usize) {
-    const BLOCK: usize = 32;
+pub fn transpose(src: &[f32], dst: &mut [f32], h: usize, w: usize) {
+    const BLOCK: usize = 16;
+    let (src, dst) = (&src[..h * w], &mut dst[..h * w]);
     for i0 in (0..h).step_by(BLOCK) {
+        let i1 = (i0 + BLOCK).min(h);
         for j0 in (0..w).step_by(BLOCK) {
-            for i in i0..(i0 + BLOCK).min(h) {
-                for j in j0..(j0 + BLOCK).min(w) {
-                    dst[j * h + i] = src[i * w + j];
+            let j1 = (j0 + BLOCK).min(w);
+            for i in i0..i1 {
+                let row = &src[i * w + j0..i * w + j1];
+                for (jj, &v) in row.iter().enumerate() {
+                    dst[(j0 + jj) * h + i] = v;
                 }
             }
         }
@@ -85,39 +126,67 @@ fn convolve_cols(src: &[f32], dst: &mut [f32], h: usize, w: usize, k: &[f32]) {
     }
 }
 
-/// Box mean of width 2r+1 along columns (zero outside).
+/// Box mean of width 2r+1 along columns (zero outside), in strips of [`STRIP`] columns so
+/// the running sums stay on the stack.
 fn box_cols(src: &[f32], dst: &mut [f32], h: usize, w: usize, r: usize) {
     let norm = 1.0 / (2 * r + 1) as f32;
-    let mut acc = vec![0.0f32; w];
-    for row in src.chunks_exact(w).take(r.min(h)) {
-        acc.iter_mut().zip(row).for_each(|(a, &v)| *a += v);
-    }
-    for i in 0..h {
-        if i + r < h {
-            let add = &src[(i + r) * w..(i + r + 1) * w];
-            acc.iter_mut().zip(add).for_each(|(a, &v)| *a += v);
+    for j0 in (0..w).step_by(STRIP) {
+        let j1 = (j0 + STRIP).min(w);
+        let mut acc = [0.0f32; STRIP];
+        let acc = &mut acc[..j1 - j0];
+        for i in 0..r.min(h) {
+            let row = &src[i * w + j0..i * w + j1];
+            acc.iter_mut().zip(row).for_each(|(a, &v)| *a += v);
         }
-        if i > r {
-            let sub = &src[(i - r - 1) * w..(i - r) * w];
-            acc.iter_mut().zip(sub).for_each(|(a, &v)| *a -= v);
+        for i in 0..h {
+            if i + r < h {
+                let add = &src[(i + r) * w + j0..(i + r) * w + j1];
+                acc.iter_mut().zip(add).for_each(|(a, &v)| *a += v);
+            }
+            if i > r {
+                let sub = &src[(i - r - 1) * w + j0..(i - r - 1) * w + j1];
+                acc.iter_mut().zip(sub).for_each(|(a, &v)| *a -= v);
+            }
+            let out = &mut dst[i * w + j0..i * w + j1];
+            out.iter_mut()
+                .zip(acc.iter())
+                .for_each(|(o, &a)| *o = a * norm);
         }
-        let out = &mut dst[i * w..(i + 1) * w];
-        out.iter_mut().zip(&acc).for_each(|(o, &a)| *o = a * norm);
     }
 }
 
+/// Columns per strip of [`box_cols`].
+const STRIP: usize = 64;
+
 /// Gradient magnitude by central differences (zero on the border).
+///
+/// Isotropic: the gradient of a transposed image is the transposed gradient.
 pub fn gradient_magnitude(img: &Array2<f32>) -> Array2<f32> {
     let (h, w) = img.dim();
-    let mut out = Array2::<f32>::zeros((h, w));
-    for i in 1..h.saturating_sub(1) {
-        for j in 1..w.saturating_sub(1) {
-            let gx = img[[i, j + 1]] - img[[i, j - 1]];
-            let gy = img[[i + 1, j]] - img[[i - 1, j]];
-            out[[i, j]] = 0.5 * (gx * gx + gy * gy).sqrt();
+    let src = img.as_standard_layout();
+    let mut out = Vec::new();
+    gradient_magnitude_into(src.as_slice().expect("standard layout"), h, w, &mut out);
+    Array2::from_shape_vec((h, w), out).expect("shape")
+}
+
+/// [`gradient_magnitude`] of the row-major `h x w` image `src` into `out` (resized, reused).
+pub fn gradient_magnitude_into(src: &[f32], h: usize, w: usize, out: &mut Vec<f32>) {
+    out.clear();
+    out.resize(h * w, 0.0);
+    if h < 3 || w < 3 {
+        return;
+    }
+    for i in 1..h - 1 {
+        let up = &src[(i - 1) * w..i * w];
+        let mid = &src[i * w..(i + 1) * w];
+        let down = &src[(i + 1) * w..(i + 2) * w];
+        let o = &mut out[i * w + 1..(i + 1) * w - 1];
+        for (k, o) in o.iter_mut().enumerate() {
+            let gx = mid[k + 2] - mid[k];
+            let gy = down[k + 1] - up[k + 1];
+            *o = 0.5 * (gx * gx + gy * gy).sqrt();
         }
     }
-    out
 }
 
 /// Top-left corner `(i, j)` and fractions `(fu, fv)` of the bilinear neighbourhood of

@@ -141,6 +141,11 @@ impl Frame {
         self.descriptors.dim().2
     }
 
+    /// The dense maps `(descriptors, scores)`, for reuse by a front end.
+    pub(crate) fn into_maps(self) -> (Array3<f32>, Array2<f32>) {
+        (self.descriptors, self.scores)
+    }
+
     /// Descriptor of integer pixel `(i, j)` (L2-normalised).
     pub fn descriptor_at(&self, i: usize, j: usize) -> &[f32] {
         let (_, w, d) = self.descriptors.dim();

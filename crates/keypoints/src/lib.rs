@@ -37,5 +37,5 @@ pub use loop_closure::{register_any_rotation, LoopCloser, LoopClosureConfig, Mat
 pub use matching::{soft_matches, SearchRegion, SoftMatch};
 pub use odometry::{KeypointOdometry, KeypointOdometryConfig, OdometryStats};
 pub use place::{max_pooled_embedding, place_embedding, RingSectorConfig, RingSectorDescriptor};
-pub use pose::{robust_fit, weighted_kabsch, FitQuality, RobustConfig};
+pub use pose::{robust_fit, robust_fit_from, weighted_kabsch, FitQuality, RobustConfig};
 pub use register::{register, register_with_timing, Registration, RegistrationConfig};

@@ -91,6 +91,13 @@ impl FrontEnd {
             FrontEnd::Learned(l) => l.process(image),
         }
     }
+
+    /// Gives a frame that is no longer needed back for reuse of its maps.
+    fn recycle(&self, frame: Frame) {
+        if let FrontEnd::Classical(c) = self {
+            c.recycle(frame);
+        }
+    }
 }
 
 /// Counters of what happened so far.
@@ -120,6 +127,8 @@ pub struct KeypointOdometry {
     config: KeypointOdometryConfig,
     front: FrontEnd,
     grid: Option<CartesianGrid>,
+    /// The Cartesian image, reused every scan.
+    image: ndarray::Array2<f32>,
     previous: Option<Previous>,
     velocity: Pose2,
     last_quality: Option<FitQuality>,
@@ -158,6 +167,7 @@ impl KeypointOdometry {
             config,
             front,
             grid: None,
+            image: ndarray::Array2::zeros((0, 0)),
             previous: None,
             velocity: Pose2::identity(),
             last_quality: None,
@@ -188,7 +198,8 @@ impl KeypointOdometry {
             self.grid = Some(CartesianGrid::for_scan(geometry.cartesian_config(), scan)?);
         }
         let grid = self.grid.as_ref().expect("grid just built");
-        self.front.process(&grid.convert(scan))
+        grid.convert_into(&scan.power, &mut self.image);
+        self.front.process(&self.image)
     }
 
     /// Processes the next scan: `Ok(None)` for the first, then `T_{k-1,k}` with covariance.
@@ -254,6 +265,7 @@ impl KeypointOdometry {
         }
         self.last_quality = Some(reg.quality);
         self.velocity = reg.pose;
+        self.front.recycle(previous.frame);
         Ok(Some(RelativePose {
             source_timestamp: current.timestamp,
             destination_timestamp: previous.timestamp,

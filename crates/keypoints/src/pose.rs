@@ -68,6 +68,12 @@ pub struct RobustConfig {
     pub irls_iterations: usize,
     /// Seed of the sampler (results are deterministic). Default 7.
     pub seed: u64,
+    /// RANSAC stops early once a hypothesis with inlier weight share `e` makes
+    /// `(1 - e^2)^k <= 1 - confidence` after `k` samples (the chance that every sample so far
+    /// missed an all-inlier pair). Default 0.999; 1.0 always draws `ransac_iterations`.
+    pub confidence: f64,
+    /// ... but never before this many samples. Default 10.
+    pub min_ransac_iterations: usize,
 }
 
 impl Default for RobustConfig {
@@ -77,6 +83,8 @@ impl Default for RobustConfig {
             inlier_threshold_m: 0.5,
             irls_iterations: 5,
             seed: 7,
+            confidence: 0.999,
+            min_ransac_iterations: 10,
         }
     }
 }
@@ -88,6 +96,12 @@ impl RobustConfig {
             return Err(KeypointError::InvalidConfig(format!(
                 "inlier_threshold_m must be positive, got {}",
                 self.inlier_threshold_m
+            )));
+        }
+        if !(self.confidence > 0.0 && self.confidence <= 1.0) {
+            return Err(KeypointError::InvalidConfig(format!(
+                "confidence must be in (0, 1], got {}",
+                self.confidence
             )));
         }
         if self.ransac_iterations == 0 {
@@ -133,6 +147,17 @@ fn residual(pose: &Pose2, m: &SoftMatch) -> Vector2<f64> {
 
 /// RANSAC + IRLS fit of `T_dst_src` to weighted matches.
 pub fn robust_fit(matches: &[SoftMatch], config: &RobustConfig) -> Result<RobustFit> {
+    robust_fit_from(matches, config, None)
+}
+
+/// As [`robust_fit`], with `initial` (e.g. the previous pass's estimate) scored as the first
+/// hypothesis: when it already explains most of the weight, RANSAC stops after
+/// `min_ransac_iterations` samples.
+pub fn robust_fit_from(
+    matches: &[SoftMatch],
+    config: &RobustConfig,
+    initial: Option<&Pose2>,
+) -> Result<RobustFit> {
     let n = matches.len();
     let weights: Vec<f64> = matches.iter().map(|m| m.weight).collect();
     let total: f64 = weights.iter().sum();
@@ -162,9 +187,18 @@ pub fn robust_fit(matches: &[SoftMatch], config: &RobustConfig) -> Result<Robust
         cumulative.partition_point(|&c| c < x).min(n - 1)
     };
     let mut rng = Pcg64Mcg::seed_from_u64(config.seed);
-    let mut best: Option<(f64, Pose2)> = None;
+    let mut best: Option<(f64, Pose2)> = initial.map(|p| (inlier_weight_of(p), *p));
     let unit = [1.0, 1.0];
-    for _ in 0..config.ransac_iterations {
+    let miss = (1.0 - config.confidence).max(0.0);
+    for k in 0..config.ransac_iterations {
+        if config.confidence < 1.0 && k >= config.min_ransac_iterations {
+            if let Some((score, _)) = best {
+                let e = (score / acc).clamp(0.0, 1.0);
+                if (1.0 - e * e).powi(k as i32) <= miss {
+                    break;
+                }
+            }
+        }
         let a = draw(&mut rng);
         let b = draw(&mut rng);
         if a == b

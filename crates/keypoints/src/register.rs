@@ -9,7 +9,13 @@ use crate::error::{KeypointError, Result};
 use crate::frame::Frame;
 use crate::matching::{soft_matches, SearchRegion, SoftMatch};
 use crate::motion::{velocity_of, ScanTiming};
-use crate::pose::{pose_covariance, robust_fit, FitQuality, RobustConfig};
+use crate::pose::{pose_covariance, robust_fit_from, FitQuality, RobustConfig};
+
+/// One pass's fit and whether it moved the estimate by less than the tolerance.
+struct RobustFit {
+    fit: crate::pose::RobustFit,
+    converged: bool,
+}
 
 /// Settings of [`register`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -30,6 +36,11 @@ pub struct RegistrationConfig {
     pub max_residual_m: f64,
     /// ... and at least this share of the source keypoints as inliers. Default 0.2.
     pub min_inlier_fraction: f64,
+    /// Passes repeating the previous radius are skipped once a pass moved the estimate by
+    /// less than this (metres). Default 0.0005.
+    pub convergence_m: f64,
+    /// ... and by less than this yaw (radians). Default 1e-5 (0.0006 deg).
+    pub convergence_rad: f64,
     /// Factor on the least-squares covariance (soft matches are correlated). Default 20.0:
     /// at 4.0 the real Oxford tiny pairs gave a mean Mahalanobis d^2 of 14.4 against gt
     /// (3 when calibrated).
@@ -47,6 +58,8 @@ impl Default for RegistrationConfig {
             max_residual_m: 0.5,
             min_inlier_fraction: 0.2,
             covariance_inflation: 20.0,
+            convergence_m: 0.0005,
+            convergence_rad: 1e-5,
         }
     }
 }
@@ -69,6 +82,12 @@ impl RegistrationConfig {
             return Err(KeypointError::InvalidConfig(format!(
                 "search_radii_m must be a non-empty list of positive radii, got {:?}",
                 self.search_radii_m
+            )));
+        }
+        if !(self.convergence_m >= 0.0 && self.convergence_rad >= 0.0) {
+            return Err(KeypointError::InvalidConfig(format!(
+                "convergence_m and convergence_rad must be non-negative, got {} and {}",
+                self.convergence_m, self.convergence_rad
             )));
         }
         if !(self.covariance_inflation.is_finite() && self.covariance_inflation > 0.0) {
@@ -135,8 +154,19 @@ pub fn register_with_timing(
         )));
     }
     let mut pose = *prior;
-    let mut last = None;
+    let mut last: Option<(Vec<SoftMatch>, RobustFit)> = None;
+    let mut previous_radius = f64::NAN;
     for &radius_m in &config.search_radii_m {
+        // Repeated passes at one radius only let the soft matches converge: stop once a
+        // pass moved the estimate by less than the convergence tolerance.
+        if radius_m == previous_radius {
+            if let Some((_, fit)) = &last {
+                if fit.converged {
+                    break;
+                }
+            }
+        }
+        previous_radius = radius_m;
         let matches = soft_matches(
             source.keypoints(),
             destination,
@@ -160,12 +190,16 @@ pub fn register_with_timing(
             }
             None => matches,
         };
-        let mut fit = robust_fit(&matches, &config.robust)?;
-        fit.quality.source_points = source.keypoints().len();
+        let fit = robust_fit_from(&matches, &config.robust, Some(&pose))?;
+        let step = pose.inverse() * fit.pose;
+        let converged = step.translation.vector.norm() < config.convergence_m
+            && step.rotation.angle().abs() < config.convergence_rad;
         pose = fit.pose;
+        let mut fit = RobustFit { converged, fit };
+        fit.fit.quality.source_points = source.keypoints().len();
         last = Some((matches, fit));
     }
-    let (matches, fit) = last.expect("at least one pass");
+    let (matches, RobustFit { fit, .. }) = last.expect("at least one pass");
     let floor = Matrix3::from_diagonal(&nalgebra::Vector3::new(1e-4, 1e-4, 1e-6));
     let covariance = pose_covariance(&matches, &fit.inliers, &pose, config.covariance_inflation)
         .map(|c| c + floor)
