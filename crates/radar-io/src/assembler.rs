@@ -61,6 +61,10 @@ use crate::se2::TimestampUs;
 /// writes for its dropped rows; anything but [`VALID_BYTE`] (255) reads as interpolated.
 pub const FILLED_VALID_BYTE: u8 = 0;
 
+/// Largest scan the assembler builds, bytes of power (`azimuths x bins`; a CTS350-X scan is
+/// 1.5 MB).
+pub const MAX_SCAN_BYTES: usize = 1 << 28;
+
 /// How the sensor's rotations are laid out and what the assembler tolerates.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -127,6 +131,13 @@ impl AssemblerConfig {
             return bad(format!(
                 "azimuths_per_rotation {} exceeds encoder_size {}: two azimuths would share an encoder value",
                 self.azimuths_per_rotation, self.encoder_size
+            ));
+        }
+        let bytes = self.azimuths_per_rotation.checked_mul(self.bins);
+        if bytes.is_none_or(|b| b > MAX_SCAN_BYTES) {
+            return bad(format!(
+                "{} azimuths x {} bins exceed the {MAX_SCAN_BYTES} bytes a scan may hold",
+                self.azimuths_per_rotation, self.bins
             ));
         }
         if !(self.range_resolution.is_finite() && self.range_resolution > 0.0) {
@@ -473,8 +484,9 @@ impl ScanAssembler {
     }
 
     /// Closes the rotation in progress (at the end of a stream) and returns it as a scan when
-    /// it is complete enough; the next packet counts as a restart. Errors as
-    /// [`AssemblyError::IncompleteRotation`] when it misses too many azimuths.
+    /// it is complete enough; the next packet counts as a restart (its rotation is kept only
+    /// if it starts at the first azimuth), and must still not be older than the last one.
+    /// Errors as [`AssemblyError::IncompleteRotation`] when it misses too many azimuths.
     pub fn flush(&mut self) -> Result<Option<PolarScan>, AssemblyError> {
         self.restart_pending = true;
         match self.current.take() {
@@ -732,7 +744,13 @@ mod tests {
             .collect();
         let mut assembler =
             ScanAssembler::new(AssemblerConfig::default()).expect("CTS350-X defaults");
+        let started = std::time::Instant::now();
         let (out, errors) = assemble(&mut assembler, all_packets(&scans));
+        eprintln!(
+            "assembled {} real scans in {:.2} ms per scan",
+            out.len(),
+            started.elapsed().as_secs_f64() * 1e3 / scans.len() as f64
+        );
         assert!(errors.is_empty(), "{errors:?}");
         assert_eq!(out.len(), scans.len());
         for (a, b) in out.iter().zip(&scans) {
@@ -977,7 +995,14 @@ mod tests {
 
     #[test]
     fn invalid_configurations_say_which_value_is_wrong() {
-        let cases: [(AssemblerConfig, &str); 5] = [
+        let cases: [(AssemblerConfig, &str); 6] = [
+            (
+                AssemblerConfig {
+                    bins: usize::MAX / 2,
+                    ..config()
+                },
+                "bytes a scan may hold",
+            ),
             (
                 AssemblerConfig {
                     bins: 0,
