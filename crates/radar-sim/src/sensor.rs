@@ -575,8 +575,11 @@ impl SensorModel {
         let mut boxes = vec![0f32; bins + 1];
         let mut mv = f.labels.then(|| vec![0f32; bins]);
         let mut mv_boxes = f.labels.then(|| vec![0f32; bins + 1]);
-        let mut strong: Vec<(f32, f32)> = Vec::new();
+        // strong returns for the range sidelobes: (bin, power, moving)
+        let mut strong: Vec<(f32, f32, bool)> = Vec::new();
         let mut tail = vec![0f32; if self.tail_decay > 0.0 { bins } else { 0 }];
+        // the part of the volume tails behind moving vehicles (labels)
+        let mut mv_tail = (f.labels && !tail.is_empty()).then(|| vec![0f32; bins]);
         let az = self.azimuth(i as isize);
         let norm = (self.daz / k_rays as f64) / (self.fwhm * 1.0645);
         let noise = a.noise_power as f32;
@@ -600,7 +603,11 @@ impl SensorModel {
                         let k = pos.round().max(0.0) as usize;
                         if k < bins {
                             // tail integral = tail fraction of the return's integral
-                            tail[k] += e * h.tail * self.psf_area * (1.0 - self.tail_decay);
+                            let v = e * h.tail * self.psf_area * (1.0 - self.tail_decay);
+                            tail[k] += v;
+                            if let (true, Some(mt)) = (h.moving, mv_tail.as_mut()) {
+                                mt[k] += v;
+                            }
                         }
                     }
                     if h.extent > 3.0 {
@@ -619,7 +626,7 @@ impl SensorModel {
                         }
                     }
                     if e > strong_level {
-                        strong.push((pos, e));
+                        strong.push((pos, e, h.moving));
                     }
                 }
             }
@@ -628,7 +635,7 @@ impl SensorModel {
             let pos = r / res - 0.5;
             self.deposit(&mut pt, pos, e);
             if e > strong_level {
-                strong.push((pos, e));
+                strong.push((pos, e, false));
             }
         }
         integrate_boxes(&boxes, &mut ext);
@@ -657,19 +664,10 @@ impl SensorModel {
         }
         if !tail.is_empty() {
             // one-pole decay along range: exp(-d / depth) behind each surface
-            let mut acc = 0f32;
-            // (flushed to zero far below the noise: a decaying f32 would otherwise become
-            // subnormal, which made this loop and everything downstream many times slower)
             let floor = 1e-4 * a.noise_power.max(1e-3) as f32;
-            for (e, &v) in ext.iter_mut().zip(&tail) {
-                if acc == 0.0 && v == 0.0 {
-                    continue;
-                }
-                acc = acc * self.tail_decay + v;
-                if acc < floor {
-                    acc = 0.0;
-                }
-                *e += acc;
+            add_decaying(&mut ext, &tail, self.tail_decay, floor);
+            if let (Some(mt), Some(mvb)) = (mv_tail.as_ref(), mv.as_mut()) {
+                add_decaying(mvb, mt, self.tail_decay, floor);
             }
         }
         if let (Some(mb), Some(mvb)) = (mv_boxes.as_ref(), mv.as_mut()) {
@@ -679,7 +677,7 @@ impl SensorModel {
         if self.range_side > 0.0 && !strong.is_empty() {
             strong.sort_by(|x, y| y.1.total_cmp(&x.1));
             strong.truncate(6);
-            for &(pos, e) in &strong {
+            for &(pos, e, moving) in &strong {
                 let level = e * self.range_side;
                 let c = pos.round() as isize;
                 for (d, &w) in self.range_side_kernel.iter().enumerate() {
@@ -691,6 +689,9 @@ impl SensorModel {
                     for k in [c - d, c + d] {
                         if k >= 0 && (k as usize) < bins {
                             ext[k as usize] += v;
+                            if let (true, Some(mvb)) = (moving, mv.as_mut()) {
+                                mvb[k as usize] += v;
+                            }
                         }
                     }
                 }
@@ -700,6 +701,11 @@ impl SensorModel {
         // range (sidelobes and PSF tails of the nearest returns included)
         for (v, &g) in ext.iter_mut().zip(&self.near_gain) {
             *v *= g;
+        }
+        if let Some(mvb) = mv.as_mut() {
+            for (v, &g) in mvb.iter_mut().zip(&self.near_gain) {
+                *v *= g;
+            }
         }
         // per-row randomness
         let mut rng = rng::stream(
@@ -784,6 +790,23 @@ fn ground_range_gain(r: f64) -> f64 {
         x * x * x
     } else {
         x.powf(-1.5)
+    }
+}
+
+/// Adds the one-pole decay of `impulses` along range (factor `decay` per bin) to `out`;
+/// values below `floor` are flushed to zero (a decaying f32 would otherwise become
+/// subnormal, which made this loop and everything downstream many times slower).
+fn add_decaying(out: &mut [f32], impulses: &[f32], decay: f32, floor: f32) {
+    let mut acc = 0f32;
+    for (o, &v) in out.iter_mut().zip(impulses) {
+        if acc == 0.0 && v == 0.0 {
+            continue;
+        }
+        acc = acc * decay + v;
+        if acc < floor {
+            acc = 0.0;
+        }
+        *o += acc;
     }
 }
 
