@@ -73,3 +73,42 @@ fn drift_on_a_100_s_simulated_drive() {
     let rows = table(100.0, 3);
     assert!(rows[1].1.drift.pooled.is_some());
 }
+
+#[test]
+fn fast_mode_gives_the_exact_pose_on_a_simulated_drive() {
+    // the sharpest turn of a drive with traffic, +-12 scans: every pair within 1 cm and
+    // 0.02 deg (issue 4)
+    let sim = Simulator::new(SimConfig::quick(100.0, 3, 4.0)).unwrap();
+    let gt = sim.ground_truth();
+    let turn = (0..gt.len())
+        .max_by(|&a, &b| {
+            let yaw = |k: usize| gt[k].pose.rotation.angle().abs();
+            yaw(a).total_cmp(&yaw(b))
+        })
+        .unwrap();
+    let (lo, hi) = (turn.saturating_sub(12), (turn + 13).min(sim.len()));
+    let scans = sim.scans_parallel(lo..hi);
+    eprintln!(
+        "scans {lo}..{hi}, sharpest turn {:.2} deg/scan",
+        gt[turn].pose.rotation.angle().to_degrees()
+    );
+    let mode = |m| {
+        let mut c = DenseOdometryConfig::default();
+        c.matcher.mode = m;
+        c
+    };
+    let exact = run(&scans, mode(radar_odom::MatchMode::Exact));
+    let fast = run(&scans, mode(radar_odom::MatchMode::Fast));
+    assert_eq!(exact.len(), fast.len());
+    let (mut worst_m, mut worst_deg) = (0.0f64, 0.0f64);
+    for (e, f) in exact.iter().zip(&fast) {
+        let d = e.pose.inverse() * f.pose;
+        worst_m = worst_m.max(d.translation.vector.norm());
+        worst_deg = worst_deg.max(d.rotation.angle().to_degrees().abs());
+    }
+    eprintln!(
+        "{} pairs: fast vs exact worst {worst_m:.5} m, {worst_deg:.5} deg",
+        exact.len()
+    );
+    assert!(worst_m < 0.01 && worst_deg < 0.02);
+}

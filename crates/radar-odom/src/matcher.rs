@@ -41,8 +41,10 @@ pub struct FastModeConfig {
     /// Candidate yaws evaluated first on each side of the prior (default 2, i.e. 5 planes).
     pub theta_half_window: usize,
     /// Planes and cells whose weight is below `exp(-tail)` times the peak's at the smaller
-    /// of the two temperatures are neglected (default 30: 1e-13, far below f32 rounding of
-    /// the volume itself; the window grows until its edge planes are below this).
+    /// of the two temperatures are neglected (default 10: 4.5e-5; the window grows until
+    /// its edge planes are below this). On a 100 s simulated drive 10 instead of 30 cut the
+    /// planes per match from 11.3 to 7.9 with every pose unchanged to 1e-4 and the mean
+    /// Mahalanobis d^2 from 1.85 to 1.87; at 5 the covariance's yaw spread is truncated.
     pub tail: f64,
 }
 
@@ -50,7 +52,7 @@ impl Default for FastModeConfig {
     fn default() -> Self {
         Self {
             theta_half_window: 2,
-            tail: 30.0,
+            tail: 10.0,
         }
     }
 }
