@@ -591,18 +591,22 @@ mod tests {
         ));
     }
 
+    /// A scan of the Oxford tiny set, when the shared data is there.
+    fn a_real_scan() -> Option<PolarScan> {
+        let tiny = radar_io::test_data::oxford_tiny()?;
+        let path = std::fs::read_dir(tiny.join("radar"))
+            .ok()?
+            .next()?
+            .ok()?
+            .path();
+        Some(PolarScan::read_png(path).unwrap())
+    }
+
     #[test]
     fn interpolated_locations_match_exact_ones_under_motion() {
-        let Some(tiny) = radar_io::test_data::oxford_tiny() else {
+        let Some(scan) = a_real_scan() else {
             return;
         };
-        let path = std::fs::read_dir(tiny.join("radar"))
-            .unwrap()
-            .next()
-            .unwrap()
-            .unwrap()
-            .path();
-        let scan = PolarScan::read_png(path).unwrap();
         let config = CartesianConfig {
             resolution_m: 0.4,
             width_px: 251,
@@ -637,16 +641,9 @@ mod tests {
 
     #[test]
     fn zero_velocity_matches_the_sdk_conversion() {
-        let Some(tiny) = radar_io::test_data::oxford_tiny() else {
+        let Some(scan) = a_real_scan() else {
             return;
         };
-        let path = std::fs::read_dir(tiny.join("radar"))
-            .unwrap()
-            .next()
-            .unwrap()
-            .unwrap()
-            .path();
-        let scan = PolarScan::read_png(path).unwrap();
         let config = CartesianConfig::default();
         let sdk = radar_io::CartesianGrid::for_scan(config, &scan)
             .unwrap()
