@@ -4,12 +4,16 @@
 //! - [`SimConfig`]: every parameter (sensor, route, world, traffic, artefacts) with
 //!   documented defaults; serde, stored in `sim.json`.
 //! - [`Route`]: a procedural closed urban loop (junctions, stops, revisits in the same and
-//!   the opposite direction) or a ground-truth odometry CSV, interpolated smoothly per azimuth.
+//!   the opposite direction) or a ground-truth odometry CSV (with junctions and crossing
+//!   streets added at its turns and along its straights), interpolated smoothly per azimuth.
 //! - [`World`]: facades, walls, fences, poles, signs, parked cars, trees, clutter and open
 //!   areas, deterministic in the seed and the same on every revisit ([`worldgen`]).
 //! - [`Traffic`]: cars, vans and buses along the route both ways and on crossing roads.
 //! - [`Simulator`]: random-access, streaming synthesis of [`SimScan`]s (a `PolarScan` plus
-//!   its world pose) with [`Simulator::ground_truth`].
+//!   its world pose and optional per-bin static/moving labels) with
+//!   [`Simulator::ground_truth`].
+//! - [`realism`]: raw-byte statistics and the real-vs-simulated table; the defaults match
+//!   the real Oxford scans within 20% on every listed statistic (`tests/sim_realism.rs`).
 //! - [`simulate`] / [`quick_dataset`]: write a dataset folder (`radar/<ts>.png`,
 //!   `radar.timestamps`, `gt/radar_odometry.csv`, `sim.json`).
 //!

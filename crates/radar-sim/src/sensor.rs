@@ -4,13 +4,16 @@
 //! antenna pointed there) casts `rays_per_azimuth` rays from the sensor pose at that row's
 //! time, so motion during the sweep distorts the scan as on the real sensor. Each ray
 //! collects the surfaces it meets until they are opaque (vegetation, fences and glass let
-//! some power through), with power from the material, the incidence angle and the range
-//! law, spread over the range footprint of the ray on the surface. A row's return is the
+//! some power through), with power from the material, the incidence angle, the range law
+//! and the illuminated area (surfaces fade more slowly than points; grazing walls return
+//! over their whole footprint), spread over the range footprint of the ray on the surface,
+//! centred on the hit. A row's return is the
 //! beam-pattern weighted sum of the rays around it (1.8 deg main lobe plus azimuth
 //! sidelobes); point reflectors (poles, signs, trunks) are added with the exact pattern.
 //! Strong returns add range sidelobes and multipath ghosts (the mirror path off a wall).
-//! Then speckle, the noise floor, the housing band, rare interference streaks and dropped
-//! rows are applied and power is quantised to bytes.
+//! Then speckle (fully developed, correlated with the neighbouring rows), receiver noise
+//! (averaged over looks, independent per row), the housing band, rare interference streaks
+//! and dropped rows are applied and power is quantised to bytes.
 
 use rand::Rng;
 use rand_distr::StandardNormal;
