@@ -13,14 +13,7 @@ use radar_ipc::{
 };
 
 fn unique_service(test: &str) -> String {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_nanos();
-    format!(
-        "radar_slam/test/scans/{test}/{}/{nanos}",
-        std::process::id()
-    )
+    radar_ipc::unique_service_name(&format!("radar_slam/test/scans/{test}"))
 }
 
 /// Writes `n` synthetic 4 Hz scans (400 rows x 600 bins) in the Oxford layout.

@@ -16,11 +16,7 @@ const OUT: &str = "RADAR_IPC_OUT";
 const COUNT: &str = "RADAR_IPC_COUNT";
 
 fn unique_service(test: &str) -> String {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_nanos();
-    format!("radar_slam/test/{test}/{}/{nanos}", std::process::id())
+    radar_ipc::unique_service_name(&format!("radar_slam/test/{test}"))
 }
 
 /// Pose k: distinct, non-round values in every field; every third one without covariance.

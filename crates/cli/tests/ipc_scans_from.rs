@@ -21,14 +21,7 @@ fn bin() -> Command {
 }
 
 fn unique_service(test: &str) -> String {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_nanos();
-    format!(
-        "radar_slam/test/scans_from/{test}/{}/{nanos}",
-        std::process::id()
-    )
+    radar_ipc::unique_service_name(&format!("radar_slam/test/scans_from/{test}"))
 }
 
 /// A short simulated drive (about 24 scans, full-size scans) in `dir`.

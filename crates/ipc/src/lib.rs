@@ -32,6 +32,7 @@ pub use message::{
     PoseKind, PoseMessage, FLAG_HAS_COVARIANCE, FRAME_ID_LEN, ODOMETRY_FRAME, OPTIMISED_FRAME,
     POSE_MESSAGE_TYPE,
 };
+pub use node::unique_service_name;
 pub use pose::{PosePublisher, PoseSubscriber};
 pub use scan::{
     ScanEvent, ScanMessage, ScanPublisher, ScanSubscriber, FLAG_END_OF_STREAM, MAX_BINS, MAX_ROWS,

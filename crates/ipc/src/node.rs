@@ -44,3 +44,12 @@ pub(crate) fn create_node(service: &str) -> Result<Node<Flavour>> {
             reason: format!("{e:?}"),
         })
 }
+
+/// A service name no other process or earlier run uses: `<prefix>/<process id>/<ns since
+/// the epoch>` (for tests and examples that must not meet each other's services).
+pub fn unique_service_name(prefix: &str) -> String {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    format!("{prefix}/{}/{nanos}", std::process::id())
+}

@@ -180,11 +180,7 @@ mod tests {
     use std::time::Instant;
 
     fn unique(test: &str) -> String {
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .unwrap()
-            .as_nanos();
-        format!("radar_slam/unit/{test}/{}/{nanos}", std::process::id())
+        crate::unique_service_name(&format!("radar_slam/unit/{test}"))
     }
 
     fn pose(k: i64) -> StampedPose {

@@ -346,14 +346,7 @@ mod tests {
     }
 
     fn unique(test: &str) -> String {
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .unwrap()
-            .as_nanos();
-        format!(
-            "radar_slam/unit/stream/{test}/{}/{nanos}",
-            std::process::id()
-        )
+        crate::unique_service_name(&format!("radar_slam/unit/stream/{test}"))
     }
 
     fn quick() -> ScanStreamConfig {
