@@ -102,18 +102,27 @@ fn latency(c: &mut Criterion) {
     };
     let from_echo = PoseSubscriber::new(&pong).unwrap();
     to_echo.update_connections().unwrap();
+    one_way_latency(c, "ipc_latency_one_way", &to_echo, &from_echo);
+    stop.store(true, Ordering::Relaxed);
+    echo.join().unwrap();
+}
+
+/// Benchmarks half the round trip `to_echo` -> echo -> `from_echo` as `name`.
+fn one_way_latency(
+    c: &mut Criterion,
+    name: &str,
+    to_echo: &PosePublisher,
+    from_echo: &PoseSubscriber,
+) {
     let mut k = 0;
-    c.bench_function("ipc_latency_one_way", |b| {
+    c.bench_function(name, |b| {
         b.iter_custom(|iterations| {
             let mut total = Duration::ZERO;
             for _ in 0..iterations {
                 k += 1;
                 let start = Instant::now();
                 to_echo.publish_message(message(k)).unwrap();
-                loop {
-                    if from_echo.try_recv().unwrap().is_some() {
-                        break;
-                    }
+                while from_echo.try_recv().unwrap().is_none() {
                     std::thread::yield_now();
                 }
                 total += start.elapsed();
@@ -121,8 +130,6 @@ fn latency(c: &mut Criterion) {
             total / 2
         })
     });
-    stop.store(true, Ordering::Relaxed);
-    echo.join().unwrap();
 }
 
 /// Environment variable that turns this binary into the echo process: "<ping> <pong>".
@@ -176,22 +183,7 @@ fn latency_process(c: &mut Criterion) {
         }
     };
     to_echo.update_connections().unwrap();
-    let mut k = 0;
-    c.bench_function("ipc_latency_one_way_process", |b| {
-        b.iter_custom(|iterations| {
-            let mut total = Duration::ZERO;
-            for _ in 0..iterations {
-                k += 1;
-                let start = Instant::now();
-                to_echo.publish_message(message(k)).unwrap();
-                while from_echo.try_recv().unwrap().is_none() {
-                    std::thread::yield_now();
-                }
-                total += start.elapsed();
-            }
-            total / 2
-        })
-    });
+    one_way_latency(c, "ipc_latency_one_way_process", &to_echo, &from_echo);
     drop(to_echo);
     if child.wait().is_err() {
         let _ = child.kill();
