@@ -157,8 +157,10 @@ fn diag_per_frame() {
 
 /// Per-frame forward scale and mean yaw error (deg/frame, positive = estimate turns right
 /// more than the truth) of `est` against `gt`, matched by source timestamp.
-fn bias(gt: &[radar_io::RelativePose], est: &[radar_io::RelativePose]) -> (f64, f64) {
+fn bias(gt: &[radar_io::RelativePose], est: &[radar_io::RelativePose]) -> (f64, f64, f64, f64) {
     let (mut num, mut den, mut yaw, mut n) = (0.0, 0.0, 0.0, 0.0);
+    // Least-squares line yaw error = a + b * gt yaw (deg/frame): constant bias a, scale b.
+    let (mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0);
     for e in est {
         let Some(g) = gt.iter().find(|g| g.source_timestamp == e.source_timestamp) else {
             continue;
@@ -168,10 +170,20 @@ fn bias(gt: &[radar_io::RelativePose], est: &[radar_io::RelativePose]) -> (f64, 
             num += e.pose.translation.vector.dot(&gv) / gv.norm();
             den += gv.norm();
         }
-        yaw += (e.pose.rotation * g.pose.rotation.inverse()).angle();
+        let err = (e.pose.rotation * g.pose.rotation.inverse())
+            .angle()
+            .to_degrees();
+        let x = g.pose.rotation.angle().to_degrees();
+        yaw += err;
+        sx += x;
+        sy += err;
+        sxx += x * x;
+        sxy += x * err;
         n += 1.0;
     }
-    (num / den, yaw.to_degrees() / n)
+    let slope = (n * sxy - sx * sy) / (n * sxx - sx * sx);
+    let intercept = (sy - slope * sx) / n;
+    (num / den, yaw / n, intercept, slope)
 }
 
 /// Drift of keypoint odometry with and without motion compensation beside the dense matcher
@@ -186,7 +198,11 @@ fn drift_beside_dense_on_a_100_s_drive() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(100.0);
-    let sim = Simulator::new(SimConfig::quick(seconds, 3, 4.0)).unwrap();
+    let traffic: f64 = std::env::var("KP_DRIFT_TRAFFIC")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(4.0);
+    let sim = Simulator::new(SimConfig::quick(seconds, 3, traffic)).unwrap();
     let scans = sim.scans_parallel(0..sim.len());
     let gt = sim.ground_truth();
     let mean_abs_yaw = gt
@@ -194,8 +210,13 @@ fn drift_beside_dense_on_a_100_s_drive() {
         .map(|r| r.pose.rotation.angle().abs().to_degrees())
         .sum::<f64>()
         / gt.len() as f64;
+    let mean_yaw = gt
+        .iter()
+        .map(|r| r.pose.rotation.angle().to_degrees())
+        .sum::<f64>()
+        / gt.len() as f64;
     eprintln!(
-        "{} scans, mean |yaw| {mean_abs_yaw:.3} deg/frame",
+        "{} scans, mean |yaw| {mean_abs_yaw:.3} deg/frame, mean yaw {mean_yaw:+.3}",
         scans.len()
     );
     eprintln!(
@@ -204,10 +225,10 @@ fn drift_beside_dense_on_a_100_s_drive() {
     let report = |name: &str, est: &[radar_io::RelativePose], secs: f64| {
         let m = match_to_ground_truth(&gt, est);
         let r = evaluate(&m.sequences, &EvalOptions::default()).unwrap();
-        let (scale, yaw) = bias(&gt, est);
+        let (scale, yaw, a, b) = bias(&gt, est);
         let d = r.drift.pooled;
         eprintln!(
-            "{name} | {} | {} | {:.3} | {scale:.5} | {yaw:+.4} | {:.1}",
+            "{name} | {} | {} | {:.3} | {scale:.5} | {yaw:+.4} ({a:+.4} {b:+.4} x gt yaw) | {:.1}",
             d.map_or("n/a".into(), |d| format!("{:.3}", d.translation_pct)),
             d.map_or("n/a".into(), |d| format!("{:.3}", d.rotation_deg_per_100m)),
             r.ate_rmse_m,

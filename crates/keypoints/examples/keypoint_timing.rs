@@ -55,13 +55,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let frames = passes * order.len();
     let (t0, c0) = (Instant::now(), cpu_s());
+    let mut each = Vec::with_capacity(frames);
     for k in 0..frames {
+        let t = Instant::now();
         odo.process(&scans[order[k % order.len()]])?;
+        each.push(t.elapsed().as_secs_f64());
     }
     let (wall, cpu) = (t0.elapsed().as_secs_f64(), cpu_s() - c0);
+    each.sort_by(f64::total_cmp);
     println!(
-        "odometry: {:.2} ms wall, {:.2} ms CPU per frame over {frames} frames (load {})",
+        "odometry: {:.2} ms wall (median {:.2}, fastest {:.2}), {:.2} ms CPU per frame over {frames} frames (load {})",
         1e3 * wall / frames as f64,
+        1e3 * each[frames / 2],
+        1e3 * each[0],
         1e3 * cpu / frames as f64,
         load()
     );

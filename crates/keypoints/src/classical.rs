@@ -372,14 +372,32 @@ fn std_dev(values: &[f32]) -> f32 {
     }
     let (mut s, mut s2) = (0.0f64, 0.0f64);
     for chunk in values.chunks(256) {
-        let (a, b) = chunk
-            .iter()
-            .fold((0.0f32, 0.0f32), |(a, b), &v| (a + v, b + v * v));
+        let (a, b) = sum_and_squares(chunk);
         s += a as f64;
         s2 += b as f64;
     }
     let mean = s / n;
     ((s2 / n - mean * mean).max(0.0)).sqrt() as f32
+}
+
+/// Sum and sum of squares of `values` in eight independent lanes (vectorises; keep the
+/// slices short, e.g. one image row, for f32 accuracy).
+fn sum_and_squares(values: &[f32]) -> (f32, f32) {
+    let (mut s, mut s2) = ([0.0f32; 8], [0.0f32; 8]);
+    let chunks = values.chunks_exact(8);
+    let tail = chunks.remainder();
+    for c in chunks {
+        for l in 0..8 {
+            s[l] += c[l];
+            s2[l] += c[l] * c[l];
+        }
+    }
+    let (mut a, mut b) = (s.iter().sum::<f32>(), s2.iter().sum::<f32>());
+    for &v in tail {
+        a += v;
+        b += v * v;
+    }
+    (a, b)
 }
 
 /// `tanh(x)` for `x >= 0` by a rational approximation (Eigen's float `ptanh`; absolute
@@ -426,9 +444,7 @@ fn stack_standardised(bands: &[(&[f32], Option<&[f32]>)], w: usize, out: &mut Ar
                 let (mut s, mut s2) = (0.0f64, 0.0f64);
                 for i in 0..w {
                     channel_row(k, i, row);
-                    let (a, b) = row
-                        .iter()
-                        .fold((0.0f32, 0.0f32), |(a, b), &v| (a + v, b + v * v));
+                    let (a, b) = sum_and_squares(row);
                     s += a as f64;
                     s2 += b as f64;
                 }
@@ -457,10 +473,11 @@ fn stack_standardised(bands: &[(&[f32], Option<&[f32]>)], w: usize, out: &mut Ar
                 let n = n2.sqrt();
                 *n2 = if n > 1e-12 { 1.0 / n } else { 1.0 };
             });
-            for (j, px) in row.chunks_exact_mut(d).enumerate() {
-                let scale = norm2[j];
-                for (k, v) in px.iter_mut().enumerate() {
-                    *v = planes[k * w + j] * scale;
+            for (k, plane) in planes.chunks_exact(w).enumerate() {
+                for ((px, &p), &scale) in row.chunks_exact_mut(d).zip(plane).zip(norm2.iter()) {
+                    if let Some(v) = px.get_mut(k) {
+                        *v = p * scale;
+                    }
                 }
             }
         },

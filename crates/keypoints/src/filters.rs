@@ -52,11 +52,16 @@ pub fn blur_transposed(
 ) {
     let n = rows * cols;
     let src = &src[..n];
-    for buf in [&mut *out, &mut *scratch] {
-        if buf.len() != n {
-            buf.resize(n, 0.0);
-        }
+    if out.len() != n {
+        out.resize(n, 0.0);
     }
+    // `scratch` holds the transposed intermediate image and a strip buffer for the middle
+    // box pass.
+    let need = n + rows.max(cols) * STRIP;
+    if scratch.len() != need {
+        scratch.resize(need, 0.0);
+    }
+    let (transposed, strip) = scratch.split_at_mut(n);
     if sigma_px <= 0.0 {
         transpose(src, out, rows, cols);
         return;
@@ -64,19 +69,15 @@ pub fn blur_transposed(
     if sigma_px < BOX_SIGMA_PX {
         let kernel = gaussian_kernel(sigma_px);
         convolve_cols(src, out, rows, cols, &kernel);
-        transpose(out, scratch, rows, cols);
-        convolve_cols(scratch, out, cols, rows, &kernel);
+        transpose(out, transposed, rows, cols);
+        convolve_cols(transposed, out, cols, rows, &kernel);
     } else {
         // Three boxes of width 2r+1 have variance 3 ((2r+1)^2 - 1) / 12.
         let r = (((4.0 * sigma_px * sigma_px + 1.0).sqrt() - 1.0) / 2.0).round() as usize;
         let r = r.max(1);
-        box_cols(src, out, rows, cols, r);
-        box_cols(out, scratch, rows, cols, r);
-        box_cols(scratch, out, rows, cols, r);
-        transpose(out, scratch, rows, cols);
-        box_cols(scratch, out, cols, rows, r);
-        box_cols(out, scratch, cols, rows, r);
-        box_cols(scratch, out, cols, rows, r);
+        box3_cols(src, out, strip, rows, cols, r);
+        transpose(out, transposed, rows, cols);
+        box3_cols(transposed, out, strip, cols, rows, r);
     }
 }
 
@@ -126,36 +127,57 @@ fn convolve_cols(src: &[f32], dst: &mut [f32], h: usize, w: usize, k: &[f32]) {
     }
 }
 
-/// Box mean of width 2r+1 along columns (zero outside), in strips of [`STRIP`] columns so
-/// the running sums stay on the stack.
-fn box_cols(src: &[f32], dst: &mut [f32], h: usize, w: usize, r: usize) {
-    let norm = 1.0 / (2 * r + 1) as f32;
+/// Three box means of width 2r+1 along columns (zero outside) from `src` into `dst` (both
+/// `h x w`), strip by strip ([`STRIP`] columns) so that each strip's three passes stay in
+/// cache; `strip` (at least `h * STRIP` values) holds the middle pass.
+fn box3_cols(src: &[f32], dst: &mut [f32], strip: &mut [f32], h: usize, w: usize, r: usize) {
     for j0 in (0..w).step_by(STRIP) {
-        let j1 = (j0 + STRIP).min(w);
-        let mut acc = [0.0f32; STRIP];
-        let acc = &mut acc[..j1 - j0];
-        for i in 0..r.min(h) {
-            let row = &src[i * w + j0..i * w + j1];
-            acc.iter_mut().zip(row).for_each(|(a, &v)| *a += v);
-        }
-        for i in 0..h {
-            if i + r < h {
-                let add = &src[(i + r) * w + j0..(i + r) * w + j1];
-                acc.iter_mut().zip(add).for_each(|(a, &v)| *a += v);
-            }
-            if i > r {
-                let sub = &src[(i - r - 1) * w + j0..(i - r - 1) * w + j1];
-                acc.iter_mut().zip(sub).for_each(|(a, &v)| *a -= v);
-            }
-            let out = &mut dst[i * w + j0..i * w + j1];
-            out.iter_mut()
-                .zip(acc.iter())
-                .for_each(|(o, &a)| *o = a * norm);
-        }
+        let n = (j0 + STRIP).min(w) - j0;
+        box_strip_to(src, w, j0, dst, w, j0, h, r, n);
+        box_strip_to(dst, w, j0, strip, n, 0, h, r, n);
+        box_strip_to(strip, n, 0, dst, w, j0, h, r, n);
     }
 }
 
-/// Columns per strip of [`box_cols`].
+/// One box pass (mean of width 2r+1 down the columns, zero outside) over `n` columns
+/// starting at `src_j0` of `src` (row stride `src_w`) into `n` columns starting at `dst_j0`
+/// of `dst` (row stride `dst_w`), `h` rows; the running sums stay on the stack.
+#[allow(clippy::too_many_arguments)]
+fn box_strip_to(
+    src: &[f32],
+    src_w: usize,
+    src_j0: usize,
+    dst: &mut [f32],
+    dst_w: usize,
+    dst_j0: usize,
+    h: usize,
+    r: usize,
+    n: usize,
+) {
+    let norm = 1.0 / (2 * r + 1) as f32;
+    let row = |i: usize| &src[i * src_w + src_j0..i * src_w + src_j0 + n];
+    let mut acc = [0.0f32; STRIP];
+    let acc = &mut acc[..n];
+    for i in 0..r.min(h) {
+        acc.iter_mut().zip(row(i)).for_each(|(a, &v)| *a += v);
+    }
+    for i in 0..h {
+        if i + r < h {
+            acc.iter_mut().zip(row(i + r)).for_each(|(a, &v)| *a += v);
+        }
+        if i > r {
+            acc.iter_mut()
+                .zip(row(i - r - 1))
+                .for_each(|(a, &v)| *a -= v);
+        }
+        let out = &mut dst[i * dst_w + dst_j0..i * dst_w + dst_j0 + n];
+        out.iter_mut()
+            .zip(acc.iter())
+            .for_each(|(o, &a)| *o = a * norm);
+    }
+}
+
+/// Columns per strip of the box passes.
 const STRIP: usize = 64;
 
 /// Gradient magnitude by central differences (zero on the border).

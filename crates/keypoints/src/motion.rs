@@ -2,9 +2,11 @@
 //!
 //! Each azimuth row is measured from the sensor pose at its own time `t`, so a point seen at
 //! azimuth `phi` is in the frame at `t(phi)`, not at the scan mid-time the ground truth refers
-//! to. With a constant velocity (the current relative-pose estimate divided by the time between
-//! the two scans' mid-times), the point in the mid-time frame is `T_mid_t * p` with
-//! `T_mid_t = (v s, omega s)`, `s = t(phi) - t_mid` (first order in `s`).
+//! to. With a constant body twist `xi = log(T_{k-1,k}) / dt` (the current relative-pose
+//! estimate over the time between the two scans' mid-times; x forward, y right, yaw positive
+//! = right turn), the point in the mid-time frame is `T_mid_t * p` with
+//! `T_mid_t = exp(s xi)` (SE(2) exponential), `s = t(phi) - t_mid`, `t(phi)` the timestamp
+//! of the row the point's azimuth falls in.
 
 use nalgebra::{Point2, Vector2};
 use radar_io::{PolarScan, Pose2, TimestampUs};
@@ -56,25 +58,46 @@ impl ScanTiming {
         self.offsets_s[row]
     }
 
-    /// `p` moved into the mid-time frame given the velocity `(vx, vy, omega)` (m/s, rad/s).
+    /// `p` moved into the mid-time frame given the body twist `(vx, vy, omega)` (m/s,
+    /// rad/s; see [`velocity_of`]): `exp(s xi) * p`.
     pub fn compensate(&self, p: &Point2<f64>, velocity: &[f64; 3]) -> Point2<f64> {
-        let s = self.offset_s(p);
-        Pose2::new(
-            Vector2::new(velocity[0] * s, velocity[1] * s),
-            velocity[2] * s,
-        ) * p
+        pose_after(velocity, self.offset_s(p)) * p
     }
 }
 
-/// Velocity `(vx, vy, omega)` of a constant-velocity motion that moves by `pose` in `dt_s`.
+/// `(sin theta / theta, (1 - cos theta) / theta)`, the coefficients of the SE(2) `V` matrix
+/// `[[a, -b], [b, a]]` (series near zero).
+fn v_coefficients(theta: f64) -> (f64, f64) {
+    if theta.abs() < 1e-6 {
+        (1.0 - theta * theta / 6.0, theta / 2.0)
+    } else {
+        (theta.sin() / theta, (1.0 - theta.cos()) / theta)
+    }
+}
+
+/// `exp(s xi)`: the pose `s` seconds after the reference time, in the reference frame.
+pub fn pose_after(velocity: &[f64; 3], s: f64) -> Pose2 {
+    let theta = velocity[2] * s;
+    let (ux, uy) = (velocity[0] * s, velocity[1] * s);
+    let (a, b) = v_coefficients(theta);
+    Pose2::new(Vector2::new(a * ux - b * uy, b * ux + a * uy), theta)
+}
+
+/// Body twist `(vx, vy, omega)` (m/s, rad/s) of the constant-velocity motion that moves by
+/// `pose` in `dt_s` seconds: `log(pose) / dt_s` (zero when `dt_s <= 0`).
 pub fn velocity_of(pose: &Pose2, dt_s: f64) -> [f64; 3] {
-    if dt_s <= 0.0 {
+    if !(dt_s.is_finite() && dt_s > 0.0) {
         return [0.0; 3];
     }
+    let theta = pose.rotation.angle();
+    let t = pose.translation.vector;
+    // V(theta)^-1 t.
+    let (a, b) = v_coefficients(theta);
+    let det = a * a + b * b;
     [
-        pose.translation.x / dt_s,
-        pose.translation.y / dt_s,
-        pose.rotation.angle() / dt_s,
+        (a * t.x + b * t.y) / det / dt_s,
+        (-b * t.x + a * t.y) / det / dt_s,
+        theta / dt_s,
     ]
 }
 
@@ -102,5 +125,22 @@ mod tests {
         // 10 m/s forward: the point ahead was seen from 1.25 m behind the mid pose.
         let c = t.compensate(&ahead, &[10.0, 0.0, 0.0]);
         assert!((c.x - (10.0 - 1.247)).abs() < 0.01, "{c}");
+    }
+
+    #[test]
+    fn the_twist_of_a_pose_integrates_back_to_it() {
+        let pose = Pose2::new(Vector2::new(2.4, -0.3), -0.2);
+        let v = velocity_of(&pose, 0.25);
+        let back = pose_after(&v, 0.25);
+        assert!((back.translation.vector - pose.translation.vector).norm() < 1e-12);
+        assert!((back.rotation.angle() - pose.rotation.angle()).abs() < 1e-12);
+        // exp(a xi) exp(b xi) = exp((a + b) xi): a constant twist.
+        let two = pose_after(&v, 0.1) * pose_after(&v, 0.15);
+        assert!((two.translation.vector - pose.translation.vector).norm() < 1e-12);
+        // A turning vehicle does not move straight: the first-order step would be off.
+        let turn = Pose2::new(Vector2::new(2.5, 0.0), 0.3);
+        let half = pose_after(&velocity_of(&turn, 0.25), 0.125);
+        assert!(half.translation.y < -0.01, "{half}");
+        assert_eq!(velocity_of(&pose, 0.0), [0.0; 3]);
     }
 }
