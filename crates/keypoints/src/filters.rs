@@ -277,6 +277,37 @@ mod tests {
     }
 
     #[test]
+    fn transpose_moves_every_pixel_including_ragged_edges() {
+        for (h, w) in [(1, 1), (3, 17), (16, 8), (19, 23), (401, 401)] {
+            let src: Vec<f32> = (0..h * w).map(|k| k as f32).collect();
+            let mut dst = vec![-1.0f32; h * w];
+            transpose(&src, &mut dst, h, w);
+            for i in 0..h {
+                for j in 0..w {
+                    assert_eq!(dst[j * h + i], src[i * w + j], "{h} x {w} at ({i}, {j})");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn blurring_the_transposed_image_gives_the_transposed_blur() {
+        let (h, w) = (37, 53);
+        let img = Array2::from_shape_fn((h, w), |(i, j)| ((i * 7 + j * 13) % 11) as f32);
+        for sigma in [0.8f32, 3.0] {
+            let mut t = vec![0.0; h * w];
+            transpose(img.as_slice().unwrap(), &mut t, h, w);
+            let (mut out, mut scratch) = (Vec::new(), Vec::new());
+            // blur_transposed of the transposed image is the blur in the normal layout.
+            blur_transposed(&t, w, h, sigma, &mut out, &mut scratch);
+            let reference = gaussian_blur(&img, sigma);
+            for (a, b) in out.iter().zip(reference.iter()) {
+                assert!((a - b).abs() < 1e-4, "sigma {sigma}: {a} vs {b}");
+            }
+        }
+    }
+
+    #[test]
     fn bilinear_interpolates_and_refuses_outside() {
         let img = Array2::from_shape_fn((3, 3), |(i, j)| (i * 10 + j) as f32);
         assert_eq!(bilinear(&img, 0.5, 0.5), Some(5.5));
