@@ -189,7 +189,10 @@ fn bias(gt: &[radar_io::RelativePose], est: &[radar_io::RelativePose]) -> (f64, 
 /// Drift of keypoint odometry with and without motion compensation beside the dense matcher
 /// (classical mask + motion compensation) on the same 100 s simulated drive with traffic.
 /// Heavy: --ignored (`cargo test --release -p radar-tests --test keypoints_sim -- --ignored
-/// drift_beside_dense --nocapture`).
+/// drift_beside_dense --nocapture`). Environment: `KP_DRIFT_SECS` (default 100),
+/// `KP_DRIFT_TRAFFIC` (vehicles in range, default 4), `KP_DRIFT_CLEAN` (no sensor artefacts),
+/// `KP_DRIFT_ONLY` (run only the keypoint variants whose name contains it), `KP_DRIFT_DENSE`
+/// (also run the dense matcher).
 #[test]
 #[ignore]
 fn drift_beside_dense_on_a_100_s_drive() {
@@ -202,7 +205,11 @@ fn drift_beside_dense_on_a_100_s_drive() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(4.0);
-    let sim = Simulator::new(SimConfig::quick(seconds, 3, traffic)).unwrap();
+    let mut config = SimConfig::quick(seconds, 3, traffic);
+    if std::env::var("KP_DRIFT_CLEAN").is_ok() {
+        config.artefacts = radar_sim::config::ArtefactConfig::clean();
+    }
+    let sim = Simulator::new(config).unwrap();
     let scans = sim.scans_parallel(0..sim.len());
     let gt = sim.ground_truth();
     let mean_abs_yaw = gt
