@@ -4,6 +4,7 @@ use std::path::Path;
 
 use ndarray::Array2;
 use radar_io::{PolarScan, Pose2, RelativePose, TimestampUs};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::cartesian::PolarToCartesian;
@@ -100,7 +101,7 @@ pub struct DenseOdometry {
     grid: Option<PolarToCartesian>,
     compensated: Option<MotionCompensatedGrid>,
     /// Masked polar power out to the compensated image's reach, range-smoothed
-    /// (motion-compensated path only), and a row of scratch for the smoothing.
+    /// (motion-compensated path only), and scratch rows for the smoothing.
     polar_full: Vec<f32>,
     row_scratch: Vec<f32>,
     image_mask: Option<Box<dyn ImageMask>>,
@@ -245,11 +246,14 @@ impl DenseOdometry {
             self.polar_full.resize(scan.rows() * bins, 0.0);
             apply_polar_mask(&self.config.mask, scan, 0, bins, &mut self.polar_full)?;
             let pool = ((res / scan.range_resolution).round() as usize).max(1);
-            self.row_scratch.resize(bins, 0.0);
-            for row in self.polar_full.chunks_exact_mut(bins) {
-                row[..near.min(bins)].fill(0.0);
-                box_average(row, pool, &mut self.row_scratch);
-            }
+            self.row_scratch.resize(self.polar_full.len(), 0.0);
+            self.polar_full
+                .par_chunks_exact_mut(bins)
+                .zip(self.row_scratch.par_chunks_exact_mut(bins))
+                .for_each(|(row, scratch)| {
+                    row[..near.min(bins)].fill(0.0);
+                    box_average(row, pool, scratch);
+                });
             mc.convert_into(
                 scan,
                 &self.polar_full,
@@ -365,10 +369,23 @@ fn box_average(row: &mut [f32], width: usize, scratch: &mut [f32]) {
 fn disk_mask(image: &mut Array2<f32>) {
     let w = image.dim().0;
     let c = (w / 2) as f64;
-    for ((i, j), v) in image.indexed_iter_mut() {
-        let (di, dj) = (i as f64 - c, j as f64 - c);
-        if di * di + dj * dj > c * c {
-            *v = 0.0;
+    for (i, mut row) in image.rows_mut().into_iter().enumerate() {
+        let di = i as f64 - c;
+        let rem = c * c - di * di;
+        // columns j with (j - c)^2 <= rem stay
+        let (lo, hi) = if rem < 0.0 {
+            (w, 0)
+        } else {
+            let half = rem.sqrt();
+            (
+                (c - half).ceil() as usize,
+                ((c + half).floor() as usize).min(w - 1),
+            )
+        };
+        for (j, v) in row.iter_mut().enumerate() {
+            if j < lo || j > hi {
+                *v = 0.0;
+            }
         }
     }
 }
