@@ -148,6 +148,8 @@ fn a_replay_through_shared_memory_gives_the_folder_trajectory_bit_for_bit() {
     assert_eq!(a["scans_processed"], dataset.len());
     assert_eq!(b["scans_processed"], a["scans_processed"]);
     assert_eq!(b["scans_in_dataset"], a["scans_in_dataset"]);
+    // a blocking replay never drops
+    assert_eq!(b["scans_dropped"], 0);
     assert_eq!(b["dataset"], format!("iceoryx2:{service}"));
     // --gt gives the same metrics as the dataset's own gt.
     assert!(a["odometry_metrics"].is_object(), "{a}");

@@ -564,8 +564,8 @@ pub fn run_input(
     }
     progress.finish();
     // What the stream says about itself; disconnecting lets a blocked replayer go on.
-    let (scans_in_input, input_line) = match source {
-        ScanSource::Folder { dataset, .. } => (dataset.len(), None),
+    let (scans_in_input, scans_dropped, input_line) = match source {
+        ScanSource::Folder { dataset, .. } => (dataset.len(), 0, None),
         ScanSource::Shared(stream) => {
             let seen = (stream.received() + stream.dropped()) as usize;
             let ended = match stream.end() {
@@ -578,7 +578,7 @@ pub fn run_input(
                 stream.received(),
                 stream.dropped()
             );
-            (seen, Some(line))
+            (seen, stream.dropped() as usize, Some(line))
         }
     };
     odometry_csv.finish()?;
@@ -679,6 +679,7 @@ pub fn run_input(
         },
         scans_in_dataset: scans_in_input,
         scans_processed: processed,
+        scans_dropped,
         scans_skipped: skipped,
         interrupted: interrupted || stop_reason.is_some(),
         stop_reason: stop_reason.clone(),

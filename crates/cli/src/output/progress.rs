@@ -5,7 +5,8 @@ use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressStyle};
 
-/// Reports scans processed out of a total.
+/// Reports scans processed out of a total (0: unknown, e.g. a shared-memory stream: then
+/// the count and rate only, no ETA).
 pub struct Progress {
     bar: Option<ProgressBar>,
     total: u64,
@@ -18,13 +19,22 @@ pub struct Progress {
 const LINE_EVERY: Duration = Duration::from_secs(5);
 
 impl Progress {
-    /// A bar when stderr is a terminal (and not `quiet`), otherwise log lines every 5 s.
+    /// A bar when stderr is a terminal (and not `quiet`), otherwise log lines every 5 s;
+    /// `total` 0 means unknown (a spinner with the count and rate).
     pub fn new(total: usize, quiet: bool) -> Self {
         let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
-            let bar = ProgressBar::new(total as u64);
-            if let Ok(style) = ProgressStyle::with_template(
-                "{bar:40} {pos}/{len} scans  {per_sec}  ETA {eta}  {msg}",
-            ) {
+            let (bar, template) = if total == 0 {
+                (
+                    ProgressBar::new_spinner(),
+                    "{spinner} {pos} scans  {per_sec}  {msg}",
+                )
+            } else {
+                (
+                    ProgressBar::new(total as u64),
+                    "{bar:40} {pos}/{len} scans  {per_sec}  ETA {eta}  {msg}",
+                )
+            };
+            if let Ok(style) = ProgressStyle::with_template(template) {
                 bar.set_style(style);
             }
             bar
@@ -48,12 +58,16 @@ impl Progress {
         } else if !self.quiet && self.last_line.elapsed() >= LINE_EVERY {
             self.last_line = Instant::now();
             let rate = done as f64 / self.started.elapsed().as_secs_f64().max(1e-9);
-            let left = (self.total as f64 - done as f64).max(0.0) / rate.max(1e-9);
-            eprintln!(
-                "{done}/{} scans, {rate:.1} scans/s, ETA {left:.0} s, {}",
-                self.total,
-                message()
-            );
+            if self.total == 0 {
+                eprintln!("{done} scans, {rate:.1} scans/s, {}", message());
+            } else {
+                let left = (self.total as f64 - done as f64).max(0.0) / rate.max(1e-9);
+                eprintln!(
+                    "{done}/{} scans, {rate:.1} scans/s, ETA {left:.0} s, {}",
+                    self.total,
+                    message()
+                );
+            }
         }
     }
 

@@ -28,6 +28,9 @@ pub struct Summary {
     pub scans_in_dataset: usize,
     /// Scans processed by the pipeline.
     pub scans_processed: usize,
+    /// Scans a shared-memory publisher sent that this run never received (it fell behind
+    /// a `DropOldest` source); 0 for a folder.
+    pub scans_dropped: usize,
     /// Scans skipped (unreadable, corrupt or rejected), with reasons.
     pub scans_skipped: Vec<SkippedScan>,
     /// True when the run was stopped early (Ctrl-C or too many skipped scans).
