@@ -190,7 +190,8 @@ fn bias(gt: &[radar_io::RelativePose], est: &[radar_io::RelativePose]) -> (f64, 
 /// (classical mask + motion compensation) on the same 100 s simulated drive with traffic.
 /// Heavy: --ignored (`cargo test --release -p radar-tests --test keypoints_sim -- --ignored
 /// drift_beside_dense --nocapture`). Environment: `KP_DRIFT_SECS` (default 100),
-/// `KP_DRIFT_TRAFFIC` (vehicles in range, default 4), `KP_DRIFT_CLEAN` (no sensor artefacts),
+/// `KP_DRIFT_SEED` (default 3), `KP_DRIFT_TRAFFIC` (vehicles in range, default 4),
+/// `KP_DRIFT_CLEAN` (no sensor artefacts),
 /// `KP_DRIFT_ONLY` (run only the keypoint variants whose name contains it), `KP_DRIFT_DENSE`
 /// (also run the dense matcher).
 #[test]
@@ -205,7 +206,11 @@ fn drift_beside_dense_on_a_100_s_drive() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(4.0);
-    let mut config = SimConfig::quick(seconds, 3, traffic);
+    let seed: u64 = std::env::var("KP_DRIFT_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(3);
+    let mut config = SimConfig::quick(seconds, seed, traffic);
     if std::env::var("KP_DRIFT_CLEAN").is_ok() {
         config.artefacts = radar_sim::config::ArtefactConfig::clean();
     }

@@ -33,7 +33,12 @@ pub struct KeypointOdometryConfig {
     /// Keypoints kept per scan by the learned front end (highest score first). Default 400.
     pub learned_max_keypoints: usize,
     /// Matching, outlier rejection and acceptance settings; its `search_radii_m` are used
-    /// for the first pair (no motion prior yet).
+    /// for the first pair (no motion prior yet). Default: [`RegistrationConfig::default`]
+    /// with a softmax temperature of 0.005 instead of 0.01: the broader softmax biased the
+    /// yaw towards the turn on simulated drives (100 s, `SimConfig::quick(100, 3, 4)`,
+    /// always turning right: yaw error +0.013 deg/frame at 0.01, +0.002 at 0.005, -0.006 at
+    /// 0.003; drift 2.62 % / 1.30 deg/100 m at 0.01, 1.89 % / 0.81 at 0.005; seed 5: 1.74 % /
+    /// 1.12 and 1.63 % / 0.98).
     pub registration: RegistrationConfig,
     /// Search radii (metres, coarse to fine) once a constant-velocity prior exists.
     /// Default [2.0, 1.0, 0.75, 0.75, 0.75, 0.75] (fine passes are cheap and let the soft
@@ -58,7 +63,10 @@ impl Default for KeypointOdometryConfig {
             classical: ClassicalConfig::default(),
             model: None,
             learned_max_keypoints: 400,
-            registration: RegistrationConfig::default(),
+            registration: RegistrationConfig {
+                temperature: 0.005,
+                ..RegistrationConfig::default()
+            },
             tracking_radii_m: vec![2.0, 1.0, 0.75, 0.75, 0.75, 0.75],
             constant_velocity_prior: true,
             retry_radius_m: 8.0,
