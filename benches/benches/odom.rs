@@ -47,8 +47,12 @@ fn load() -> Option<(Vec<PolarScan>, Vec<GtPair>)> {
     Some((scans, pairs))
 }
 
+/// The matcher alone (no motion compensation, which the `fast_motion_compensated` case adds).
 fn config(mode: MatchMode, res: f64, step: f64) -> DenseOdometryConfig {
-    let mut c = DenseOdometryConfig::default();
+    let mut c = DenseOdometryConfig {
+        motion_compensation: None,
+        ..Default::default()
+    };
     c.matcher.mode = mode;
     c.matcher.resolution_m = res;
     c.matcher.smoothing_m = res.max(0.4);
