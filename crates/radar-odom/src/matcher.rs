@@ -591,34 +591,36 @@ impl GaussianBlur {
             return;
         }
         let r = self.kernel.len() / 2;
-        // rows
-        for i in 0..h {
-            let row = &s[i * w..(i + 1) * w];
-            let dst = &mut scratch[i * w..(i + 1) * w];
-            for (j, d) in dst.iter_mut().enumerate() {
-                let lo = j.saturating_sub(r);
-                let hi = (j + r).min(w - 1);
-                let mut acc = 0.0f32;
-                for (jj, &v) in row.iter().enumerate().take(hi + 1).skip(lo) {
-                    acc += v * self.kernel[jj + r - j];
+        let kernel = &self.kernel;
+        // rows (in parallel: the blur is on the matcher's serial path)
+        scratch[..h * w]
+            .par_chunks_mut(w)
+            .zip(s.par_chunks(w))
+            .for_each(|(dst, row)| {
+                for (j, d) in dst.iter_mut().enumerate() {
+                    let lo = j.saturating_sub(r);
+                    let hi = (j + r).min(w - 1);
+                    let mut acc = 0.0f32;
+                    for (jj, &v) in row.iter().enumerate().take(hi + 1).skip(lo) {
+                        acc += v * kernel[jj + r - j];
+                    }
+                    *d = acc;
                 }
-                *d = acc;
-            }
-        }
-        // columns
-        o.fill(0.0);
-        for i in 0..h {
+            });
+        // columns: each output row sums its neighbourhood of row-blurred rows
+        let scratch = &scratch[..h * w];
+        o.par_chunks_mut(w).enumerate().for_each(|(i, dst)| {
+            dst.fill(0.0);
             let lo = i.saturating_sub(r);
             let hi = (i + r).min(h - 1);
-            let dst = &mut o[i * w..(i + 1) * w];
             for ii in lo..=hi {
-                let k = self.kernel[ii + r - i];
+                let k = kernel[ii + r - i];
                 let srow = &scratch[ii * w..(ii + 1) * w];
                 for (d, &v) in dst.iter_mut().zip(srow) {
                     *d += k * v;
                 }
             }
-        }
+        });
     }
 }
 
