@@ -257,12 +257,8 @@ fn drift_beside_dense_on_a_100_s_drive() {
             ..Default::default()
         })
         .unwrap();
-        let t0 = std::time::Instant::now();
-        let est: Vec<_> = scans
-            .iter()
-            .filter_map(|s| odo.process(&s.scan).unwrap())
-            .collect();
-        report(name, &est, t0.elapsed().as_secs_f64());
+        let (est, secs) = timed(&scans, |s| odo.process(s).unwrap());
+        report(name, &est, secs);
     }
     if std::env::var("KP_DRIFT_DENSE").is_ok() {
         let mut odo = radar_odom::DenseOdometry::new(radar_odom::DenseOdometryConfig {
@@ -270,15 +266,17 @@ fn drift_beside_dense_on_a_100_s_drive() {
             ..Default::default()
         })
         .unwrap();
-        let t0 = std::time::Instant::now();
-        let est: Vec<_> = scans
-            .iter()
-            .filter_map(|s| odo.process(&s.scan).unwrap())
-            .collect();
-        report(
-            "dense classical + motion comp.",
-            &est,
-            t0.elapsed().as_secs_f64(),
-        );
+        let (est, secs) = timed(&scans, |s| odo.process(s).unwrap());
+        report("dense classical + motion comp.", &est, secs);
     }
+}
+
+/// Runs `odometry` over the scans: its estimates and the seconds it took.
+fn timed(
+    scans: &[radar_sim::SimScan],
+    mut odometry: impl FnMut(&radar_io::PolarScan) -> Option<radar_io::RelativePose>,
+) -> (Vec<radar_io::RelativePose>, f64) {
+    let t0 = std::time::Instant::now();
+    let est = scans.iter().filter_map(|s| odometry(&s.scan)).collect();
+    (est, t0.elapsed().as_secs_f64())
 }
