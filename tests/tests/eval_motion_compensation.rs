@@ -151,9 +151,7 @@ fn measure(config: SimConfig, window: usize) -> Vec<(Variant, EvaluationReport)>
         speeds.iter().cloned().fold(0.0, f64::max),
         yaw_rates.iter().cloned().fold(0.0, f64::max)
     );
-    eprintln!(
-        "variant | drift % | deg/100 m | per-frame rmse m | per-frame rmse deg | ATE m | mean d2"
-    );
+    eprintln!("variant | {}", radar_eval::EvaluationReport::TABLE_HEADER);
     let mut rows = Vec::new();
     for variant in [
         Variant::Raw,
@@ -163,18 +161,7 @@ fn measure(config: SimConfig, window: usize) -> Vec<(Variant, EvaluationReport)>
     ] {
         let est = odometry(&scans, &gt, variant);
         let r = report(&gt, &est);
-        let drift = r.drift.pooled;
-        eprintln!(
-            "{variant:?} | {} | {} | {:.4} | {:.4} | {:.3} | {:.2}",
-            drift.map_or("n/a".into(), |d| format!("{:.3}", d.translation_pct)),
-            drift.map_or("n/a".into(), |d| format!("{:.3}", d.rotation_deg_per_100m)),
-            r.rpe.translation_m.unwrap().rmse,
-            r.rpe.rotation_deg.unwrap().rmse,
-            r.ate_rmse_m,
-            r.mahalanobis
-                .and_then(|m| m.d2)
-                .map_or(f64::NAN, |d| d.mean),
-        );
+        eprintln!("{variant:?} | {}", r.table_row());
         rows.push((variant, r));
     }
     rows

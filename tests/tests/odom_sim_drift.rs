@@ -24,7 +24,7 @@ fn table(seconds: f64, seed: u64) -> Vec<(String, EvaluationReport)> {
     let gt = sim.ground_truth();
     let length: f64 = gt.iter().map(|r| r.pose.translation.vector.norm()).sum();
     eprintln!("{} scans, {length:.0} m", scans.len());
-    eprintln!("mask | drift % | deg/100 m | per-frame rmse m | rmse deg | ATE m | mean d2");
+    eprintln!("mask | {}", radar_eval::EvaluationReport::TABLE_HEADER);
     let mut rows = Vec::new();
     for (name, mask, compensate) in [
         ("raw", MaskConfig::Raw, false),
@@ -41,18 +41,7 @@ fn table(seconds: f64, seed: u64) -> Vec<(String, EvaluationReport)> {
         let m = match_to_ground_truth(&gt, &est);
         assert_eq!(m.unmatched_estimates, 0);
         let r = evaluate(&m.sequences, &EvalOptions::default()).unwrap();
-        let drift = r.drift.pooled;
-        eprintln!(
-            "{name} | {} | {} | {:.4} | {:.4} | {:.3} | {:.2}",
-            drift.map_or("n/a".into(), |d| format!("{:.3}", d.translation_pct)),
-            drift.map_or("n/a".into(), |d| format!("{:.3}", d.rotation_deg_per_100m)),
-            r.rpe.translation_m.unwrap().rmse,
-            r.rpe.rotation_deg.unwrap().rmse,
-            r.ate_rmse_m,
-            r.mahalanobis
-                .and_then(|m| m.d2)
-                .map_or(f64::NAN, |d| d.mean),
-        );
+        eprintln!("{name} | {}", r.table_row());
         rows.push((name.to_string(), r));
     }
     rows

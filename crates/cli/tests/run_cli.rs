@@ -289,15 +289,8 @@ fn two_runs_give_identical_outputs() {
             "-q",
         ]);
     }
-    for f in [
-        "odometry.csv",
-        "poses.csv",
-        "poses_kitti.txt",
-        "poses_tum.txt",
-        "loop_closures.csv",
-        "run.mcap",
-        "trajectory.png",
-    ] {
+    // every output but summary.json, which holds timings
+    for f in OUTPUTS.iter().filter(|f| **f != "summary.json") {
         assert!(
             std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(),
             "{f} differs between two runs"

@@ -57,6 +57,32 @@ pub struct EvaluationReport {
     pub path_length_m: f64,
 }
 
+impl EvaluationReport {
+    /// One row of a markdown table: pooled drift % | deg/100 m | per-frame rmse m | per-frame
+    /// rmse deg | ATE m | mean d^2 (`n/a` / NaN where not available). Header:
+    /// [`EvaluationReport::TABLE_HEADER`].
+    pub fn table_row(&self) -> String {
+        let drift = self.drift.pooled;
+        let opt =
+            |v: Option<f64>, digits: usize| v.map_or("n/a".into(), |v| format!("{v:.digits$}"));
+        format!(
+            "{} | {} | {} | {} | {:.3} | {:.2}",
+            opt(drift.map(|d| d.translation_pct), 3),
+            opt(drift.map(|d| d.rotation_deg_per_100m), 3),
+            opt(self.rpe.translation_m.map(|s| s.rmse), 4),
+            opt(self.rpe.rotation_deg.map(|s| s.rmse), 4),
+            self.ate_rmse_m,
+            self.mahalanobis
+                .and_then(|m| m.d2)
+                .map_or(f64::NAN, |d| d.mean),
+        )
+    }
+
+    /// Column names of [`EvaluationReport::table_row`].
+    pub const TABLE_HEADER: &'static str =
+        "drift % | deg/100 m | per-frame rmse m | per-frame rmse deg | ATE m | mean d2";
+}
+
 /// Evaluates matched sequences (empty sequences are ignored).
 pub fn evaluate(sequences: &[MatchedSequence], options: &EvalOptions) -> Result<EvaluationReport> {
     let sequences: Vec<&MatchedSequence> = sequences
