@@ -214,25 +214,33 @@ impl LoopCloser {
         let steps = (360.0 / self.config.yaw_step_deg).round().max(1.0) as usize;
         let best = (0..steps)
             .into_par_iter()
-            .map(|s| {
-                let yaw = s as f64 * 2.0 * std::f64::consts::PI / steps as f64;
-                let rot = Rotation2::new(yaw);
-                let mut grid = vec![0.0f64; n * n];
-                for m in pairs {
-                    let t = m.destination.coords - rot * m.source.coords;
-                    let (gx, gy) = (t.x / cell + half, t.y / cell + half);
-                    if gx < 1.0 || gy < 1.0 || gx >= (n - 1) as f64 || gy >= (n - 1) as f64 {
-                        continue;
-                    }
-                    grid[gx as usize * n + gy as usize] += m.weight;
-                }
-                // 3x3 box sum to tolerate cell boundaries and coarse yaw.
-                let mut top = (0.0f64, 0usize, 0usize);
-                for i in 1..n - 1 {
-                    for j in 1..n - 1 {
-                        if grid[i * n + j] == 0.0 {
+            .map_init(
+                // per worker: the vote grid (all zero between steps) and the cells voted for
+                || (vec![0.0f64; n * n], Vec::with_capacity(pairs.len())),
+                |(grid, voted), s| {
+                    let yaw = s as f64 * 2.0 * std::f64::consts::PI / steps as f64;
+                    let rot = Rotation2::new(yaw);
+                    voted.clear();
+                    for m in pairs {
+                        let t = m.destination.coords - rot * m.source.coords;
+                        let (gx, gy) = (t.x / cell + half, t.y / cell + half);
+                        if gx < 1.0 || gy < 1.0 || gx >= (n - 1) as f64 || gy >= (n - 1) as f64 {
                             continue;
                         }
+                        let at = gx as usize * n + gy as usize;
+                        grid[at] += m.weight;
+                        voted.push(at);
+                    }
+                    // 3x3 box sum to tolerate cell boundaries and coarse yaw, at the cells
+                    // with votes in raster order (the first best cell wins ties)
+                    voted.sort_unstable();
+                    voted.dedup();
+                    let mut top = (0.0f64, 0usize, 0usize);
+                    for &at in voted.iter() {
+                        if grid[at] == 0.0 {
+                            continue;
+                        }
+                        let (i, j) = (at / n, at % n);
                         let mut v = 0.0;
                         for di in 0..3 {
                             for dj in 0..3 {
@@ -243,9 +251,12 @@ impl LoopCloser {
                             top = (v, i, j);
                         }
                     }
-                }
-                (top.0, yaw, top.1, top.2)
-            })
+                    for &at in voted.iter() {
+                        grid[at] = 0.0;
+                    }
+                    (top.0, yaw, top.1, top.2)
+                },
+            )
             .reduce(|| (0.0, 0.0, 0, 0), |x, y| if y.0 > x.0 { y } else { x });
         let t = nalgebra::Vector2::new(
             (best.2 as f64 + 0.5 - half) * cell,
@@ -259,4 +270,103 @@ impl LoopCloser {
 /// `T_a_b` (pose of b in a), verified, or [`KeypointError::NoConsensus`].
 pub fn register_any_rotation(a: &PolarScan, b: &PolarScan) -> Result<Match> {
     LoopCloser::new(LoopClosureConfig::default())?.register(a, b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Point2;
+    use rand::{Rng, SeedableRng};
+
+    /// The vote as first written: a fresh grid per yaw step, every cell scanned.
+    fn reference_hough(closer: &LoopCloser, pairs: &[SoftMatch]) -> (f64, nalgebra::Vector2<f64>) {
+        let cell = closer.config.translation_cell_m;
+        let extent = 2.0 * closer.config.resolution_m * closer.config.width_px as f64;
+        let n = (extent / cell).ceil() as usize + 3;
+        let half = (n / 2) as f64;
+        let steps = (360.0 / closer.config.yaw_step_deg).round().max(1.0) as usize;
+        let mut best = (0.0, 0.0, 0, 0);
+        for s in 0..steps {
+            let yaw = s as f64 * 2.0 * std::f64::consts::PI / steps as f64;
+            let rot = Rotation2::new(yaw);
+            let mut grid = vec![0.0f64; n * n];
+            for m in pairs {
+                let t = m.destination.coords - rot * m.source.coords;
+                let (gx, gy) = (t.x / cell + half, t.y / cell + half);
+                if gx < 1.0 || gy < 1.0 || gx >= (n - 1) as f64 || gy >= (n - 1) as f64 {
+                    continue;
+                }
+                grid[gx as usize * n + gy as usize] += m.weight;
+            }
+            let mut top = (0.0f64, 0usize, 0usize);
+            for i in 1..n - 1 {
+                for j in 1..n - 1 {
+                    if grid[i * n + j] == 0.0 {
+                        continue;
+                    }
+                    let mut v = 0.0;
+                    for di in 0..3 {
+                        for dj in 0..3 {
+                            v += grid[(i + di - 1) * n + j + dj - 1];
+                        }
+                    }
+                    if v > top.0 {
+                        top = (v, i, j);
+                    }
+                }
+            }
+            if top.0 > best.0 {
+                best = (top.0, yaw, top.1, top.2);
+            }
+        }
+        let t = nalgebra::Vector2::new(
+            (best.2 as f64 + 0.5 - half) * cell,
+            (best.3 as f64 + 0.5 - half) * cell,
+        );
+        (best.1, t)
+    }
+
+    #[test]
+    fn hough_vote_equals_the_full_grid_scan() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(21);
+        let closer = LoopCloser::new(LoopClosureConfig {
+            resolution_m: 0.5,
+            width_px: 201,
+            ..LoopClosureConfig::default()
+        })
+        .unwrap();
+        let truth = Pose2::new(nalgebra::Vector2::new(6.0, -3.5), 1.3);
+        for case in 0..4 {
+            // inliers of one pose, outliers anywhere (some off the grid), equal weights too
+            let pairs: Vec<SoftMatch> = (0..400)
+                .map(|k| {
+                    let source =
+                        Point2::new(rng.gen_range(-50.0..50.0), rng.gen_range(-50.0..50.0));
+                    let destination = if k % 3 == 0 {
+                        truth * source
+                    } else {
+                        Point2::new(rng.gen_range(-150.0..150.0), rng.gen_range(-150.0..150.0))
+                    };
+                    SoftMatch {
+                        source,
+                        destination,
+                        weight: if case == 0 {
+                            0.5
+                        } else {
+                            rng.gen_range(0.0..1.0)
+                        },
+                        spread_m: 0.0,
+                    }
+                })
+                .collect();
+            let (yaw, t) = closer.hough(&pairs);
+            let (ref_yaw, ref_t) = reference_hough(&closer, &pairs);
+            assert_eq!(
+                (yaw.to_bits(), t.x.to_bits(), t.y.to_bits()),
+                (ref_yaw.to_bits(), ref_t.x.to_bits(), ref_t.y.to_bits()),
+                "case {case}"
+            );
+            assert!((yaw - 1.3).abs() < 0.02, "case {case}: yaw {yaw}");
+        }
+    }
 }

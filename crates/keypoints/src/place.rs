@@ -83,22 +83,40 @@ impl RingSectorDescriptor {
         let (nr, ns) = (config.rings, config.sectors);
         let mut sum = vec![0.0f64; nr * ns];
         let mut count = vec![0u32; nr * ns];
-        let ring_of_bin: Vec<Option<usize>> = (0..scan.bins)
-            .map(|k| {
-                let r = scan.bin_range(k);
-                (r < config.max_range_m).then(|| ((r / config.max_range_m) * nr as f64) as usize)
-            })
-            .collect();
+        // the bins of each ring: consecutive, nearest ring first, up to max_range_m
+        let mut ring_bins: Vec<(usize, std::ops::Range<usize>)> = Vec::new();
+        for k in 0..scan.bins {
+            let r = scan.bin_range(k);
+            if r >= config.max_range_m {
+                break;
+            }
+            let ring = ((r / config.max_range_m) * nr as f64) as usize;
+            match ring_bins.last_mut() {
+                Some((last, bins)) if *last == ring => bins.end = k + 1,
+                _ => ring_bins.push((ring, k..k + 1)),
+            }
+        }
         let two_pi = 2.0 * std::f64::consts::PI;
+        let mut excess = [0.0f64; 256];
         for (i, az) in scan.azimuths().into_iter().enumerate() {
             let s = (((az / two_pi) * ns as f64) as usize).min(ns - 1);
             let row = scan.row(i);
-            let mean = row.iter().map(|&p| p as f64).sum::<f64>() / row.len().max(1) as f64;
-            for (k, &p) in row.iter().enumerate() {
-                if let Some(r) = ring_of_bin[k] {
-                    sum[r * ns + s] += (p as f64 - mean).max(0.0) / 255.0;
-                    count[r * ns + s] += 1;
+            // an integer sum: exact in any order
+            let total: u64 = row.iter().map(|&p| p as u64).sum();
+            let mean = total as f64 / row.len().max(1) as f64;
+            // each bin's term, (p - mean)+ / 255, by power value
+            for (p, e) in excess.iter_mut().enumerate() {
+                *e = (p as f64 - mean).max(0.0) / 255.0;
+            }
+            for (r, bins) in &ring_bins {
+                // the cell's running sum, bin after bin as before
+                let cell = r * ns + s;
+                let mut acc = sum[cell];
+                for &p in &row[bins.clone()] {
+                    acc += excess[p as usize];
                 }
+                sum[cell] = acc;
+                count[cell] += bins.len() as u32;
             }
         }
         let cells = sum
@@ -215,4 +233,80 @@ pub fn max_pooled_embedding(frame: &Frame) -> Vec<f32> {
 /// Cosine similarity of two embeddings (both L2-normalised: their dot product).
 pub fn cosine(a: &[f32], b: &[f32]) -> f32 {
     crate::matching::dot(a, b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// The grid as first written: one bin at a time, ring looked up per bin.
+    fn reference_cells(scan: &PolarScan, config: &RingSectorConfig) -> Vec<f32> {
+        let (nr, ns) = (config.rings, config.sectors);
+        let mut sum = vec![0.0f64; nr * ns];
+        let mut count = vec![0u32; nr * ns];
+        let two_pi = 2.0 * std::f64::consts::PI;
+        for (i, az) in scan.azimuths().into_iter().enumerate() {
+            let s = (((az / two_pi) * ns as f64) as usize).min(ns - 1);
+            let row = scan.row(i);
+            let mean = row.iter().map(|&p| p as f64).sum::<f64>() / row.len().max(1) as f64;
+            for (k, &p) in row.iter().enumerate() {
+                let r = scan.bin_range(k);
+                if r < config.max_range_m {
+                    let ring = ((r / config.max_range_m) * nr as f64) as usize;
+                    sum[ring * ns + s] += (p as f64 - mean).max(0.0) / 255.0;
+                    count[ring * ns + s] += 1;
+                }
+            }
+        }
+        sum.iter()
+            .zip(&count)
+            .map(|(&s, &c)| if c > 0 { (s / c as f64) as f32 } else { 0.0 })
+            .collect()
+    }
+
+    #[test]
+    fn ring_sector_cells_are_bit_identical_to_the_per_bin_sum() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(8);
+        let (rows, bins) = (400usize, 2100usize);
+        let power: Vec<u8> = (0..rows * bins)
+            .map(|_| {
+                if rng.gen_bool(0.02) {
+                    rng.gen_range(100..=255)
+                } else {
+                    rng.gen_range(0..60)
+                }
+            })
+            .collect();
+        let scan = PolarScan {
+            timestamps: (0..rows as i64).map(|i| 1_000_000 + i * 625).collect(),
+            encoders: (0..rows).map(|i| (i * 5600 / rows) as u16).collect(),
+            valid_bytes: vec![255; rows],
+            power,
+            bins,
+            range_resolution: 0.0432,
+        };
+        for config in [
+            RingSectorConfig::default(),
+            RingSectorConfig {
+                rings: 7,
+                sectors: 13,
+                max_range_m: 200.0,
+                harmonics: 3,
+            },
+        ] {
+            let cells = RingSectorDescriptor::from_scan(&scan, &config)
+                .unwrap()
+                .cells;
+            let expected = reference_cells(&scan, &config);
+            assert_eq!(cells.len(), expected.len());
+            assert!(
+                cells
+                    .iter()
+                    .zip(&expected)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{config:?}"
+            );
+        }
+    }
 }

@@ -135,16 +135,21 @@ pub(crate) fn apply_polar_mask(
                 return;
             }
             let src = &scan.row(i)[first_bin..end];
-            match config {
-                MaskConfig::Raw | MaskConfig::Learned { .. } => {
-                    for (d, &p) in dst.iter_mut().zip(src) {
-                        *d = p as f32 * (1.0 / 255.0);
-                    }
-                }
-                MaskConfig::Classical(c) => classical_row(c, src, &mut dst[..src.len()]),
-            }
+            mask_row(config, src, &mut dst[..src.len()]);
         });
     Ok(())
+}
+
+/// The masked power of one azimuth `src` into `dst` (same length).
+fn mask_row(config: &MaskConfig, src: &[u8], dst: &mut [f32]) {
+    match config {
+        MaskConfig::Raw | MaskConfig::Learned { .. } => {
+            for (d, &p) in dst.iter_mut().zip(src) {
+                *d = p as f32 * (1.0 / 255.0);
+            }
+        }
+        MaskConfig::Classical(c) => classical_row(c, src, dst),
+    }
 }
 
 /// Classical mask of one azimuth: CFAR (optional) then k-strongest among the survivors.
@@ -233,40 +238,120 @@ fn classical_row(c: &ClassicalMaskConfig, src: &[u8], dst: &mut [f32]) {
     }
 }
 
+/// Which bins the k-strongest mask (without CFAR) keeps in one azimuth.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum KStrongest {
+    /// Fewer than k bins are above `min_power`: every bin above it stays.
+    AllAbove(u8),
+    /// Bins strictly above `threshold` stay, and the first (nearest) `ties` bins equal to it.
+    Threshold { threshold: u8, ties: usize },
+}
+
+impl KStrongest {
+    /// The selection of the `k` strongest bins of `src` above `min_power` (ties at the
+    /// threshold keep the nearer bins), from one histogram pass.
+    fn of(k: usize, min_power: u8, src: &[u8]) -> Self {
+        // four interleaved histograms: runs of equal noise values would otherwise make every
+        // increment wait for the previous one
+        let mut hists = [[0u32; 256]; 4];
+        let mut quads = src.chunks_exact(4);
+        for q in &mut quads {
+            hists[0][q[0] as usize] += 1;
+            hists[1][q[1] as usize] += 1;
+            hists[2][q[2] as usize] += 1;
+            hists[3][q[3] as usize] += 1;
+        }
+        for &p in quads.remainder() {
+            hists[0][p as usize] += 1;
+        }
+        let count = |v: usize| -> usize { hists.iter().map(|h| h[v] as usize).sum() };
+        let mut kept = 0usize;
+        let mut thr = 255usize;
+        while thr > min_power as usize {
+            kept += count(thr);
+            if kept >= k {
+                break;
+            }
+            thr -= 1;
+        }
+        if thr <= min_power as usize {
+            return KStrongest::AllAbove(min_power);
+        }
+        KStrongest::Threshold {
+            threshold: thr as u8,
+            ties: k - (kept - count(thr)),
+        }
+    }
+
+    /// The smallest power that can stay.
+    fn lowest_kept(&self) -> u8 {
+        match *self {
+            // min_power < 255 here: a bin above it exists (or nothing is kept at all)
+            KStrongest::AllAbove(min_power) => min_power.saturating_add(1),
+            KStrongest::Threshold { threshold, .. } => threshold,
+        }
+    }
+
+    /// Calls `keep(bin, power)` for every kept bin of `src`, in range order.
+    fn for_each_kept(&self, src: &[u8], mut keep: impl FnMut(usize, u8)) {
+        let lowest = self.lowest_kept();
+        if matches!(self, KStrongest::AllAbove(255)) {
+            return;
+        }
+        let (threshold, mut ties) = match *self {
+            KStrongest::AllAbove(_) => (lowest, usize::MAX),
+            KStrongest::Threshold { threshold, ties } => (threshold, ties),
+        };
+        const CHUNK: usize = 32;
+        for (c, chunk) in src.chunks(CHUNK).enumerate() {
+            // most chunks hold noise only: one vectorised maximum skips them
+            if chunk.iter().fold(0u8, |m, &p| m.max(p)) < lowest {
+                continue;
+            }
+            for (o, &p) in chunk.iter().enumerate() {
+                if p > threshold || (p == threshold && ties > 0) {
+                    if p == threshold {
+                        ties -= 1;
+                    }
+                    keep(c * CHUNK + o, p);
+                }
+            }
+        }
+    }
+}
+
 /// The k-strongest mask without CFAR: one histogram pass, one writing pass.
 fn k_strongest_row(k: usize, min_power: u8, src: &[u8], dst: &mut [f32]) {
-    let mut hist = [0u32; 256];
-    for &p in src {
-        hist[p as usize] += 1;
-    }
-    let mut kept = 0usize;
-    let mut thr = 255usize;
-    while thr > min_power as usize {
-        kept += hist[thr] as usize;
-        if kept >= k {
-            break;
+    dst.fill(0.0);
+    KStrongest::of(k, min_power, src).for_each_kept(src, |b, p| dst[b] = p as f32 / 255.0);
+}
+
+/// The bins of one azimuth `src` that `config` keeps, as `(bin, value)` in range order
+/// (value as [`apply_polar_mask`] writes it; the bins it sets to 0 are left out), into
+/// `kept`. `scratch` is a dense row for the masks without a sparse form.
+pub(crate) fn kept_bins(
+    config: &MaskConfig,
+    src: &[u8],
+    kept: &mut Vec<(usize, f32)>,
+    scratch: &mut Vec<f32>,
+) {
+    kept.clear();
+    if let MaskConfig::Classical(c) = config {
+        if c.cfar.is_none() && c.k_strongest > 0 {
+            KStrongest::of(c.k_strongest, c.min_power, src)
+                .for_each_kept(src, |b, p| kept.push((b, p as f32 / 255.0)));
+            return;
         }
-        thr -= 1;
     }
-    if thr <= min_power as usize {
-        // fewer than k candidates: keep every bin above min_power
-        for (d, &p) in dst.iter_mut().zip(src) {
-            *d = if p > min_power { p as f32 / 255.0 } else { 0.0 };
-        }
-        return;
-    }
-    let mut ties_left = k - (kept - hist[thr] as usize);
-    let thr = thr as u8;
-    for (d, &p) in dst.iter_mut().zip(src) {
-        *d = if p > thr {
-            p as f32 / 255.0
-        } else if p == thr && ties_left > 0 {
-            ties_left -= 1;
-            p as f32 / 255.0
-        } else {
-            0.0
-        };
-    }
+    scratch.resize(src.len(), 0.0);
+    mask_row(config, src, scratch);
+    kept.extend(
+        scratch
+            .iter()
+            .enumerate()
+            .filter(|(_, &v)| v != 0.0)
+            .map(|(b, &v)| (b, v)),
+    );
 }
 
 #[cfg(test)]
@@ -330,6 +415,48 @@ mod tests {
             };
             classical_row(&general, &src, &mut b);
             assert_eq!(a, b, "k {k} min_power {min_power}");
+        }
+    }
+
+    #[test]
+    fn kept_bins_are_the_nonzero_bins_of_the_dense_mask() {
+        let noisy: Vec<u8> = (0..1641u32)
+            .map(|i| ((i * 7919) % 97 + if i % 37 == 5 { 150 } else { 0 }) as u8)
+            .collect();
+        let flat = vec![12u8; 300];
+        let configs = [
+            MaskConfig::Raw,
+            MaskConfig::default(),
+            MaskConfig::Classical(ClassicalMaskConfig {
+                k_strongest: 40,
+                min_power: 96,
+                cfar: None,
+            }),
+            MaskConfig::Classical(ClassicalMaskConfig {
+                k_strongest: 3000,
+                min_power: 255,
+                cfar: None,
+            }),
+            MaskConfig::Classical(ClassicalMaskConfig {
+                k_strongest: 25,
+                min_power: 0,
+                cfar: Some(CfarConfig::default()),
+            }),
+        ];
+        for config in &configs {
+            for src in [&noisy[..], &flat[..], &noisy[..33]] {
+                let mut dense = vec![0.0f32; src.len()];
+                mask_row(config, src, &mut dense);
+                let (mut kept, mut scratch) = (Vec::new(), Vec::new());
+                kept_bins(config, src, &mut kept, &mut scratch);
+                let expected: Vec<(usize, f32)> = dense
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, &v)| v != 0.0)
+                    .map(|(b, &v)| (b, v))
+                    .collect();
+                assert_eq!(kept, expected, "{config:?}, {} bins", src.len());
+            }
         }
     }
 

@@ -435,16 +435,13 @@ impl MotionCompensatedGrid {
         let nodes = &*nodes;
         let half_turn = rows as f64 / 2.0;
         let exact_within = EXACT_WITHIN_M;
+        // position of a pixel between its cell's nodes: (pixel index % k) / k
+        let fractions: Vec<f64> = (0..k).map(|d| d as f64 / k as f64).collect();
         dst.par_chunks_mut(w).enumerate().for_each(|(i, row_out)| {
             let x = (c - i as f64) * res;
-            let (a, fi) = (i / k, (i % k) as f64 / k as f64);
-            for (j, o) in row_out.iter_mut().enumerate() {
-                let y = (j as f64 - c) * res;
-                if x * x + y * y > reach2 {
-                    *o = 0.0;
-                    continue;
-                }
-                let (b, fj) = (j / k, (j % k) as f64 / k as f64);
+            let (a, fi) = (i / k, fractions[i % k]);
+            // pixels b * k .. (b + 1) * k of this row lie between the same four nodes
+            for (b, cell) in row_out.chunks_mut(k).enumerate() {
                 let corner = |da: usize, db: usize| nodes[(a + da) * nodes_per_side + b + db];
                 let (n00, n01, n10, n11) = (corner(0, 0), corner(0, 1), corner(1, 0), corner(1, 1));
                 let (vmin, vmax) = (
@@ -452,17 +449,32 @@ impl MotionCompensatedGrid {
                     n00.1.max(n01.1).max(n10.1).max(n11.1),
                 );
                 let near = n00.0.min(n01.0).min(n10.0).min(n11.0) < exact_within;
-                let (range, v) = if near || vmax - vmin > half_turn {
-                    locate(i as f64, j as f64)
-                } else {
-                    let lerp = |f: fn(&(f64, f64)) -> f64| {
-                        let top = f(&n00) + (f(&n01) - f(&n00)) * fj;
-                        let bottom = f(&n10) + (f(&n11) - f(&n10)) * fj;
-                        top + (bottom - top) * fi
+                let exact = near || vmax - vmin > half_turn;
+                // bilinear between the nodes: along the row (fj), then across rows (fi)
+                let (top_step, bottom_step) = (
+                    (n01.0 - n00.0, n01.1 - n00.1),
+                    (n11.0 - n10.0, n11.1 - n10.1),
+                );
+                for (d, o) in cell.iter_mut().enumerate() {
+                    let j = b * k + d;
+                    let y = (j as f64 - c) * res;
+                    if x * x + y * y > reach2 {
+                        *o = 0.0;
+                        continue;
+                    }
+                    let (range, v) = if exact {
+                        locate(i as f64, j as f64)
+                    } else {
+                        let fj = fractions[d];
+                        let top = (n00.0 + top_step.0 * fj, n00.1 + top_step.1 * fj);
+                        let bottom = (n10.0 + bottom_step.0 * fj, n10.1 + bottom_step.1 * fj);
+                        (
+                            top.0 + (bottom.0 - top.0) * fi,
+                            top.1 + (bottom.1 - top.1) * fi,
+                        )
                     };
-                    (lerp(|n| n.0), lerp(|n| n.1))
-                };
-                *o = sample(polar, &timing, range, v, crossover);
+                    *o = sample(polar, &timing, range, v, crossover);
+                }
             }
         });
         Ok(())

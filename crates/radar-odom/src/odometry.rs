@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::cartesian::PolarToCartesian;
 use crate::error::OdomError;
 use crate::learned::LearnedMask;
-use crate::mask::{apply_polar_mask, ImageMask, MaskConfig};
+use crate::mask::{apply_polar_mask, kept_bins, ImageMask, MaskConfig};
 use crate::matcher::{DenseMatcher, MatchResult, MatcherConfig};
 use crate::motion::{MotionCompensatedGrid, MotionCompensationConfig, Velocity};
 
@@ -101,9 +101,8 @@ pub struct DenseOdometry {
     grid: Option<PolarToCartesian>,
     compensated: Option<MotionCompensatedGrid>,
     /// Masked polar power out to the compensated image's reach, range-smoothed
-    /// (motion-compensated path only), and scratch rows for the smoothing.
+    /// (motion-compensated path only).
     polar_full: Vec<f32>,
-    row_scratch: Vec<f32>,
     image_mask: Option<Box<dyn ImageMask>>,
     polar: Vec<f32>,
     image: Array2<f32>,
@@ -171,7 +170,6 @@ impl DenseOdometry {
             grid: None,
             compensated,
             polar_full: Vec::new(),
-            row_scratch: Vec::new(),
             image_mask,
             polar: Vec::new(),
             image: Array2::zeros((w, w)),
@@ -244,16 +242,20 @@ impl DenseOdometry {
             };
             let bins = grid.used_bins().min(scan.bins);
             self.polar_full.resize(scan.rows() * bins, 0.0);
-            apply_polar_mask(&self.config.mask, scan, 0, bins, &mut self.polar_full)?;
             let pool = ((res / scan.range_resolution).round() as usize).max(1);
-            self.row_scratch.resize(self.polar_full.len(), 0.0);
+            let mask = &self.config.mask;
+            // the mask keeps a few dozen bins per azimuth: smooth those alone
             self.polar_full
                 .par_chunks_exact_mut(bins)
-                .zip(self.row_scratch.par_chunks_exact_mut(bins))
-                .for_each(|(row, scratch)| {
-                    row[..near.min(bins)].fill(0.0);
-                    box_average(row, pool, scratch);
-                });
+                .enumerate()
+                .for_each_init(
+                    || (Vec::new(), Vec::new()),
+                    |(kept, scratch), (i, row)| {
+                        kept_bins(mask, &scan.row(i)[..bins], kept, scratch);
+                        let first = kept.partition_point(|&(b, _)| b < near);
+                        box_average_sparse(&kept[first..], pool, row);
+                    },
+                );
             mc.convert_into(
                 scan,
                 &self.polar_full,
@@ -341,7 +343,10 @@ impl DenseOdometry {
 }
 
 /// Replaces `row` by its centred moving average over `width` bins (`scratch` as long as
-/// `row`).
+/// `row`): at bin `k` the mean of bins `k - width / 2 .. k + width - width / 2` (clipped to
+/// the row) as a running sum, each bin added when the window reaches it and subtracted when
+/// the window leaves it. (The reference for [`box_average_sparse`].)
+#[cfg(test)]
 fn box_average(row: &mut [f32], width: usize, scratch: &mut [f32]) {
     if width <= 1 {
         return;
@@ -365,6 +370,53 @@ fn box_average(row: &mut [f32], width: usize, scratch: &mut [f32]) {
     row.copy_from_slice(&scratch[..n]);
 }
 
+/// [`box_average`] of a row that is zero except at `kept` (`(bin, value)`, bins strictly
+/// increasing and inside `out`), written into `out` (the whole row), bit for bit: adding or
+/// subtracting a zero leaves the running sum as it is, so the sum only changes where a kept
+/// bin enters or leaves the window, and in between every output is the same (the rounding
+/// left over after a bin leaves included).
+fn box_average_sparse(kept: &[(usize, f32)], width: usize, out: &mut [f32]) {
+    let n = out.len();
+    if width <= 1 {
+        out.fill(0.0);
+        for &(b, v) in kept {
+            out[b] = v;
+        }
+        return;
+    }
+    let half = width / 2;
+    let lead = width - half;
+    // bin b enters the window at output k = b + 1 - lead (from 0) and leaves at b + half + 1
+    let enters = |b: usize| (b + 1).saturating_sub(lead);
+    let leaves = |b: usize| b + half + 1;
+    let scale = width as f32;
+    let (mut next_in, mut next_out) = (0usize, 0usize);
+    let mut acc = 0.0f32;
+    let mut k = 0usize;
+    while k < n {
+        let event = kept
+            .get(next_in)
+            .map_or(n, |&(b, _)| enters(b))
+            .min(kept.get(next_out).map_or(n, |&(b, _)| leaves(b)))
+            .min(n);
+        out[k..event].fill(acc / scale);
+        if event == n {
+            break;
+        }
+        k = event;
+        while next_in < kept.len() && enters(kept[next_in].0) == k {
+            acc += kept[next_in].1;
+            next_in += 1;
+        }
+        while next_out < next_in && leaves(kept[next_out].0) == k {
+            acc -= kept[next_out].1;
+            next_out += 1;
+        }
+        out[k] = acc / scale;
+        k += 1;
+    }
+}
+
 /// Zeroes the pixels outside the disk of radius `w / 2` about the centre.
 fn disk_mask(image: &mut Array2<f32>) {
     let w = image.dim().0;
@@ -382,9 +434,71 @@ fn disk_mask(image: &mut Array2<f32>) {
                 ((c + half).floor() as usize).min(w - 1),
             )
         };
-        for (j, v) in row.iter_mut().enumerate() {
-            if j < lo || j > hi {
-                *v = 0.0;
+        let row = row
+            .as_slice_mut()
+            .expect("rows of a standard-layout image are contiguous");
+        if lo > hi {
+            row.fill(0.0);
+        } else {
+            row[..lo].fill(0.0);
+            row[hi + 1..].fill(0.0);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn sparse_box_average_is_bit_identical_to_the_running_sum() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
+        for case in 0..400 {
+            let n = rng.gen_range(1..300);
+            let width = rng.gen_range(1..14);
+            // a few kept bins (some at the very ends, some adjacent), values as the mask's
+            let mut dense = vec![0.0f32; n];
+            for _ in 0..rng.gen_range(0..=n.min(40)) {
+                let b = match rng.gen_range(0..6) {
+                    0 => 0,
+                    1 => n - 1,
+                    _ => rng.gen_range(0..n),
+                };
+                dense[b] = rng.gen_range(1..=255u8) as f32 / 255.0;
+            }
+            let kept: Vec<(usize, f32)> = dense
+                .iter()
+                .enumerate()
+                .filter(|(_, &v)| v != 0.0)
+                .map(|(b, &v)| (b, v))
+                .collect();
+            let mut expected = dense.clone();
+            let mut scratch = vec![0.0f32; n];
+            box_average(&mut expected, width, &mut scratch);
+            let mut got = vec![f32::NAN; n];
+            box_average_sparse(&kept, width, &mut got);
+            let same = expected
+                .iter()
+                .zip(&got)
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+            assert!(
+                same,
+                "case {case}: n {n} width {width}\n{expected:?}\n{got:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn disk_mask_keeps_exactly_the_disk() {
+        for w in [1usize, 2, 7, 8, 51] {
+            let mut image = Array2::from_elem((w, w), 1.0f32);
+            disk_mask(&mut image);
+            let c = (w / 2) as f64;
+            for ((i, j), &v) in image.indexed_iter() {
+                let (di, dj) = (i as f64 - c, j as f64 - c);
+                let inside = di * di + dj * dj <= c * c;
+                assert_eq!(v, if inside { 1.0 } else { 0.0 }, "w {w} pixel ({i}, {j})");
             }
         }
     }
