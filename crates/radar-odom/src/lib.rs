@@ -15,6 +15,7 @@
 
 pub mod calibration;
 mod cartesian;
+mod disk;
 pub mod error;
 mod fft2;
 pub mod fourier_mellin;
@@ -23,7 +24,7 @@ pub mod mask;
 pub mod matcher;
 pub mod motion;
 pub mod odometry;
-mod rotate;
+mod shear;
 pub mod volume;
 
 pub use calibration::{

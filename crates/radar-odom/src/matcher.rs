@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::OdomError;
 use crate::fft2::{Fft2, Fft2Work};
-use crate::rotate::Disk;
+use crate::shear::{ShearScratch, SmoothRotation};
 use crate::volume::CorrelationVolume;
 
 /// How much of the correlation volume a match computes.
@@ -81,11 +81,13 @@ pub struct MatcherConfig {
     pub mode: MatchMode,
     /// Fast-mode settings.
     pub fast: FastModeConfig,
-    /// Gaussian smoothing of both images before matching, standard deviation in metres
-    /// (default 0.4; 0 = none). It makes bilinear rotation nearly exact (otherwise the
-    /// unrotated candidate, the only one not blurred by interpolation, is penalised: a bias
-    /// towards non-zero yaw) and widens sharp correlation peaks so that the soft-argmax
-    /// interpolates between cells instead of locking onto one.
+    /// Gaussian smoothing of both images, standard deviation in metres (default 0.4; raised
+    /// to 0.85 px when smaller). Every candidate rotation resamples the later image with
+    /// this Gaussian (three shears with Gaussian kernels), so every candidate, the unrotated
+    /// one included, is smoothed alike: bilinear interpolation blurs unevenly and pushed the
+    /// yaw away from zero by up to 0.04 deg per scan. The smoothing also widens sharp
+    /// correlation peaks so that the soft-argmax interpolates between cells instead of
+    /// locking onto one.
     pub smoothing_m: f64,
     /// Sub-cell refinement (default true): on each axis where the softmax at `beta` is
     /// narrower than one cell (so the soft-argmax is locked to a cell centre), the pose is
@@ -195,6 +197,13 @@ pub struct MatchResult {
     pub planes_evaluated: usize,
 }
 
+/// Which spectrum [`DenseMatcher::load_into`] fills.
+#[derive(Clone, Copy)]
+enum Target {
+    Reference,
+    Next,
+}
+
 /// The spectrum and energy of a disk-masked image.
 struct Reference {
     spectrum: Vec<Complex32>,
@@ -205,6 +214,7 @@ struct Reference {
 /// Per-thread buffers.
 struct Workspace {
     fft: Fft2Work,
+    shear: ShearScratch,
     image: Vec<f32>,
     spectrum: Vec<Complex32>,
 }
@@ -214,7 +224,6 @@ struct Workspace {
 pub struct DenseMatcher {
     config: MatcherConfig,
     fft: Fft2,
-    disk: Disk,
     reference: Reference,
     next_reference: Reference,
     padded: Vec<f32>,
@@ -222,12 +231,9 @@ pub struct DenseMatcher {
     workspaces: Vec<Mutex<Workspace>>,
     selected: Vec<bool>,
     thetas: Vec<f64>,
-    /// Image smoothing applied before rotation and correlation.
-    smoothing: GaussianBlur,
-    /// The smoothed input image (`w x w`).
-    smoothed: Array2<f32>,
-    /// Scratch for the separable blur.
-    blur_scratch: Vec<f32>,
+    /// Smoothing and rotation of the later image per candidate yaw (and of the reference,
+    /// unrotated).
+    rotation: SmoothRotation,
 }
 
 impl DenseMatcher {
@@ -244,22 +250,20 @@ impl DenseMatcher {
             energy: 0.0,
             loaded: false,
         };
+        let rotation = SmoothRotation::new(w, config.smoothing_m / config.resolution_m);
         let workspaces = (0..rayon::current_num_threads() + 1)
             .map(|_| {
                 Mutex::new(Workspace {
                     fft: fft.workspace(),
+                    shear: rotation.scratch(),
                     image: vec![0.0; n * n],
                     spectrum: vec![Complex32::new(0.0, 0.0); fft.spectrum_len()],
                 })
             })
             .collect();
-        let smoothing = GaussianBlur::new(config.smoothing_m / config.resolution_m);
         Ok(Self {
             config,
-            smoothing,
-            smoothed: Array2::zeros((w, w)),
-            blur_scratch: vec![0.0; w * w],
-            disk: Disk::new(w),
+            rotation,
             reference: make_ref(),
             next_reference: make_ref(),
             padded: vec![0.0; n * n],
@@ -278,7 +282,7 @@ impl DenseMatcher {
 
     /// Side of the square Cartesian images this matcher takes, pixels.
     pub fn width_px(&self) -> usize {
-        self.disk.width()
+        self.rotation.width()
     }
 
     /// The correlation volume of the last match (for calibration and inspection).
@@ -312,20 +316,25 @@ impl DenseMatcher {
         Ok(())
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn load_into(
-        fft: &Fft2,
-        disk: &Disk,
-        padded: &mut [f32],
-        work: &mut Fft2Work,
-        image: &Array2<f32>,
-        target: &mut Reference,
-    ) -> Result<(), OdomError> {
+    /// Smooths `image` (unrotated, like every candidate) into `target`'s spectrum.
+    fn load_into(&mut self, image: &Array2<f32>, target: Target) -> Result<(), OdomError> {
         let flat = image
             .as_slice()
             .ok_or_else(|| OdomError::InvalidInput("image is not in standard layout".into()))?;
-        target.energy = disk.copy_into(flat, padded, fft.n());
-        fft.forward(padded, work, &mut target.spectrum)?;
+        let mut guard = self.workspaces[0]
+            .lock()
+            .map_err(|_| OdomError::InvalidInput("matcher workspace poisoned".into()))?;
+        let ws = &mut *guard;
+        let target = match target {
+            Target::Reference => &mut self.reference,
+            Target::Next => &mut self.next_reference,
+        };
+        let n = self.fft.n();
+        target.energy = self
+            .rotation
+            .rotate_into(flat, 0.0, &mut ws.shear, &mut self.padded, n);
+        self.fft
+            .forward(&self.padded, &mut ws.fft, &mut target.spectrum)?;
         target.loaded = true;
         Ok(())
     }
@@ -333,19 +342,7 @@ impl DenseMatcher {
     /// Makes `image` the earlier (fixed) image of the next [`Self::match_next`].
     pub fn set_reference(&mut self, image: &Array2<f32>) -> Result<(), OdomError> {
         self.check_image(image, "reference")?;
-        self.smoothing
-            .apply(image, &mut self.smoothed, &mut self.blur_scratch);
-        let mut ws = self.workspaces[0]
-            .lock()
-            .map_err(|_| OdomError::InvalidInput("matcher workspace poisoned".into()))?;
-        Self::load_into(
-            &self.fft,
-            &self.disk,
-            &mut self.padded,
-            &mut ws.fft,
-            &self.smoothed,
-            &mut self.reference,
-        )
+        self.load_into(image, Target::Reference)
     }
 
     /// Matches two images: `earlier` (scan k-1) and `later` (scan k), both `w x w` Cartesian
@@ -374,15 +371,10 @@ impl DenseMatcher {
                 "no reference image: call set_reference first".into(),
             ));
         }
-        self.smoothing
-            .apply(later, &mut self.smoothed, &mut self.blur_scratch);
-        let smoothed = std::mem::replace(&mut self.smoothed, Array2::zeros((0, 0)));
-        let result = self.match_smoothed(&smoothed, prior);
-        self.smoothed = smoothed;
-        result
+        self.match_later(later, prior)
     }
 
-    fn match_smoothed(
+    fn match_later(
         &mut self,
         later: &Array2<f32>,
         prior: Option<&Pose2>,
@@ -476,19 +468,7 @@ impl DenseMatcher {
         let planes_evaluated = self.volume.evaluated_count();
 
         // the later image becomes the next reference (its unrotated spectrum)
-        {
-            let mut ws = self.workspaces[0]
-                .lock()
-                .map_err(|_| OdomError::InvalidInput("matcher workspace poisoned".into()))?;
-            Self::load_into(
-                &self.fft,
-                &self.disk,
-                &mut self.padded,
-                &mut ws.fft,
-                later,
-                &mut self.next_reference,
-            )?;
-        }
+        self.load_into(later, Target::Next)?;
         std::mem::swap(&mut self.reference, &mut self.next_reference);
 
         Ok(MatchResult {
@@ -504,7 +484,7 @@ impl DenseMatcher {
         let n = self.fft.n();
         let scale = 1.0 / (n as f64 * n as f64);
         let fft = &self.fft;
-        let disk = &self.disk;
+        let rotation = &self.rotation;
         let reference = &self.reference;
         let workspaces = &self.workspaces;
         let selected = &self.selected;
@@ -521,7 +501,8 @@ impl DenseMatcher {
                     .map_err(|_| OdomError::InvalidInput("matcher workspace poisoned".into()))?;
                 let ws = &mut *guard;
                 {
-                    let e2 = disk.rotate_into(later, thetas[k], &mut ws.image, n);
+                    let e2 =
+                        rotation.rotate_into(later, thetas[k], &mut ws.shear, &mut ws.image, n);
                     fft.forward(&ws.image, &mut ws.fft, &mut ws.spectrum)?;
                     for (b, a) in ws.spectrum.iter_mut().zip(&reference.spectrum) {
                         *b = a * b.conj();
@@ -555,75 +536,6 @@ impl DenseMatcher {
     }
 }
 
-/// Separable Gaussian blur of a square image (zero outside), truncated at 3 sigma.
-#[derive(Debug, Clone)]
-struct GaussianBlur {
-    kernel: Vec<f32>,
-}
-
-impl GaussianBlur {
-    /// A blur of `sigma_px` pixels (`<= 0`: the identity).
-    fn new(sigma_px: f64) -> Self {
-        if sigma_px <= 0.0 {
-            return Self { kernel: vec![1.0] };
-        }
-        let r = (3.0 * sigma_px).ceil() as i64;
-        let mut k: Vec<f32> = (-r..=r)
-            .map(|i| (-(i * i) as f64 / (2.0 * sigma_px * sigma_px)).exp() as f32)
-            .collect();
-        let s: f32 = k.iter().sum();
-        k.iter_mut().for_each(|v| *v /= s);
-        Self { kernel: k }
-    }
-
-    /// `out = blur(src)`; `scratch` holds `w * w` values.
-    fn apply(&self, src: &Array2<f32>, out: &mut Array2<f32>, scratch: &mut [f32]) {
-        let (h, w) = src.dim();
-        if out.dim() != (h, w) {
-            *out = Array2::zeros((h, w));
-        }
-        let (Some(s), Some(o)) = (src.as_slice(), out.as_slice_mut()) else {
-            out.assign(src);
-            return;
-        };
-        if self.kernel.len() == 1 {
-            o.copy_from_slice(s);
-            return;
-        }
-        let r = self.kernel.len() / 2;
-        let kernel = &self.kernel;
-        // rows (in parallel: the blur is on the matcher's serial path)
-        scratch[..h * w]
-            .par_chunks_mut(w)
-            .zip(s.par_chunks(w))
-            .for_each(|(dst, row)| {
-                for (j, d) in dst.iter_mut().enumerate() {
-                    let lo = j.saturating_sub(r);
-                    let hi = (j + r).min(w - 1);
-                    let mut acc = 0.0f32;
-                    for (jj, &v) in row.iter().enumerate().take(hi + 1).skip(lo) {
-                        acc += v * kernel[jj + r - j];
-                    }
-                    *d = acc;
-                }
-            });
-        // columns: each output row sums its neighbourhood of row-blurred rows
-        let scratch = &scratch[..h * w];
-        o.par_chunks_mut(w).enumerate().for_each(|(i, dst)| {
-            dst.fill(0.0);
-            let lo = i.saturating_sub(r);
-            let hi = (i + r).min(h - 1);
-            for ii in lo..=hi {
-                let k = kernel[ii + r - i];
-                let srow = &scratch[ii * w..(ii + 1) * w];
-                for (d, &v) in dst.iter_mut().zip(srow) {
-                    *d += k * v;
-                }
-            }
-        });
-    }
-}
-
 #[cfg(test)]
 mod timing {
     use super::*;
@@ -638,13 +550,16 @@ mod timing {
         let img: Vec<f32> = (0..w * w)
             .map(|i| ((i * 7919) % 97) as f32 / 97.0)
             .collect();
-        let disk = Disk::new(w);
+        let rotation = SmoothRotation::new(w, 1.0);
+        let mut shear = rotation.scratch();
         let mut buf = vec![0.0f32; n * n];
         let mut spec = vec![Complex32::new(0.0, 0.0); fft.spectrum_len()];
         let reps = 200;
         let t = std::time::Instant::now();
         for i in 0..reps {
-            disk.rotate_into(&img, 0.01 * i as f64, &mut buf, n);
+            // candidate yaws of a fast-mode window: within 3 deg
+            let theta = ((i % 13) as f64 - 6.0) * 0.5f64.to_radians();
+            rotation.rotate_into(&img, theta, &mut shear, &mut buf, n);
         }
         println!(
             "rotate {:.3} ms",
