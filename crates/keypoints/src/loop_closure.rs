@@ -232,10 +232,9 @@ impl LoopCloser {
                         voted.push(at);
                     }
                     // 3x3 box sum to tolerate cell boundaries and coarse yaw, at the cells
-                    // with votes in raster order (the first best cell wins ties)
-                    voted.sort_unstable();
-                    voted.dedup();
+                    // with votes; of equal sums the first cell in raster order wins
                     let mut top = (0.0f64, 0usize, 0usize);
+                    let mut top_at = None;
                     for &at in voted.iter() {
                         if grid[at] == 0.0 {
                             continue;
@@ -247,8 +246,9 @@ impl LoopCloser {
                                 v += grid[(i + di - 1) * n + j + dj - 1];
                             }
                         }
-                        if v > top.0 {
+                        if v > top.0 || (v == top.0 && top_at.is_some_and(|t| at < t)) {
                             top = (v, i, j);
+                            top_at = Some(at);
                         }
                     }
                     for &at in voted.iter() {
