@@ -19,6 +19,7 @@ mod disk;
 pub mod error;
 mod fft2;
 pub mod fourier_mellin;
+pub mod keyframe;
 pub mod learned;
 pub mod mask;
 pub mod matcher;
@@ -31,6 +32,7 @@ pub use calibration::{
     calibrate_beta_cov, mahalanobis_squared, CalibrationFrame, CalibrationReport,
 };
 pub use error::OdomError;
+pub use keyframe::KeyframeConfig;
 pub use learned::LearnedMask;
 pub use mask::{CfarConfig, ClassicalMaskConfig, ImageMask, MaskConfig};
 pub use matcher::{DenseMatcher, FastModeConfig, MatchMode, MatchResult, MatcherConfig};

@@ -342,6 +342,7 @@ impl DenseMatcher {
     /// Makes `image` the earlier (fixed) image of the next [`Self::match_next`].
     pub fn set_reference(&mut self, image: &Array2<f32>) -> Result<(), OdomError> {
         self.check_image(image, "reference")?;
+        self.next_reference.loaded = false;
         self.load_into(image, Target::Reference)
     }
 
@@ -361,6 +362,27 @@ impl DenseMatcher {
     /// Matches `later` against the current reference, then makes `later` the reference for
     /// the next call (its spectrum is computed once and reused: the streaming path).
     pub fn match_next(
+        &mut self,
+        later: &Array2<f32>,
+        prior: Option<&Pose2>,
+    ) -> Result<MatchResult, OdomError> {
+        let m = self.match_to_reference(later, prior)?;
+        self.promote_later();
+        Ok(m)
+    }
+
+    /// Makes the `later` image of the last [`Self::match_to_reference`] the reference (its
+    /// spectrum is already computed); does nothing when there is none.
+    pub fn promote_later(&mut self) {
+        if self.next_reference.loaded {
+            std::mem::swap(&mut self.reference, &mut self.next_reference);
+            self.next_reference.loaded = false;
+        }
+    }
+
+    /// Matches `later` against the current reference, which stays the reference (e.g. a
+    /// keyframe); [`Self::promote_later`] makes `later` the reference instead.
+    pub fn match_to_reference(
         &mut self,
         later: &Array2<f32>,
         prior: Option<&Pose2>,
@@ -467,9 +489,8 @@ impl DenseMatcher {
         covariance[(2, 2)] += fyaw;
         let planes_evaluated = self.volume.evaluated_count();
 
-        // the later image becomes the next reference (its unrotated spectrum)
+        // the later image's unrotated spectrum, for [`Self::promote_later`]
         self.load_into(later, Target::Next)?;
-        std::mem::swap(&mut self.reference, &mut self.next_reference);
 
         Ok(MatchResult {
             pose: Pose2::new(Vector2::new(p.x, p.y), p.z),

@@ -9,12 +9,14 @@ use serde::{Deserialize, Serialize};
 
 use crate::cartesian::PolarToCartesian;
 use crate::error::OdomError;
+use crate::keyframe::{KeyframeConfig, KeyframeTrack};
 use crate::learned::LearnedMask;
 use crate::mask::{apply_polar_mask, kept_bins, ImageMask, MaskConfig};
 use crate::matcher::{DenseMatcher, MatchResult, MatcherConfig};
 use crate::motion::{MotionCompensatedGrid, MotionCompensationConfig, Velocity};
 
-/// Configuration of [`DenseOdometry`] (TOML sections `[matcher]`, `[mask]`).
+/// Configuration of [`DenseOdometry`] (TOML sections `[matcher]`, `[mask]`,
+/// `[motion_compensation]`, `[keyframe]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DenseOdometryConfig {
@@ -37,6 +39,9 @@ pub struct DenseOdometryConfig {
     /// distortion otherwise reads as a yaw bias (about -0.025 deg per scan when driving
     /// straight at 9 m/s).
     pub motion_compensation: Option<MotionCompensationConfig>,
+    /// Frame-to-keyframe matching (TOML section `[keyframe]`, default on: a keyframe 6 m,
+    /// 5 deg or 8 scans back; see [`KeyframeConfig`]).
+    pub keyframe: KeyframeConfig,
 }
 
 impl Default for DenseOdometryConfig {
@@ -47,6 +52,7 @@ impl Default for DenseOdometryConfig {
             min_range_m: 2.0,
             constant_velocity_prior: true,
             motion_compensation: Some(MotionCompensationConfig::default()),
+            keyframe: KeyframeConfig::default(),
         }
     }
 }
@@ -67,6 +73,7 @@ impl DenseOdometryConfig {
     /// Checks every field; the error names the one that is wrong.
     pub fn validate(&self) -> Result<(), OdomError> {
         self.matcher.validate()?;
+        self.keyframe.validate()?;
         if !(self.min_range_m.is_finite() && self.min_range_m >= 0.0) {
             return Err(OdomError::Config(format!(
                 "min_range_m = {} must be >= 0",
@@ -109,6 +116,10 @@ pub struct DenseOdometry {
     previous: Option<Stamp>,
     last_motion: Option<(Pose2, TimestampUs)>,
     last_match: Option<MatchResult>,
+    /// Frame-to-keyframe state, and the previous scan's image for a match that fails the
+    /// keyframe gate.
+    keyframe: KeyframeTrack,
+    previous_image: Array2<f32>,
     /// Dual-input masks only: the previous scan's image before the image mask, and scratch
     /// for the current one (a dual mask sees each scan twice, paired differently).
     pair_previous: Array2<f32>,
@@ -176,6 +187,8 @@ impl DenseOdometry {
             previous: None,
             last_motion: None,
             last_match: None,
+            keyframe: KeyframeTrack::default(),
+            previous_image: Array2::zeros((w, w)),
             pair_previous: Array2::zeros(pair),
             pair_earlier: Array2::zeros(pair),
             pair_pending: Array2::zeros(pair),
@@ -192,7 +205,8 @@ impl DenseOdometry {
         &self.matcher
     }
 
-    /// The full result of the last match (pose, covariance, peak correlation).
+    /// The full result of the last match (pose and covariance of `T_{k-1,k}`, peak
+    /// correlation; with keyframes the volume in [`Self::matcher`] is the keyframe match's).
     pub fn last_match(&self) -> Option<&MatchResult> {
         self.last_match.as_ref()
     }
@@ -209,6 +223,7 @@ impl DenseOdometry {
         self.previous = None;
         self.last_motion = None;
         self.last_match = None;
+        self.keyframe.restart();
     }
 
     /// Whether the image mask looks at scan pairs (a dual-input model).
@@ -296,6 +311,8 @@ impl DenseOdometry {
                 self.pair_previous.assign(&self.image);
             } else {
                 self.matcher.set_reference(&self.image)?;
+                self.previous_image.assign(&self.image);
+                self.keyframe.restart();
             }
             self.previous = Some(stamp);
             return Ok(None);
@@ -326,6 +343,7 @@ impl DenseOdometry {
                 std::mem::swap(&mut self.pair_previous, &mut self.pair_pending);
                 m
             }
+            None if self.config.keyframe.enabled => self.match_keyframe(prior.as_ref())?,
             None => self.matcher.match_next(&self.image, prior.as_ref())?,
         };
         self.previous = Some(stamp);
@@ -339,6 +357,36 @@ impl DenseOdometry {
             pose: m.pose,
             covariance: Some(m.covariance),
         }))
+    }
+
+    /// Matches [`Self::last_image`] against the keyframe and returns `T_{k-1,k}` with its
+    /// covariance; a match outside the gate of the `step` prediction is redone against the
+    /// previous scan. Scan k becomes the keyframe when it is far enough from it.
+    fn match_keyframe(&mut self, step: Option<&Pose2>) -> Result<MatchResult, OdomError> {
+        let cfg = self.config.keyframe;
+        let prior = self.keyframe.prior(step);
+        let m = self
+            .matcher
+            .match_to_reference(&self.image, prior.as_ref())?;
+        let increment = self.keyframe.increment(&m.pose);
+        let result = if self.keyframe.passes_gate(&cfg, &increment, step) {
+            let covariance = self.keyframe.increment_covariance(&m.covariance);
+            if self.keyframe.advance(&cfg, &m.pose) {
+                self.matcher.promote_later();
+            }
+            MatchResult {
+                pose: increment,
+                covariance,
+                ..m
+            }
+        } else {
+            // a failed keyframe match: the consecutive match, and scan k is the keyframe
+            self.keyframe.restart();
+            self.matcher
+                .match_images(&self.previous_image, &self.image, step)?
+        };
+        self.previous_image.assign(&self.image);
+        Ok(result)
     }
 }
 

@@ -77,6 +77,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // the calibration can need; the pose comes from `beta` and is unchanged
     let mut run_config = config.clone();
     run_config.matcher.beta_cov = range.0;
+    // each frame's volume must be the one of its ground-truth pair: consecutive scans
+    run_config.keyframe.enabled = false;
     let mut odo = DenseOdometry::new(run_config)?;
     let floors = (config.matcher.min_std_xy_m, config.matcher.min_std_yaw_rad);
 
