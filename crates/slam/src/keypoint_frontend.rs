@@ -8,6 +8,8 @@
 //! `bin_decimation` range bins up to the range the registration image covers (about 66 KB
 //! per keyframe for a 400-azimuth Navtech scan with the defaults).
 
+use std::collections::VecDeque;
+
 use radar_io::{PolarScan, RelativePose};
 use radar_keypoints::loop_closure::{LoopCloser, LoopClosureConfig as CloserConfig};
 use radar_keypoints::place::{place_embedding, RingSectorConfig};
@@ -42,7 +44,16 @@ pub struct KeypointPlaces {
     closer: LoopCloser,
     /// The last query's prepared frame, keyed by its first-row timestamp.
     query_frame: Option<(i64, radar_keypoints::Frame)>,
+    /// Recently registered candidates' prepared frames, keyed by first-row timestamp, the
+    /// most recently used last (consecutive queries on a revisit mostly register against the
+    /// same few old keyframes).
+    candidate_frames: VecDeque<(i64, radar_keypoints::Frame)>,
 }
+
+/// Candidate frames kept for reuse: about 1.7 MB each with the defaults (201 x 201 pixels
+/// of 9-value descriptors). On the simulated 9 km traversal 8 of them serve 442 of the 962
+/// registrations.
+const CANDIDATE_FRAMES_KEPT: usize = 8;
 
 impl KeypointPlaces {
     /// Builds the front end for `config`.
@@ -72,6 +83,7 @@ impl KeypointPlaces {
             ring,
             closer,
             query_frame: None,
+            candidate_frames: VecDeque::with_capacity(CANDIDATE_FRAMES_KEPT + 1),
         })
     }
 
@@ -125,15 +137,34 @@ impl PlaceRecognition for KeypointPlaces {
                 .map_err(|e| SlamError::LoopClosure(e.to_string()))?;
             self.query_frame = Some((key, frame));
         }
-        let candidate_frame = self
-            .closer
-            .frame(candidate)
-            .map_err(|e| SlamError::LoopClosure(e.to_string()))?;
-        let Some((_, query_frame)) = &self.query_frame else {
+        let candidate_key = candidate.first_timestamp();
+        match self
+            .candidate_frames
+            .iter()
+            .position(|(k, _)| *k == candidate_key)
+        {
+            Some(i) => {
+                let used = self.candidate_frames.remove(i).expect("index just found");
+                self.candidate_frames.push_back(used);
+            }
+            None => {
+                let frame = self
+                    .closer
+                    .frame(candidate)
+                    .map_err(|e| SlamError::LoopClosure(e.to_string()))?;
+                self.candidate_frames.push_back((candidate_key, frame));
+                if self.candidate_frames.len() > CANDIDATE_FRAMES_KEPT {
+                    self.candidate_frames.pop_front();
+                }
+            }
+        }
+        let (Some((_, query_frame)), Some((_, candidate_frame))) =
+            (&self.query_frame, self.candidate_frames.back())
+        else {
             return Ok(None);
         };
         // T_candidate_query: the query (b) in the candidate's frame (a).
-        match self.closer.register_frames(&candidate_frame, query_frame) {
+        match self.closer.register_frames(candidate_frame, query_frame) {
             Ok(m) => Ok(Some(Registration {
                 pose: m.pose,
                 covariance: m.covariance,
