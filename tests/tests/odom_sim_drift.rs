@@ -3,7 +3,8 @@
 //! drift, per-frame errors and Mahalanobis d^2 for each mask.
 //!
 //! `cargo test -p radar-tests --test odom_sim_drift -- --nocapture` prints the table; the
-//! `--ignored` variant drives 100 s (KITTI segments of 100 m and more).
+//! `--ignored` variant drives 100 s (KITTI segments of 100 m and more) and checks that
+//! frame-to-keyframe matching (the default) drifts less than consecutive scans.
 
 use radar_eval::{evaluate, match_to_ground_truth, EvalOptions, EvaluationReport};
 use radar_io::RelativePose;
@@ -26,15 +27,30 @@ fn table(seconds: f64, seed: u64) -> Vec<(String, EvaluationReport)> {
     eprintln!("{} scans, {length:.0} m", scans.len());
     eprintln!("mask | {}", radar_eval::EvaluationReport::TABLE_HEADER);
     let mut rows = Vec::new();
-    for (name, mask, compensate) in [
-        ("raw", MaskConfig::Raw, false),
-        ("classical", MaskConfig::default(), false),
-        ("raw + motion comp.", MaskConfig::Raw, true),
-        ("classical + motion comp.", MaskConfig::default(), true),
+    for (name, mask, compensate, keyframes) in [
+        ("raw", MaskConfig::Raw, false, true),
+        ("classical", MaskConfig::default(), false, true),
+        ("raw + motion comp.", MaskConfig::Raw, true, true),
+        (
+            "classical + motion comp. (default)",
+            MaskConfig::default(),
+            true,
+            true,
+        ),
+        (
+            "the same, consecutive scans",
+            MaskConfig::default(),
+            true,
+            false,
+        ),
     ] {
         let config = DenseOdometryConfig {
             mask,
             motion_compensation: compensate.then(Default::default),
+            keyframe: radar_odom::KeyframeConfig {
+                enabled: keyframes,
+                ..Default::default()
+            },
             ..Default::default()
         };
         let est = run(&scans, config);
@@ -60,7 +76,9 @@ fn classical_mask_tracks_a_short_simulated_drive() {
 #[ignore]
 fn drift_on_a_100_s_simulated_drive() {
     let rows = table(100.0, 3);
-    assert!(rows[1].1.drift.pooled.is_some());
+    let drift = |k: usize| rows[k].1.drift.pooled.as_ref().unwrap().translation_pct;
+    // matching against keyframes must beat consecutive scans (co-moving traffic)
+    assert!(drift(3) < drift(4), "{} vs {}", drift(3), drift(4));
 }
 
 #[test]
