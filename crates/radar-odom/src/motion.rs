@@ -437,11 +437,11 @@ impl MotionCompensatedGrid {
         let exact_within = EXACT_WITHIN_M;
         // position of a pixel between its cell's nodes: (pixel index % k) / k
         let fractions: Vec<f64> = (0..k).map(|d| d as f64 / k as f64).collect();
-        dst.par_chunks_mut(w).enumerate().for_each(|(i, row_out)| {
-            let x = (c - i as f64) * res;
-            let (a, fi) = (i / k, fractions[i % k]);
-            // pixels b * k .. (b + 1) * k of this row lie between the same four nodes
-            for (b, cell) in row_out.chunks_mut(k).enumerate() {
+        // bands of k image rows between the same two rows of nodes, cell by cell (the pixels
+        // of a cell sample nearby polar values: better cache use than whole image rows)
+        dst.par_chunks_mut(w * k).enumerate().for_each(|(a, band)| {
+            let band_rows = band.len() / w;
+            for b in 0..w.div_ceil(k) {
                 let corner = |da: usize, db: usize| nodes[(a + da) * nodes_per_side + b + db];
                 let (n00, n01, n10, n11) = (corner(0, 0), corner(0, 1), corner(1, 0), corner(1, 1));
                 let (vmin, vmax) = (
@@ -455,25 +455,31 @@ impl MotionCompensatedGrid {
                     (n01.0 - n00.0, n01.1 - n00.1),
                     (n11.0 - n10.0, n11.1 - n10.1),
                 );
-                for (d, o) in cell.iter_mut().enumerate() {
-                    let j = b * k + d;
-                    let y = (j as f64 - c) * res;
-                    if x * x + y * y > reach2 {
-                        *o = 0.0;
-                        continue;
+                let columns = b * k..((b + 1) * k).min(w);
+                for r in 0..band_rows {
+                    let i = a * k + r;
+                    let (x, fi) = ((c - i as f64) * res, fractions[r]);
+                    let row_out = &mut band[r * w..(r + 1) * w];
+                    for (d, o) in row_out[columns.clone()].iter_mut().enumerate() {
+                        let j = b * k + d;
+                        let y = (j as f64 - c) * res;
+                        if x * x + y * y > reach2 {
+                            *o = 0.0;
+                            continue;
+                        }
+                        let (range, v) = if exact {
+                            locate(i as f64, j as f64)
+                        } else {
+                            let fj = fractions[d];
+                            let top = (n00.0 + top_step.0 * fj, n00.1 + top_step.1 * fj);
+                            let bottom = (n10.0 + bottom_step.0 * fj, n10.1 + bottom_step.1 * fj);
+                            (
+                                top.0 + (bottom.0 - top.0) * fi,
+                                top.1 + (bottom.1 - top.1) * fi,
+                            )
+                        };
+                        *o = sample(polar, &timing, range, v, crossover);
                     }
-                    let (range, v) = if exact {
-                        locate(i as f64, j as f64)
-                    } else {
-                        let fj = fractions[d];
-                        let top = (n00.0 + top_step.0 * fj, n00.1 + top_step.1 * fj);
-                        let bottom = (n10.0 + bottom_step.0 * fj, n10.1 + bottom_step.1 * fj);
-                        (
-                            top.0 + (bottom.0 - top.0) * fi,
-                            top.1 + (bottom.1 - top.1) * fi,
-                        )
-                    };
-                    *o = sample(polar, &timing, range, v, crossover);
                 }
             }
         });
