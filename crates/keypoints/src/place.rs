@@ -101,8 +101,11 @@ impl RingSectorDescriptor {
         for (i, az) in scan.azimuths().into_iter().enumerate() {
             let s = (((az / two_pi) * ns as f64) as usize).min(ns - 1);
             let row = scan.row(i);
-            // an integer sum: exact in any order
-            let total: u64 = row.iter().map(|&p| p as u64).sum();
+            // an integer sum: exact in any order (chunks of 256 fit u16 lanes)
+            let total: u64 = row
+                .chunks(256)
+                .map(|c| c.iter().map(|&p| p as u16).sum::<u16>() as u64)
+                .sum();
             let mean = total as f64 / row.len().max(1) as f64;
             // each bin's term, (p - mean)+ / 255, by power value
             for (p, e) in excess.iter_mut().enumerate() {
