@@ -70,6 +70,16 @@ impl KeyframeConfig {
     }
 }
 
+/// The last keyframe match, for calibration: `T_{kf,k}` as matched (the matcher's volume is
+/// its volume) and `T_{kf,k-1}`, so that `T_{k-1,k} = T_{kf,k-1}^-1 T_{kf,k}`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KeyframeMatch {
+    /// `T_{kf,k}`, metres and radians.
+    pub in_keyframe: Pose2,
+    /// `T_{kf,k-1}` (identity when the keyframe was the previous scan).
+    pub previous_in_keyframe: Pose2,
+}
+
 /// Where the scans stand relative to the current keyframe.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct KeyframeTrack {
@@ -103,6 +113,11 @@ impl KeyframeTrack {
             None if !self.at_previous() => Some(self.previous_in_keyframe),
             None => None,
         }
+    }
+
+    /// `T_{kf,k-1}`: the previous scan in the keyframe's frame.
+    pub(crate) fn previous_in_keyframe(&self) -> Pose2 {
+        self.previous_in_keyframe
     }
 
     /// `T_{k-1,k}` from the keyframe match `T_{kf,k}`.

@@ -32,7 +32,7 @@ pub use calibration::{
     calibrate_beta_cov, mahalanobis_squared, CalibrationFrame, CalibrationReport,
 };
 pub use error::OdomError;
-pub use keyframe::KeyframeConfig;
+pub use keyframe::{KeyframeConfig, KeyframeMatch};
 pub use learned::LearnedMask;
 pub use mask::{CfarConfig, ClassicalMaskConfig, ImageMask, MaskConfig};
 pub use matcher::{DenseMatcher, FastModeConfig, MatchMode, MatchResult, MatcherConfig};

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::cartesian::PolarToCartesian;
 use crate::error::OdomError;
-use crate::keyframe::{KeyframeConfig, KeyframeTrack};
+use crate::keyframe::{KeyframeConfig, KeyframeMatch, KeyframeTrack};
 use crate::learned::LearnedMask;
 use crate::mask::{apply_polar_mask, kept_bins, ImageMask, MaskConfig};
 use crate::matcher::{DenseMatcher, MatchResult, MatcherConfig};
@@ -120,6 +120,7 @@ pub struct DenseOdometry {
     /// keyframe gate.
     keyframe: KeyframeTrack,
     previous_image: Array2<f32>,
+    last_keyframe_match: Option<KeyframeMatch>,
     /// Dual-input masks only: the previous scan's image before the image mask, and scratch
     /// for the current one (a dual mask sees each scan twice, paired differently).
     pair_previous: Array2<f32>,
@@ -189,6 +190,7 @@ impl DenseOdometry {
             last_match: None,
             keyframe: KeyframeTrack::default(),
             previous_image: Array2::zeros((w, w)),
+            last_keyframe_match: None,
             pair_previous: Array2::zeros(pair),
             pair_earlier: Array2::zeros(pair),
             pair_pending: Array2::zeros(pair),
@@ -224,6 +226,13 @@ impl DenseOdometry {
         self.last_motion = None;
         self.last_match = None;
         self.keyframe.restart();
+        self.last_keyframe_match = None;
+    }
+
+    /// The last match's keyframe geometry (`None` when scans are matched consecutively):
+    /// what [`Self::matcher`]'s volume is the volume of.
+    pub fn last_keyframe_match(&self) -> Option<&KeyframeMatch> {
+        self.last_keyframe_match.as_ref()
     }
 
     /// Whether the image mask looks at scan pairs (a dual-input model).
@@ -330,6 +339,7 @@ impl DenseOdometry {
         } else {
             None
         };
+        self.last_keyframe_match = None;
         let m = match self.image_mask.as_mut().filter(|m| m.inputs() == 2) {
             Some(mask) => {
                 // mask the pair together, then match it; the unmasked image is kept for
@@ -369,7 +379,12 @@ impl DenseOdometry {
             .matcher
             .match_to_reference(&self.image, prior.as_ref())?;
         let increment = self.keyframe.increment(&m.pose);
+        let previous_in_keyframe = self.keyframe.previous_in_keyframe();
         let result = if self.keyframe.passes_gate(&cfg, &increment, step) {
+            self.last_keyframe_match = Some(KeyframeMatch {
+                in_keyframe: m.pose,
+                previous_in_keyframe,
+            });
             let covariance = self.keyframe.increment_covariance(&m.covariance);
             if self.keyframe.advance(&cfg, &m.pose) {
                 self.matcher.promote_later();
@@ -382,8 +397,14 @@ impl DenseOdometry {
         } else {
             // a failed keyframe match: the consecutive match, and scan k is the keyframe
             self.keyframe.restart();
-            self.matcher
-                .match_images(&self.previous_image, &self.image, step)?
+            let m = self
+                .matcher
+                .match_images(&self.previous_image, &self.image, step)?;
+            self.last_keyframe_match = Some(KeyframeMatch {
+                in_keyframe: m.pose,
+                previous_in_keyframe: Pose2::identity(),
+            });
+            m
         };
         self.previous_image.assign(&self.image);
         Ok(result)

@@ -77,8 +77,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // the calibration can need; the pose comes from `beta` and is unchanged
     let mut run_config = config.clone();
     run_config.matcher.beta_cov = range.0;
-    // each frame's volume must be the one of its ground-truth pair: consecutive scans
-    run_config.keyframe.enabled = false;
     let mut odo = DenseOdometry::new(run_config)?;
     let floors = (config.matcher.min_std_xy_m, config.matcher.min_std_yaw_rad);
 
@@ -113,10 +111,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         else {
             continue;
         };
+        let (estimate, truth) = volume_frame(&odo, &rel.pose, &gt.pose);
         frames.push(CalibrationFrame::from_volume(
             odo.matcher().volume(),
-            pose_to_xyyaw(&rel.pose).into(),
-            pose_to_xyyaw(&gt.pose).into(),
+            estimate,
+            truth,
             range.0,
             TAIL,
             MAX_CELLS,
@@ -164,4 +163,32 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         println!("calibrated configuration written to {}", out.display());
     }
     Ok(())
+}
+
+/// The estimate and truth, in the frame of the matcher's last volume, whose difference is the
+/// error of `T_{k-1,k}`: with a keyframe match the volume is over `T_{kf,k}`, so the error
+/// of the increment is turned into the keyframe's frame (the covariance of the increment is
+/// the volume's turned the other way, so `d^2` is the increment's).
+fn volume_frame(
+    odo: &DenseOdometry,
+    estimate: &radar_io::Pose2,
+    truth: &radar_io::Pose2,
+) -> (nalgebra::Vector3<f64>, nalgebra::Vector3<f64>) {
+    let (e, t) = (pose_to_xyyaw(estimate), pose_to_xyyaw(truth));
+    let Some(k) = odo.last_keyframe_match() else {
+        return (e.into(), t.into());
+    };
+    let (s, c) = k.previous_in_keyframe.rotation.angle().sin_cos();
+    let (dx, dy) = (e[0] - t[0], e[1] - t[1]);
+    let dyaw = (e[2] - t[2] + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+        - std::f64::consts::PI;
+    let m = pose_to_xyyaw(&k.in_keyframe);
+    (
+        m.into(),
+        nalgebra::Vector3::new(
+            m[0] - (c * dx - s * dy),
+            m[1] - (s * dx + c * dy),
+            m[2] - dyaw,
+        ),
+    )
 }
