@@ -1,5 +1,6 @@
 //! Dense odometry speed: exact (whole volume) and fast mode side by side on the same real
-//! scans, 0.4 m/px, +-50 m, 61 yaw candidates (and fast mode with motion compensation); then a speed/accuracy table over resolution
+//! scans, 0.4 m/px, +-50 m, 61 yaw candidates (and fast mode with motion compensation, and its
+//! per-scan preparation alone); then a speed/accuracy table over resolution
 //! and yaw step on the 10 real pairs (like the thesis' Fig. 5).
 //!
 //! `cargo bench -p radar-benches --bench odom -- --warm-up-time 1 --measurement-time 3`
@@ -88,6 +89,19 @@ fn bench_odometry(c: &mut Criterion) {
             })
         });
     }
+    // the per-scan preparation alone (mask, range smoothing, motion-compensated conversion),
+    // with the velocity the real sequence left behind
+    let mut odo = DenseOdometry::new(DenseOdometryConfig::default()).unwrap();
+    for s in &scans {
+        odo.process(s).unwrap();
+    }
+    let mut i = 0usize;
+    group.bench_function("prepare_motion_compensated", |b| {
+        b.iter(|| {
+            i += 1;
+            odo.prepare(&scans[i % scans.len()]).unwrap()
+        })
+    });
     group.finish();
 }
 
