@@ -61,6 +61,8 @@ fn loop_closures_on_revisits_are_correct_and_reduce_the_ate() {
         "{} closures, ATE odometry {before:.3} m -> optimised {after:.3} m",
         result.loop_closures.len()
     );
-    assert!(after < before * 0.5, "ATE {before} -> {after}");
-    assert!(after < 2.0, "ATE after loop closure {after} m");
+    // frame-to-keyframe odometry already keeps this drive within ~0.4 m (it was ~2 m matching
+    // consecutive scans, when the bar was a halving); the closures must still cut it
+    assert!(after < before * 0.9, "ATE {before} -> {after}");
+    assert!(after < 0.6, "ATE after loop closure {after} m");
 }

@@ -5,7 +5,8 @@
 //! [`CorrelationVolume`] over `(x, y, yaw)`. A softmax over the volume gives the pose
 //! (soft-argmax) and its 3x3 covariance.
 //!
-//! - [`DenseOdometry`]: scans in, `T_{k-1,k}` with covariance out (gt convention).
+//! - [`DenseOdometry`]: scans in, `T_{k-1,k}` with covariance out (gt convention), each scan
+//!   matched against a keyframe a few metres back ([`keyframe`]).
 //! - [`DenseMatcher`]: the matcher on Cartesian images, exact or fast.
 //! - [`mask`]: raw, classical (k-strongest / CA-CFAR) and the learned-mask hook.
 //! - [`calibration`]: the covariance temperature that makes Mahalanobis distances ~3.

@@ -1,4 +1,5 @@
-//! Dense odometry over a stream of scans: mask, convert, match against the previous scan.
+//! Dense odometry over a stream of scans: mask, convert, match against a keyframe (or the
+//! previous scan) and report each scan's step from the one before.
 
 use std::path::Path;
 
