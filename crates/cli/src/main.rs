@@ -1,8 +1,33 @@
 //! `radar-slam`: radar odometry and SLAM for spinning FMCW radar in the Oxford Radar RobotCar
 //! format. Each subcommand lives in its own module under `commands/`.
 
+/// `println!` for what a command prints on stdout, minus the panic when the reader has gone:
+/// `radar-slam eval ... | head` stops quietly and a run whose stdout was closed still finishes
+/// its files (see [`say_args`]).
+macro_rules! say {
+    () => {
+        $crate::say_args(format_args!("\n"))
+    };
+    ($($arg:tt)*) => {
+        $crate::say_args(format_args!("{}\n", format_args!($($arg)*)))
+    };
+}
+
 mod commands;
 mod output;
+
+/// Writes formatted text to stdout. A closed pipe is not an error for a command whose product
+/// is its files or whose reader asked for only the first lines; any other failure to write is
+/// reported once on stderr rather than aborting work already under way.
+pub(crate) fn say_args(args: std::fmt::Arguments<'_>) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = out.write_fmt(args).and_then(|()| out.flush()) {
+        if e.kind() != std::io::ErrorKind::BrokenPipe {
+            eprintln!("warning: writing to stdout: {e}");
+        }
+    }
+}
 
 use clap::{Parser, Subcommand};
 

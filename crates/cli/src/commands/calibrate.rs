@@ -143,9 +143,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             converged: report.converged,
             config: out,
         };
-        println!("{}", serde_json::to_string(&o)?);
+        say!("{}", serde_json::to_string(&o)?);
     } else {
-        println!(
+        say!(
             "{} frames: mean Mahalanobis d^2 {:.3} at beta_cov {:.2} -> {:.3} at beta_cov {:.2} \
              (target {}; pose beta {beta}){}",
             report.frames,
@@ -160,7 +160,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 "; target not reached within the search range"
             }
         );
-        println!("calibrated configuration written to {}", out.display());
+        say!("calibrated configuration written to {}", out.display());
     }
     Ok(())
 }

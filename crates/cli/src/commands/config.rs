@@ -20,11 +20,11 @@ pub struct Args {
 /// Runs `radar-slam config`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     if args.print_default {
-        print!("{}", RunConfig::documented_default()?);
+        crate::say_args(format_args!("{}", RunConfig::documented_default()?));
     }
     if let Some(path) = args.check {
         RunConfig::read(&path)?;
-        println!("{}: ok", path.display());
+        say!("{}: ok", path.display());
     }
     Ok(())
 }

@@ -78,19 +78,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     eprintln!("running SLAM ...");
     let outcome = run_dataset(&dataset, &outputs, &config, &RunOptions::default())?;
     let s = &outcome.summary;
-    println!();
-    println!(
+    say!();
+    say!(
         "demo finished in {:.0} s: {} scans, {} loop closures",
         started.elapsed().as_secs_f64(),
         s.scans_processed,
         s.loop_closures
     );
-    println!("dataset:  {}", dataset.display());
-    println!("outputs:  {}", outputs.display());
-    println!(
+    say!("dataset:  {}", dataset.display());
+    say!("outputs:  {}", outputs.display());
+    say!(
         "  trajectory.png  estimate vs ground truth    run.mcap   open in Foxglove (foxglove.dev)"
     );
-    println!(
+    say!(
         "  poses.csv / poses_kitti.txt / poses_tum.txt  optimised trajectory; odometry.csv; loop_closures.csv; summary.json"
     );
     if let Some(reason) = &outcome.stop_reason {

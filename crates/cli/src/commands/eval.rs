@@ -67,9 +67,9 @@ struct EvalOutput {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let output = evaluate_inputs(&args)?;
     if args.json {
-        println!("{}", serde_json::to_string(&output)?);
+        say!("{}", serde_json::to_string(&output)?);
     } else {
-        print!("{}", render_text(&output));
+        crate::say_args(format_args!("{}", render_text(&output)));
     }
     Ok(())
 }

@@ -82,9 +82,9 @@ struct Info {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let info = gather(&args)?;
     if args.json {
-        println!("{}", serde_json::to_string(&info)?);
+        say!("{}", serde_json::to_string(&info)?);
     } else {
-        print!("{}", render(&info));
+        crate::say_args(format_args!("{}", render(&info)));
     }
     Ok(())
 }

@@ -188,31 +188,35 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         rejected_injected,
     };
     if args.json {
-        println!("{}", serde_json::to_string(&output)?);
+        say!("{}", serde_json::to_string(&output)?);
     } else {
-        println!(
+        say!(
             "graph         {} ({} nodes, {} edges)",
-            output.file, output.nodes, output.edges
+            output.file,
+            output.nodes,
+            output.edges
         );
         if config.initialisation == Initialisation::Chordal {
-            println!("chi2 (file)   {:.6}", output.chi2_before_initialisation);
+            say!("chi2 (file)   {:.6}", output.chi2_before_initialisation);
         }
-        println!("initial chi2  {:.6}", output.initial_chi2);
-        println!("final chi2    {:.6}", output.final_chi2);
-        println!(
+        say!("initial chi2  {:.6}", output.initial_chi2);
+        say!("final chi2    {:.6}", output.final_chi2);
+        say!(
             "iterations    {} ({} factorisations, {})",
-            output.iterations, output.factorisations, output.stop_reason
+            output.iterations,
+            output.factorisations,
+            output.stop_reason
         );
-        println!("time          {:.2} ms", output.time_ms);
+        say!("time          {:.2} ms", output.time_ms);
         if let Some(r) = output.rejected_loop_closures {
-            println!(
+            say!(
                 "rejected      {r} loop closures ({} of {} injected)",
                 output.rejected_injected.unwrap_or(0),
                 output.injected_outliers
             );
         }
         if let Some(out) = &args.output {
-            println!("written       {}", out.display());
+            say!("written       {}", out.display());
         }
     }
     Ok(())

@@ -123,7 +123,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         quiet: args.quiet,
     };
     let outcome = run_input(&input, &output, &config, &options)?;
-    println!("outputs in {}", output.display());
+    say!("outputs in {}", output.display());
     if let Some(reason) = outcome.stop_reason {
         anyhow::bail!("{reason}");
     }
@@ -696,7 +696,7 @@ pub fn run_input(
     summary::write(&output.join("summary.json"), &summary)?;
     report(&summary);
     for line in [input_line, publish_line].into_iter().flatten() {
-        println!("{line}");
+        say!("{line}");
     }
     Ok(RunOutcome {
         summary,
@@ -710,7 +710,7 @@ fn too_many(n: usize) -> String {
 
 /// Prints the result lines (stdout).
 fn report(s: &Summary) {
-    println!(
+    say!(
         "{} of {} scans processed in {:.1} s ({:.1} scans/s), {} skipped, {} keyframes, {} loop closures{}",
         s.scans_processed,
         s.scans_in_dataset,
@@ -723,13 +723,13 @@ fn report(s: &Summary) {
     );
     let print = |name: &str, m: &Option<Metrics>| {
         if let Some(m) = m {
-            println!("{}", metrics::line(name, m));
+            say!("{}", metrics::line(name, m));
         }
     };
     print("odometry ", &s.odometry_metrics);
     print("optimised", &s.optimised_metrics);
     if s.odometry_metrics.is_none() {
-        println!("no ground truth: metrics not computed");
+        say!("no ground truth: metrics not computed");
     }
 }
 

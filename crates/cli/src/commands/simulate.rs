@@ -113,9 +113,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if let Some(t) = table {
             v["realism_table"] = serde_json::Value::String(t);
         }
-        println!("{}", serde_json::to_string(&v)?);
+        say!("{}", serde_json::to_string(&v)?);
     } else {
-        println!(
+        say!(
             "wrote {} scans ({:.1} s, {:.0} m) to {} in {:.1} s: {:.1} scans/s",
             summary.scans,
             summary.duration_s,
@@ -125,7 +125,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             summary.scans_per_second
         );
         if let Some(t) = table {
-            println!("{t}");
+            say!("{t}");
         }
     }
     Ok(())
