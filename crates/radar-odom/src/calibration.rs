@@ -32,11 +32,7 @@ impl CalibrationFrame {
         tail: f64,
         max_cells: usize,
     ) -> Self {
-        let mut cells = volume.significant_cells(beta_min, tail);
-        if cells.len() > max_cells && max_cells > 0 {
-            cells.select_nth_unstable_by(max_cells - 1, |a, b| b.ncc.total_cmp(&a.ncc));
-            cells.truncate(max_cells);
-        }
+        let cells = volume.significant_cells(beta_min, tail, max_cells);
         Self {
             estimate,
             truth,

@@ -316,31 +316,49 @@ impl CorrelationVolume {
     }
 
     /// The cells whose weight at temperature `beta_min` is above `exp(-tail)` relative to the
-    /// peak, as `(C, x, y, yaw)`: enough to recompute the softmax for any `beta >= beta_min`
-    /// (used by covariance calibration without keeping whole volumes).
-    pub fn significant_cells(&self, beta_min: f64, tail: f64) -> Vec<Cell> {
+    /// peak, as `(C, x, y, yaw)`, at most `max_cells` of them (the strongest): enough to
+    /// recompute the softmax for any `beta >= beta_min` (used by covariance calibration
+    /// without keeping whole volumes). The result holds only what it returns: a low
+    /// `beta_min` may pass millions of cells, so they are selected as compact
+    /// `(C, index)` pairs and only the kept ones become [`Cell`]s.
+    pub fn significant_cells(&self, beta_min: f64, tail: f64, max_cells: usize) -> Vec<Cell> {
         let Some((gmax, _)) = self.max() else {
             return Vec::new();
         };
         let t = gmax - (tail / beta_min.max(f64::MIN_POSITIVE)) as f32;
-        let n = self.n;
-        let nn = n * n;
-        let mut out = Vec::new();
+        let nn = self.n * self.n;
+        let mut passed: Vec<(f32, usize)> = Vec::new();
         for k in 0..self.thetas.len() {
             if !self.evaluated[k] || self.plane_max[k] < t {
                 continue;
             }
-            for (i, &c) in self.data[k * nn..(k + 1) * nn].iter().enumerate() {
-                if c >= t {
-                    let (x, y) = self.translation_of(i / n, i % n);
-                    out.push(Cell {
-                        ncc: c,
-                        pose: Vector3::new(x, y, self.thetas[k]),
-                    });
-                }
-            }
+            let plane = &self.data[k * nn..(k + 1) * nn];
+            passed.extend(
+                plane
+                    .iter()
+                    .enumerate()
+                    .filter(|&(_, &c)| c >= t)
+                    .map(|(i, &c)| (c, k * nn + i)),
+            );
         }
-        out
+        if passed.len() > max_cells {
+            if max_cells == 0 {
+                return Vec::new();
+            }
+            passed.select_nth_unstable_by(max_cells - 1, |a, b| b.0.total_cmp(&a.0));
+            passed.truncate(max_cells);
+        }
+        passed
+            .into_iter()
+            .map(|(ncc, index)| {
+                let (k, i) = (index / nn, index % nn);
+                let (x, y) = self.translation_of(i / self.n, i % self.n);
+                Cell {
+                    ncc,
+                    pose: Vector3::new(x, y, self.thetas[k]),
+                }
+            })
+            .collect()
     }
 }
 
@@ -382,4 +400,57 @@ pub fn cell_moments(cells: &[Cell], beta: f64) -> Option<SoftmaxMoments> {
         mean: m1 / total,
         second_moment: m2 / total,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 3-plane volume on an 8x8 grid with `C = -(distance to (4, 4) in cells) - |k - 1|`.
+    fn cone() -> CorrelationVolume {
+        let n = 8;
+        let mut v = CorrelationVolume::new(n, 0.5, vec![-0.01, 0.0, 0.01]);
+        v.begin();
+        let planes: Vec<usize> = v
+            .planes_mut()
+            .map(|(k, (plane, (max, argmax)))| {
+                for (i, c) in plane.iter_mut().enumerate() {
+                    let (u, w) = ((i / n) as f32 - 4.0, (i % n) as f32 - 4.0);
+                    *c = -(u * u + w * w).sqrt() - (k as f32 - 1.0).abs();
+                }
+                *max = plane.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
+                *argmax = (4 * n + 4) as u32;
+                k
+            })
+            .collect();
+        for k in planes {
+            v.mark_evaluated(k);
+        }
+        v
+    }
+
+    #[test]
+    fn significant_cells_are_the_strongest_within_the_tail_and_no_more() {
+        let v = cone();
+        // tail 1.5 at beta 1: C >= -1.5 -> the peak, its 4 + 4 diagonal neighbours in the
+        // middle plane (-1, -1.41) and the two other planes' peaks (-1)
+        let all = v.significant_cells(1.0, 1.5, usize::MAX);
+        assert_eq!(all.len(), 11, "{all:?}");
+        assert!(all.iter().all(|c| c.ncc >= -1.5));
+        // capped: the strongest first (peak 0, then six at -1)
+        let capped = v.significant_cells(1.0, 1.5, 3);
+        assert_eq!(capped.len(), 3);
+        assert_eq!(
+            capped.capacity(),
+            3,
+            "a capped frame must not keep the gathering buffer"
+        );
+        let mut nccs: Vec<f32> = capped.iter().map(|c| c.ncc).collect();
+        nccs.sort_by(f32::total_cmp);
+        assert_eq!(nccs, vec![-1.0, -1.0, 0.0]);
+        let peak = capped.iter().find(|c| c.ncc == 0.0).unwrap();
+        let (x, y) = v.translation_of(4, 4);
+        assert_eq!(peak.pose, Vector3::new(x, y, 0.0));
+        assert!(v.significant_cells(1.0, 1.5, 0).is_empty());
+    }
 }
