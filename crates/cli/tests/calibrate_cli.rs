@@ -59,4 +59,15 @@ fn calibration_reaches_the_target_and_agrees_with_eval() {
         (reported / before - 1.0).abs() < 0.02,
         "eval {reported} vs calibrate {before}"
     );
+
+    // and the calibrated configuration's, which must be the target
+    run_ok(&["odometry", tiny, "-c", config, "-o", odom, "-q"]);
+    let eval = json(&["eval", tiny, odom, "--json"]);
+    let calibrated = eval["report"]["sequences"][0]["mahalanobis"]["d2"]["mean"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        (calibrated / 3.0 - 1.0).abs() < 0.02,
+        "eval d^2 {calibrated} with the calibrated beta_cov"
+    );
 }

@@ -30,7 +30,7 @@ mod shear;
 pub mod volume;
 
 pub use calibration::{
-    calibrate_beta_cov, mahalanobis_squared, CalibrationFrame, CalibrationReport,
+    calibrate_beta_cov, mahalanobis_squared, BetaGrid, CalibrationFrame, CalibrationReport,
 };
 pub use error::OdomError;
 pub use keyframe::{KeyframeConfig, KeyframeMatch};

@@ -10,7 +10,7 @@ use std::path::PathBuf;
 use anyhow::Context as _;
 use radar_io::dataset::{Dataset, StreamOptions};
 use radar_io::se2::pose_to_xyyaw;
-use radar_odom::{calibrate_beta_cov, CalibrationFrame, DenseOdometry};
+use radar_odom::{calibrate_beta_cov, BetaGrid, CalibrationFrame, DenseOdometry};
 use serde::Serialize;
 
 use super::odometry::load_dense_config;
@@ -72,11 +72,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut config = load_dense_config(args.config.as_deref())?;
     let beta = config.matcher.beta;
     let before = config.matcher.beta_cov;
-    let range = (beta.min(before) / 50.0, beta.max(before) * 20.0);
+    let grid = BetaGrid::log_spaced(
+        beta.min(before) / 50.0,
+        beta.max(before) * 20.0,
+        BetaGrid::POINTS_PER_DECADE,
+    )?;
     // run with the lowest temperature searched so that fast mode keeps every plane and cell
     // the calibration can need; the pose comes from `beta` and is unchanged
     let mut run_config = config.clone();
-    run_config.matcher.beta_cov = range.0;
+    run_config.matcher.beta_cov = grid.lowest();
     let mut odo = DenseOdometry::new(run_config)?;
     let floors = (config.matcher.min_std_xy_m, config.matcher.min_std_yaw_rad);
 
@@ -116,13 +120,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             odo.matcher().volume(),
             estimate,
             truth,
-            range.0,
+            &grid,
+            floors,
             TAIL,
             MAX_CELLS,
         ));
     }
     progress.finish();
-    let report = calibrate_beta_cov(&frames, before, range, floors, args.target)?;
+    let report = calibrate_beta_cov(&frames, &grid, before, args.target)?;
     config.matcher.beta_cov = report.beta_cov_after;
     let out = args
         .output
