@@ -16,6 +16,8 @@ macro_rules! say {
 mod commands;
 mod output;
 
+use clap::{Parser, Subcommand};
+
 /// Writes formatted text to stdout. A closed pipe is not an error for a command whose product
 /// is its files or whose reader asked for only the first lines; any other failure to write is
 /// reported once on stderr rather than aborting work already under way.
@@ -28,8 +30,6 @@ pub(crate) fn say_args(args: std::fmt::Arguments<'_>) {
         }
     }
 }
-
-use clap::{Parser, Subcommand};
 
 /// Radar odometry and SLAM for spinning FMCW radar (Oxford Radar RobotCar format).
 #[derive(Parser)]

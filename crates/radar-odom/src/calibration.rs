@@ -41,11 +41,6 @@ impl BetaGrid {
         Ok(Self { ln_betas })
     }
 
-    /// The temperatures, ascending.
-    pub fn betas(&self) -> impl Iterator<Item = f64> + '_ {
-        self.ln_betas.iter().map(|l| l.exp())
-    }
-
     /// The lowest temperature (the broadest softmax): volumes must keep every cell that can
     /// matter at this one.
     pub fn lowest(&self) -> f64 {

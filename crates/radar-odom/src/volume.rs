@@ -322,7 +322,7 @@ impl CorrelationVolume {
     /// `beta_min` may pass millions of cells, so they are selected as compact
     /// `(C, index)` pairs and only the kept ones become [`Cell`]s.
     pub fn significant_cells(&self, beta_min: f64, tail: f64, max_cells: usize) -> Vec<Cell> {
-        let Some((gmax, _)) = self.max() else {
+        let Some((gmax, _)) = self.max().filter(|_| max_cells > 0) else {
             return Vec::new();
         };
         let t = gmax - (tail / beta_min.max(f64::MIN_POSITIVE)) as f32;
@@ -342,9 +342,6 @@ impl CorrelationVolume {
             );
         }
         if passed.len() > max_cells {
-            if max_cells == 0 {
-                return Vec::new();
-            }
             passed.select_nth_unstable_by(max_cells - 1, |a, b| b.0.total_cmp(&a.0));
             passed.truncate(max_cells);
         }
