@@ -42,8 +42,37 @@ fn csail_reaches_the_reference_minimum_and_writes_a_readable_graph() {
         .unwrap();
     assert!(again.status.success());
     let report: serde_json::Value = serde_json::from_slice(&again.stdout).unwrap();
-    let initial = report["initial_chi2"].as_f64().unwrap();
+    let initial = report["chi2_before_initialisation"].as_f64().unwrap();
     assert!((initial - chi2).abs() / chi2 < 1e-3, "{initial} vs {chi2}");
+}
+
+#[test]
+fn the_default_start_reaches_the_lower_minimum_and_reports_it() {
+    let Some(root) = radar_io::test_data::posegraph_root() else {
+        return;
+    };
+    let run = |init: Option<&str>| {
+        let mut c = radar_slam();
+        c.arg("pgo").arg(root.join("MITb.g2o")).arg("--json");
+        if let Some(i) = init {
+            c.args(["--init", i]);
+        }
+        let out = c.output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).expect("one JSON object")
+    };
+    // From the file's vertices LM stops at chi2 770.7 on MITb; chordal reaches 41.2.
+    let file = run(Some("file"));
+    assert_eq!(file["initialisation"], "file");
+    assert!(file["final_chi2"].as_f64().unwrap() > 100.0, "{file}");
+    let default = run(None);
+    assert_eq!(default["initialisation"], "chordal", "{default}");
+    let chi2 = default["final_chi2"].as_f64().unwrap();
+    assert!(chi2 <= 41.2 * 1.001, "default start: final chi2 {chi2}");
 }
 
 #[test]

@@ -42,6 +42,13 @@ pub enum Initialisation {
     /// minima on graphs with large rotation noise (M3500a/b/c, MITb) where a local method
     /// started from odometry does not, and cuts iterations everywhere else.
     Chordal,
+    /// Solve twice, from the current poses and from the chordal initialisation, and keep the
+    /// solution with the lower final cost (robust cost with kernels, chi2 without). Neither
+    /// start wins everywhere: from the file's poses LM stops at chi2 770.7 on MITb and 11135 on
+    /// M3500b where chordal reaches 41.2 and 2054.7, while a good current estimate (an
+    /// incremental SLAM graph) can beat a relaxation that ignores it. Costs both solves;
+    /// [`OptimizationReport::initialisation`] says which one was kept.
+    Best,
 }
 
 /// Levenberg-Marquardt damping parameters.
@@ -185,6 +192,9 @@ pub struct OptimizationReport {
     pub reused_symbolic: bool,
     /// Stored entries of the Cholesky factor.
     pub factor_nnz: usize,
+    /// The initialisation the returned poses came from: [`Initialisation::Current`] or
+    /// [`Initialisation::Chordal`] (with [`Initialisation::Best`], the one that won).
+    pub initialisation: Initialisation,
 }
 
 impl OptimizationReport {

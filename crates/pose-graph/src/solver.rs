@@ -419,6 +419,9 @@ impl PoseGraph {
     /// Errors: empty or disconnected graph, bad configuration, a factorisation that fails even
     /// with damping.
     pub fn optimise(&mut self, config: &OptimizerConfig) -> Result<OptimizationReport> {
+        if config.initialisation == Initialisation::Best {
+            return self.optimise_best_start(config);
+        }
         let t0 = Instant::now();
         config.validate()?;
         self.check_connected()?;
@@ -453,7 +456,33 @@ impl PoseGraph {
             symbolic_time,
             reused_symbolic: reused,
             factor_nnz,
+            initialisation: config.initialisation,
         })
+    }
+
+    /// [`Initialisation::Best`]: solves a copy from the chordal initialisation and this graph
+    /// from its current poses, and keeps the lower final cost (ties keep the current start).
+    /// The report is the kept solve's, with `time` and `factorisations` of both.
+    fn optimise_best_start(&mut self, config: &OptimizerConfig) -> Result<OptimizationReport> {
+        let t0 = Instant::now();
+        let with = |initialisation| OptimizerConfig {
+            initialisation,
+            ..*config
+        };
+        let mut chordal_graph = self.clone();
+        let chordal = chordal_graph.optimise(&with(Initialisation::Chordal))?;
+        let current = self.optimise(&with(Initialisation::Current))?;
+        let factorisations = chordal.factorisations + current.factorisations;
+        let mut kept = if chordal.final_cost < current.final_cost {
+            // same structure: the cached symbolic analysis of this graph stays valid
+            self.poses = chordal_graph.poses;
+            chordal
+        } else {
+            current
+        };
+        kept.factorisations = factorisations;
+        kept.time = t0.elapsed();
+        Ok(kept)
     }
 
     /// chi2 (`sum e^T Omega e`, weights applied, no kernel) of the current poses.

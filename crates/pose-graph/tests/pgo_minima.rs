@@ -87,6 +87,33 @@ fn mitb_needs_the_chordal_initialisation() {
 }
 
 #[test]
+fn best_start_keeps_the_lower_minimum_and_says_which() {
+    let Some(root) = radar_io::test_data::posegraph_root() else {
+        eprintln!("skipping: pose-graph data not found");
+        return;
+    };
+    let best = OptimizerConfig {
+        initialisation: Initialisation::Best,
+        ..Default::default()
+    };
+    // MITb: the file's start stops in a local minimum (> 100), chordal reaches 41.2.
+    let mut g = g2o::read(root.join("MITb.g2o")).unwrap();
+    let r = g.optimise(&best).unwrap();
+    assert!(r.final_chi2 <= 41.2 * 1.001, "MITb: {r:?}");
+    assert_eq!(r.initialisation, Initialisation::Chordal);
+    // The graph holds the kept solution, not the other start's.
+    let held = g.chi2(ResidualForm::G2o);
+    assert!(
+        (held - r.final_chi2).abs() <= 1e-9 * r.final_chi2,
+        "{held} vs {r:?}"
+    );
+    // intel: both starts reach 45.00, and a tie keeps the file's start.
+    let mut g = g2o::read(root.join("intel.g2o")).unwrap();
+    let r = g.optimise(&best).unwrap();
+    assert!((r.final_chi2 - 45.00).abs() <= 1e-3 * 45.0, "intel: {r:?}");
+}
+
+#[test]
 fn kitti_00_without_vertices() {
     near("kitti_00", solve("kitti_00.g2o", lm()), 98.32);
 }

@@ -35,6 +35,9 @@ pub enum Method {
 /// Initial guess choice on the command line.
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
 pub enum Init {
+    /// Solve from both `file` and `chordal` and keep the lower final cost (the default:
+    /// neither start reaches the lower minimum on every graph).
+    Best,
     /// The file's vertices (or the odometry composition when there are none).
     File,
     /// Chordal relaxation of the rotations, then linear translations.
@@ -74,8 +77,9 @@ pub struct Args {
     /// Optimiser.
     #[arg(long, value_enum, default_value_t = Method::Lm)]
     pub method: Method,
-    /// Initial guess.
-    #[arg(long, value_enum, default_value_t = Init::File)]
+    /// Initial guess (`best` tries `file` and `chordal` and keeps the lower minimum; the JSON
+    /// output's `initialisation` says which one it was).
+    #[arg(long, value_enum, default_value_t = Init::Best)]
     pub init: Init,
     /// Error map of the edges.
     #[arg(long, value_enum, default_value_t = Residual::G2o)]
@@ -95,6 +99,8 @@ struct Output {
     nodes: usize,
     edges: usize,
     method: String,
+    /// The start the result came from: `file` or `chordal`.
+    initialisation: &'static str,
     initial_chi2: f64,
     final_chi2: f64,
     chi2_before_initialisation: f64,
@@ -130,6 +136,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         },
         loop_closure_kernel: kernel,
         initialisation: match args.init {
+            Init::Best => Initialisation::Best,
             Init::File => Initialisation::Current,
             Init::Chordal => Initialisation::Chordal,
         },
@@ -175,6 +182,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         nodes: graph.node_count(),
         edges: graph.edge_count(),
         method: format!("{:?}", config.algorithm),
+        initialisation: match report.initialisation {
+            Initialisation::Chordal => "chordal",
+            _ => "file",
+        },
         initial_chi2: report.initial_chi2,
         final_chi2: report.final_chi2,
         chi2_before_initialisation: report.chi2_before_initialisation,
@@ -196,7 +207,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             output.nodes,
             output.edges
         );
-        if config.initialisation == Initialisation::Chordal {
+        say!("init          {}", output.initialisation);
+        if report.initialisation == Initialisation::Chordal {
             say!("chi2 (file)   {:.6}", output.chi2_before_initialisation);
         }
         say!("initial chi2  {:.6}", output.initial_chi2);
