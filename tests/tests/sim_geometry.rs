@@ -45,6 +45,7 @@ fn simulator(route: Route, poles: &[[f64; 2]], seconds: f64) -> Simulator {
             .map(|&p| PointReflector {
                 position: p,
                 rcs: 1.0,
+                elevated: false,
             })
             .collect(),
         4.0,

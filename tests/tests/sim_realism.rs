@@ -9,13 +9,24 @@
 //! and standard deviation) must be within 20% of the real value.
 
 use radar_io::PolarScan;
-use radar_sim::realism::{comparison_table, side_by_side_png, ScanStatistics, BANDS};
+use radar_sim::realism::{
+    comparison_table, side_by_side_png, structure_table, ScanStatistics, StructureStatistics,
+    BANDS, STRUCTURE_BANDS_M, STRUCTURE_THRESHOLDS,
+};
+use radar_sim::{RouteSource, WorldModel};
 use radar_sim::{SimConfig, Simulator};
 
 /// The simulated sample: every 56th scan of the default loop from 20 s to 320 s, seed 1,
 /// 4 vehicles in range.
 fn simulated_sample() -> Vec<PolarScan> {
-    let sim = Simulator::new(SimConfig::quick(320.0, 1, 4.0)).unwrap();
+    loop_sample(WorldModel::V2)
+}
+
+/// [`simulated_sample`] in world model `model`.
+fn loop_sample(model: WorldModel) -> Vec<PolarScan> {
+    let mut config = SimConfig::quick(320.0, 1, 4.0);
+    config.world.world_model = model;
+    let sim = Simulator::new(config).unwrap();
     let picks: Vec<usize> = (80..sim.len()).step_by(56).collect();
     assert!(picks.len() >= 20, "{} scans", picks.len());
     sim.scans_parallel_at(&picks)
@@ -24,21 +35,111 @@ fn simulated_sample() -> Vec<PolarScan> {
         .collect()
 }
 
-#[test]
-fn simulated_scans_match_real_statistics() {
-    let Some(tiny) = radar_io::test_data::oxford_tiny() else {
-        return;
-    };
+/// The real tiny scans (11), if the data is there.
+fn real_tiny() -> Option<Vec<PolarScan>> {
+    let tiny = radar_io::test_data::oxford_tiny()?;
     let mut files: Vec<_> = std::fs::read_dir(tiny.join("radar"))
         .unwrap()
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|x| x == "png"))
         .collect();
     files.sort();
-    let real: Vec<PolarScan> = files
-        .iter()
-        .map(|p| PolarScan::read_png(p).unwrap())
-        .collect();
+    Some(
+        files
+            .iter()
+            .map(|p| PolarScan::read_png(p).unwrap())
+            .collect(),
+    )
+}
+
+/// 22 scans spread over a 300 s drive (from 20 s) on the real tiny traversal's route (its
+/// ground-truth odometry), seed 1, no traffic: the street the real scans come from.
+fn tiny_route_sample(model: WorldModel) -> Vec<PolarScan> {
+    let tiny = radar_io::test_data::oxford_tiny().unwrap();
+    let mut config = SimConfig::quick(320.0, 1, 0.0);
+    config.world.world_model = model;
+    config.route.source = RouteSource::GroundTruth(tiny.join("gt/radar_odometry.csv"));
+    let sim = Simulator::new(config).unwrap();
+    let picks: Vec<usize> = (80..sim.len()).step_by(55).take(22).collect();
+    sim.scans_parallel_at(&picks)
+        .into_iter()
+        .map(|s| s.scan)
+        .collect()
+}
+
+/// Structure realism (issue 18): where the strong returns are. For the default loop and
+/// for a drive on the real street's route, prints the real-vs-simulated structure table,
+/// and checks the strong-return density (bins per scan) and the share of azimuths with a
+/// strong return in every range band at bytes 60 and 90 against the real tiny scans within
+/// the tolerances of [`STRUCTURE_TOLERANCE`].
+/// Allowed relative difference from the real tiny scans, `[threshold][band]` (bytes 60,
+/// 90; bands 2-25, 25-50, 50-100, 100-163 m), of the strong-return density and azimuth
+/// share. Issue 18's target is 30% everywhere; world model v2 reaches it at byte 60 out to
+/// 100 m (and for the azimuth shares at byte 90 out to 100 m) and these tolerances guard
+/// what v2 reaches elsewhere (v1 fails the 50-163 m bands at byte 90). Still open: too
+/// many strong bins within 25 m (+20 to +40%), too few bright bins at 25-100 m (-30 to
+/// -60%), too much medium (>= 60) power beyond 100 m (+150 to +260%, from the skyline's
+/// far walls).
+const STRUCTURE_TOLERANCE: [[f64; 4]; 2] = [[0.5, 0.45, 0.3, 3.0], [0.5, 0.45, 0.7, 1.5]];
+
+#[test]
+fn simulated_structure_matches_real_streets() {
+    let Some(real) = real_tiny() else {
+        return;
+    };
+    let r = StructureStatistics::compute(&real);
+    // world model v1 for reference (the "before" of issue 18), not checked
+    for (name, sample) in [
+        ("default loop", loop_sample(WorldModel::V1)),
+        ("tiny route", tiny_route_sample(WorldModel::V1)),
+    ] {
+        let s = StructureStatistics::compute(&sample);
+        eprintln!(
+            "structure, real tiny vs simulated {name}, world model v1:\n{}",
+            structure_table(&r, &s)
+        );
+    }
+    let mut off = Vec::new();
+    for (name, sample) in [
+        ("default loop", loop_sample(WorldModel::V2)),
+        ("tiny route", tiny_route_sample(WorldModel::V2)),
+    ] {
+        let s = StructureStatistics::compute(&sample);
+        eprintln!(
+            "structure, real tiny vs simulated {name}, world model v2:\n{}",
+            structure_table(&r, &s)
+        );
+        for (t, thr) in STRUCTURE_THRESHOLDS.iter().enumerate() {
+            for (b, (lo, hi)) in STRUCTURE_BANDS_M.iter().enumerate() {
+                let tol = STRUCTURE_TOLERANCE[t][b];
+                for (what, real, sim) in [
+                    ("bins", r.strong_bins[t][b], s.strong_bins[t][b]),
+                    (
+                        "azimuth share",
+                        r.azimuth_share[t][b],
+                        s.azimuth_share[t][b],
+                    ),
+                ] {
+                    let rel = (sim - real) / real;
+                    if rel.abs() > tol {
+                        off.push(format!(
+                            "{name}: >={thr} {what} {lo}-{hi} m: real {real:.3}, sim {sim:.3} ({:+.0}%, tolerance {:.0}%)",
+                            100.0 * rel,
+                            100.0 * tol
+                        ));
+                    }
+                }
+            }
+        }
+    }
+    assert!(off.is_empty(), "structure off: {off:#?}");
+}
+
+#[test]
+fn simulated_scans_match_real_statistics() {
+    let Some(real) = real_tiny() else {
+        return;
+    };
     let simulated = simulated_sample();
     let (r, s) = (
         ScanStatistics::compute(&real),

@@ -97,6 +97,32 @@ pub struct RouteConfig {
     /// Ground-truth routes: length of crossing streets on either side of a junction,
     /// metres. Default 150.0.
     pub crossing_street_length_m: f64,
+    /// Procedural loop: how the platform turns. Default [`Kinematics::Car`] (no pivots).
+    pub kinematics: Kinematics,
+    /// Procedural loop, [`Kinematics::Car`]: smallest turning radius of the driven path,
+    /// metres. Default 5.0 (a car's is about 5 m; the loop's junction arcs are 9-13 m).
+    pub min_turn_radius_m: f64,
+    /// Procedural loop: yaw-rate limit, rad/s (speed is lowered in turns so that
+    /// `speed * curvature` stays below it). Default 0.6 (34 deg/s).
+    pub max_yaw_rate_radps: f64,
+    /// Procedural loop, [`Kinematics::SkidSteer`]: yaw rate of a pivot on the spot, rad/s.
+    /// Default 0.8.
+    pub pivot_yaw_rate_radps: f64,
+}
+
+/// How a procedural route's platform turns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Kinematics {
+    /// A car: every turn an arc of at least `min_turn_radius_m`, yaw rate and lateral
+    /// acceleration bounded, speed changes at most `accel_mps2`; laps are joined without a
+    /// U-turn (a detour round the first block).
+    #[default]
+    Car,
+    /// A skid-steer platform that may pivot: where the loop reverses direction (between
+    /// laps) it stops and turns on the spot at `pivot_yaw_rate_radps`. Opt-in, for
+    /// recovery tests.
+    SkidSteer,
 }
 
 impl Default for RouteConfig {
@@ -111,6 +137,10 @@ impl Default for RouteConfig {
             block_size_m: [80.0, 140.0],
             side_street_spacing_m: [120.0, 250.0],
             crossing_street_length_m: 150.0,
+            kinematics: Kinematics::Car,
+            min_turn_radius_m: 5.0,
+            max_yaw_rate_radps: 0.6,
+            pivot_yaw_rate_radps: 0.8,
         }
     }
 }
@@ -154,6 +184,15 @@ impl RouteConfig {
             )));
         }
         pos("crossing_street_length_m", self.crossing_street_length_m)?;
+        pos("min_turn_radius_m", self.min_turn_radius_m)?;
+        pos("max_yaw_rate_radps", self.max_yaw_rate_radps)?;
+        pos("pivot_yaw_rate_radps", self.pivot_yaw_rate_radps)?;
+        if self.min_turn_radius_m > 9.0 {
+            return Err(SimError::Config(format!(
+                "route.min_turn_radius_m = {}: at most 9 (the loop's junction arcs)",
+                self.min_turn_radius_m
+            )));
+        }
         Ok(())
     }
 }
@@ -348,6 +387,48 @@ pub struct WorldConfig {
     pub ground_clutter: f64,
     /// Side length of the ray-casting grid cells, metres. Default 4.0.
     pub grid_cell_m: f64,
+    /// Which world model generates the world. Default [`WorldModel::V2`]; `v1` reproduces
+    /// the worlds (and scans) of earlier releases with the same seed. Stored in `sim.json`
+    /// so results from different world models are never mixed.
+    pub world_model: WorldModel,
+    /// v2: fraction of background buildings whose upper storeys rise above the first row
+    /// (seen over it: the skyline layer of [`crate::World`]). Default 0.25.
+    pub skyline_fraction: f64,
+    /// v2: backscatter of skyline surfaces relative to the same surface at street level
+    /// (the elevation beam's upper edge; upper storeys are the flat, window-studded part of a
+    /// facade), linear. Default 0.7.
+    pub skyline_gain: f64,
+    /// v2: range from which skyline surfaces enter the elevation beam, metres (the gain
+    /// rises as the square of range up to it). Default 60.0.
+    pub skyline_full_range_m: f64,
+    /// v2: side of the district cells along a route (dense centre, residential, open
+    /// space), metres. Default 350.0.
+    pub district_scale_m: f64,
+}
+
+/// The world generator's model (stored in `sim.json` as `world.world_model` and as the
+/// top-level `world_model`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WorldModel {
+    /// The first model: one mix of frontage everywhere, buildings near the road, nothing
+    /// seen over the first row.
+    V1,
+    /// Issue 18: districts along the route (dense centre with long continuous facades,
+    /// residential, open space), a skyline of taller buildings seen over the first row,
+    /// point targets (signs, lamp posts, masts) by range.
+    #[default]
+    V2,
+}
+
+impl WorldModel {
+    /// The name stored in `sim.json` (`"v1"`, `"v2"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            WorldModel::V1 => "v1",
+            WorldModel::V2 => "v2",
+        }
+    }
 }
 
 impl Default for WorldConfig {
@@ -363,6 +444,11 @@ impl Default for WorldConfig {
             background_density: 6.0,
             ground_clutter: 0.0005,
             grid_cell_m: 4.0,
+            world_model: WorldModel::V2,
+            skyline_fraction: 0.25,
+            skyline_gain: 0.7,
+            skyline_full_range_m: 60.0,
+            district_scale_m: 350.0,
         }
     }
 }
@@ -381,6 +467,7 @@ impl WorldConfig {
         frac("facade_fraction", self.facade_fraction)?;
         frac("open_fraction", self.open_fraction)?;
         frac("parked_car_fraction", self.parked_car_fraction)?;
+        frac("skyline_fraction", self.skyline_fraction)?;
         if self.facade_fraction + self.open_fraction > 1.0 {
             return Err(SimError::Config(
                 "world.facade_fraction + world.open_fraction must not exceed 1".into(),
@@ -404,6 +491,8 @@ impl WorldConfig {
         pos("pole_spacing_m", self.pole_spacing_m)?;
         pos("tree_spacing_m", self.tree_spacing_m)?;
         pos("grid_cell_m", self.grid_cell_m)?;
+        pos("skyline_full_range_m", self.skyline_full_range_m)?;
+        pos("district_scale_m", self.district_scale_m)?;
         let nonneg = |name: &str, v: f64| -> Result<()> {
             if v.is_finite() && v >= 0.0 {
                 Ok(())

@@ -40,8 +40,8 @@ pub mod world;
 pub mod worldgen;
 
 pub use config::{
-    ArtefactConfig, DistortionTime, RouteConfig, RouteSource, SensorConfig, SimConfig,
-    TrafficConfig, WorldConfig,
+    ArtefactConfig, DistortionTime, Kinematics, RouteConfig, RouteSource, SensorConfig, SimConfig,
+    TrafficConfig, WorldConfig, WorldModel,
 };
 pub use error::{Result, SimError};
 pub use output::{simulate, write_dataset, SimSummary};

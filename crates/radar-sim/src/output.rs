@@ -57,6 +57,8 @@ struct ScanRecord {
 #[derive(Serialize)]
 struct SimJson<'a> {
     format: &'static str,
+    /// The world model (`"v1"`, `"v2"`): results from different models must not be mixed.
+    world_model: &'static str,
     conventions: &'static str,
     config: &'a SimConfig,
     /// The summary without run-dependent values (folder, timings): datasets stay
@@ -208,6 +210,7 @@ fn write_sim_json(
     }
     let doc = SimJson {
         format: "radar-sim/1",
+        world_model: sim.config().world.world_model.name(),
         conventions: "x forward, y right, yaw positive = right turn; world poses T_world_scan at scan mid-times; \
                       gt/radar_odometry.csv rows are T_{k-1,k} = inv(T_world_{k-1}) * T_world_k",
         config: sim.config(),

@@ -194,3 +194,258 @@ pub fn side_by_side_png(
     }
     radar_io::polar::write_atomically(path, &out)
 }
+
+/// Range bands of the structure statistics, metres: `[start, end)` (issue 18).
+pub const STRUCTURE_BANDS_M: [(f64, f64); 4] =
+    [(2.0, 25.0), (25.0, 50.0), (50.0, 100.0), (100.0, 163.0)];
+
+/// Byte thresholds of the strong-return statistics (a bin at or above is "strong").
+pub const STRUCTURE_THRESHOLDS: [u8; 2] = [60, 90];
+
+/// Byte threshold of the bright runs and isolated point returns.
+pub const BRIGHT_BYTE: u8 = 90;
+
+/// Range cell (bins) over which bins are merged (maximum) before azimuth runs are counted,
+/// so that a wall whose range changes slowly with azimuth still forms one run.
+const AZIMUTH_RUN_CELL_BINS: usize = 12;
+
+/// Where the strong returns of a set of scans are: per range band and threshold, the
+/// density and the azimuth coverage; the shape of bright structure (runs along range and
+/// azimuth, isolated points). Computed on power bytes, so real and simulated scans compare
+/// directly. Ranges are bin centres `(k + 0.5) * range_resolution`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StructureStatistics {
+    /// Number of scans.
+    pub scans: usize,
+    /// `[threshold][band]` ([`STRUCTURE_THRESHOLDS`], [`STRUCTURE_BANDS_M`]): mean number of
+    /// bins per scan at or above the threshold.
+    pub strong_bins: Vec<Vec<f64>>,
+    /// `[threshold][band]`: fraction of azimuth rows with at least one bin at or above the
+    /// threshold in the band (0-1).
+    pub azimuth_share: Vec<Vec<f64>>,
+    /// Bright (>= [`BRIGHT_BYTE`]) runs along range beyond 2 m: mean length, metres.
+    pub range_run_mean_m: f64,
+    /// Fraction of those range runs at least 2 m long (grazing-incidence facade streaks).
+    pub range_run_long_fraction: f64,
+    /// Bright runs along azimuth (consecutive rows, per 0.5 m range cell) beyond 2 m: mean
+    /// length, rows.
+    pub azimuth_run_mean_rows: f64,
+    /// Fraction of those azimuth runs at least 8 rows (7.2 deg) long (walls across the beam).
+    pub azimuth_run_long_fraction: f64,
+    /// Per band: mean number per scan of isolated point returns, i.e. 8-connected bright
+    /// blobs at most 1 m along range and 4 rows along azimuth (poles, signs, trunks),
+    /// counted in the band of their nearest bin.
+    pub isolated_points: Vec<f64>,
+    /// Near-to-far ratio: bright bins at 2-25 m over bright bins at 50-163 m.
+    pub near_far_ratio: f64,
+}
+
+impl StructureStatistics {
+    /// Statistics over `scans` (at least one).
+    pub fn compute(scans: &[PolarScan]) -> Self {
+        let nb = STRUCTURE_BANDS_M.len();
+        let nt = STRUCTURE_THRESHOLDS.len();
+        let mut strong = vec![vec![0f64; nb]; nt];
+        let mut share = vec![vec![0f64; nb]; nt];
+        let mut rows_total = 0usize;
+        let (mut rr_n, mut rr_sum, mut rr_long) = (0usize, 0f64, 0usize);
+        let (mut ar_n, mut ar_sum, mut ar_long) = (0usize, 0f64, 0usize);
+        let mut isolated = vec![0f64; nb];
+        for s in scans {
+            let res = s.range_resolution;
+            let band_of = |k: usize| -> Option<usize> {
+                let r = (k as f64 + 0.5) * res;
+                STRUCTURE_BANDS_M
+                    .iter()
+                    .position(|&(lo, hi)| r >= lo && r < hi)
+            };
+            let bands: Vec<Option<usize>> = (0..s.bins).map(band_of).collect();
+            let k_min = bands.iter().position(|b| b.is_some()).unwrap_or(s.bins);
+            let rows = s.rows();
+            let cells = s.bins.div_ceil(AZIMUTH_RUN_CELL_BINS);
+            let mut cell_bright = vec![false; rows * cells];
+            for i in 0..rows {
+                let row = s.row(i);
+                rows_total += 1;
+                let mut hit = vec![[false; 4]; nt];
+                for (k, &v) in row.iter().enumerate() {
+                    let Some(b) = bands[k] else { continue };
+                    for (t, &thr) in STRUCTURE_THRESHOLDS.iter().enumerate() {
+                        if v >= thr {
+                            strong[t][b] += 1.0;
+                            hit[t][b] = true;
+                        }
+                    }
+                    if v >= BRIGHT_BYTE {
+                        cell_bright[i * cells + k / AZIMUTH_RUN_CELL_BINS] = true;
+                    }
+                }
+                for t in 0..nt {
+                    for b in 0..nb {
+                        if hit[t][b] {
+                            share[t][b] += 1.0;
+                        }
+                    }
+                }
+                // range runs
+                let mut run = 0usize;
+                for k in k_min..=row.len() {
+                    let bright = k < row.len() && bands[k].is_some() && row[k] >= BRIGHT_BYTE;
+                    if bright {
+                        run += 1;
+                    } else if run > 0 {
+                        let m = run as f64 * res;
+                        rr_n += 1;
+                        rr_sum += m;
+                        rr_long += usize::from(m >= 2.0);
+                        run = 0;
+                    }
+                }
+            }
+            // azimuth runs per range cell (not wrapped: a run through row 0 counts twice)
+            let c_min = k_min / AZIMUTH_RUN_CELL_BINS + 1;
+            for c in c_min..cells {
+                let mut run = 0usize;
+                for i in 0..=rows {
+                    if i < rows && cell_bright[i * cells + c] {
+                        run += 1;
+                    } else if run > 0 {
+                        ar_n += 1;
+                        ar_sum += run as f64;
+                        ar_long += usize::from(run >= 8);
+                        run = 0;
+                    }
+                }
+            }
+            for (b, n) in isolated_points(s, &bands).into_iter().enumerate() {
+                isolated[b] += n as f64;
+            }
+        }
+        let n = scans.len().max(1) as f64;
+        let rows_total = rows_total.max(1) as f64;
+        for t in 0..nt {
+            for b in 0..nb {
+                strong[t][b] /= n;
+                share[t][b] /= rows_total;
+            }
+        }
+        let bright = STRUCTURE_THRESHOLDS
+            .iter()
+            .position(|&t| t == BRIGHT_BYTE)
+            .unwrap_or(nt - 1);
+        let far = strong[bright][2] + strong[bright][3];
+        StructureStatistics {
+            scans: scans.len(),
+            range_run_mean_m: rr_sum / rr_n.max(1) as f64,
+            range_run_long_fraction: rr_long as f64 / rr_n.max(1) as f64,
+            azimuth_run_mean_rows: ar_sum / ar_n.max(1) as f64,
+            azimuth_run_long_fraction: ar_long as f64 / ar_n.max(1) as f64,
+            isolated_points: isolated.into_iter().map(|v| v / n).collect(),
+            near_far_ratio: if far > 0.0 {
+                strong[bright][0] / far
+            } else {
+                f64::INFINITY
+            },
+            strong_bins: strong,
+            azimuth_share: share,
+        }
+    }
+
+    /// Named values in a fixed order (for tables and tests): per threshold and band the
+    /// strong bins per scan and the azimuth share (percent), then the run, point and
+    /// near/far statistics.
+    pub fn named(&self) -> Vec<(String, f64)> {
+        let mut v = Vec::new();
+        for (t, thr) in STRUCTURE_THRESHOLDS.iter().enumerate() {
+            for (b, (lo, hi)) in STRUCTURE_BANDS_M.iter().enumerate() {
+                v.push((
+                    format!(">={thr} bins {lo:.0}-{hi:.0} m"),
+                    self.strong_bins[t][b],
+                ));
+                v.push((
+                    format!(">={thr} azimuth % {lo:.0}-{hi:.0} m"),
+                    100.0 * self.azimuth_share[t][b],
+                ));
+            }
+        }
+        v.push(("range run mean m".into(), self.range_run_mean_m));
+        v.push((
+            "range runs >= 2 m %".into(),
+            100.0 * self.range_run_long_fraction,
+        ));
+        v.push(("azimuth run mean rows".into(), self.azimuth_run_mean_rows));
+        v.push((
+            "azimuth runs >= 8 rows %".into(),
+            100.0 * self.azimuth_run_long_fraction,
+        ));
+        for (b, (lo, hi)) in STRUCTURE_BANDS_M.iter().enumerate() {
+            v.push((
+                format!("point returns {lo:.0}-{hi:.0} m"),
+                self.isolated_points[b],
+            ));
+        }
+        v.push(("near/far ratio".into(), self.near_far_ratio));
+        v
+    }
+}
+
+/// Isolated point returns per band of one scan (see [`StructureStatistics::isolated_points`]).
+fn isolated_points(s: &PolarScan, bands: &[Option<usize>]) -> Vec<usize> {
+    let (rows, bins) = (s.rows(), s.bins);
+    let mut out = vec![0usize; STRUCTURE_BANDS_M.len()];
+    let bright = |i: usize, k: usize| bands[k].is_some() && s.power[i * bins + k] >= BRIGHT_BYTE;
+    let mut seen = vec![false; rows * bins];
+    let max_bins = (1.0 / s.range_resolution).ceil() as usize;
+    let mut stack = Vec::new();
+    for i in 0..rows {
+        for k in 0..bins {
+            if seen[i * bins + k] || !bright(i, k) {
+                continue;
+            }
+            seen[i * bins + k] = true;
+            stack.push((i, k));
+            let (mut k_lo, mut k_hi, mut rows_in) = (k, k, Vec::new());
+            while let Some((a, b)) = stack.pop() {
+                k_lo = k_lo.min(b);
+                k_hi = k_hi.max(b);
+                if !rows_in.contains(&a) && rows_in.len() <= 8 {
+                    rows_in.push(a);
+                }
+                for da in [rows - 1, 0, 1] {
+                    let a2 = (a + da) % rows;
+                    for b2 in [b.wrapping_sub(1), b, b + 1] {
+                        if b2 >= bins || seen[a2 * bins + b2] || !bright(a2, b2) {
+                            continue;
+                        }
+                        seen[a2 * bins + b2] = true;
+                        stack.push((a2, b2));
+                    }
+                }
+            }
+            if k_hi - k_lo < max_bins && rows_in.len() <= 4 {
+                if let Some(b) = bands[k_lo] {
+                    out[b] += 1;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// A side-by-side table of real and simulated structure statistics with the relative
+/// difference.
+pub fn structure_table(real: &StructureStatistics, sim: &StructureStatistics) -> String {
+    let mut out = format!(
+        "{:<28} {:>9} {:>9} {:>8}\n",
+        "structure (per scan)", "real", "sim", "diff"
+    );
+    for ((name, r), (_, s)) in real.named().into_iter().zip(sim.named()) {
+        let diff = if r.abs() > 1e-9 && r.is_finite() && s.is_finite() {
+            format!("{:+.0}%", 100.0 * (s - r) / r)
+        } else {
+            "-".to_string()
+        };
+        out.push_str(&format!("{name:<28} {r:>9.2} {s:>9.2} {diff:>8}\n"));
+    }
+    out
+}

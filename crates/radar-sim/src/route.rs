@@ -8,9 +8,10 @@
 use radar_io::{Pose2, TimestampUs};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
 use std::path::Path;
 
-use crate::config::RouteConfig;
+use crate::config::{Kinematics, RouteConfig};
 use crate::error::{Result, SimError};
 use crate::rng;
 
@@ -365,15 +366,21 @@ impl Route {
             [1, 0],
         ];
         let mut seq: Vec<[i32; 2]> = Vec::new();
-        for _ in 0..laps.max(1) {
+        let laps = laps.max(1);
+        for l in 0..laps {
             seq.extend_from_slice(&lap);
+            if l + 1 < laps && config.kinematics == Kinematics::Car {
+                // a lap ends driving from (1, 0) towards (0, 0) and the next starts back
+                // towards (1, 0): instead of that U-turn, round the first block
+                seq.extend_from_slice(&[[1, 1], [0, 1]]);
+            }
         }
         seq.push([0, 0]);
         let corners: Vec<[f64; 2]> = seq.iter().map(|&[c, r]| node(c, r)).collect();
-        let (path_pts, junction_s) = filleted_path(&corners, &mut rng);
-        let path = Polyline::new(&path_pts);
+        let turns = filleted_path(&corners, config, &mut rng);
+        let path = Polyline::new(&turns.points);
         // speed profile along the path
-        let samples = drive(&path, &junction_s, config, &mut rng);
+        let samples = drive(&path, &turns, config, &mut rng);
         let mut roads = Vec::new();
         for r in -1..=rows {
             let pts: Vec<[f64; 2]> = (-1..=cols).map(|c| node(c, r)).collect();
@@ -549,14 +556,27 @@ impl PathBuilder {
     }
 }
 
-/// Replaces each corner of the polyline with a circular arc; returns points every ~0.5 m
-/// and the arc length of each interior corner (junction).
-fn filleted_path(corners: &[[f64; 2]], rng: &mut impl Rng) -> (Vec<[f64; 2]>, Vec<f64>) {
+/// A filleted corner path: points every ~0.5 m, the arc length of each interior corner
+/// (junction), and the pivots on the spot ([`Kinematics::SkidSteer`] only).
+struct TurnPath {
+    points: Vec<[f64; 2]>,
+    junction_s: Vec<f64>,
+    /// (arc length, heading before, signed turn angle), radians.
+    pivots: Vec<(f64, f64, f64)>,
+}
+
+/// Turns sharper than this (radians, 149 deg) are pivots for a skid-steer platform.
+const PIVOT_ANGLE: f64 = 2.6;
+
+/// Replaces each corner of the polyline with a circular arc of radius at least
+/// `config.min_turn_radius_m` (a skid-steer platform pivots at near-reversals instead).
+fn filleted_path(corners: &[[f64; 2]], config: &RouteConfig, rng: &mut impl Rng) -> TurnPath {
     let mut b = PathBuilder {
         pts: vec![corners[0]],
         s: 0.0,
     };
     let mut junction_s = Vec::new();
+    let mut pivots = Vec::new();
     let mut cur = corners[0];
     for k in 1..corners.len() {
         let corner = corners[k];
@@ -579,13 +599,24 @@ fn filleted_path(corners: &[[f64; 2]], rng: &mut impl Rng) -> (Vec<[f64; 2]>, Ve
             cur = corner;
             continue;
         }
+        if config.kinematics == Kinematics::SkidSteer && phi.abs() > PIVOT_ANGLE {
+            b.line_to(corner);
+            junction_s.push(b.s);
+            pivots.push((b.s, h1, phi));
+            cur = corner;
+            continue;
+        }
         let radius = if phi.abs() > 0.35 {
             rng.gen_range(9.0..13.0)
         } else {
             80.0
         };
         let half_tan = (phi.abs() / 2.0).tan();
-        let tdist = (radius * half_tan).min(0.45 * l1).min(0.45 * l2);
+        // the arc must fit the shorter street (0.45 of it) and keep the minimum radius
+        let tdist = (radius * half_tan)
+            .min(0.45 * l1)
+            .min(0.45 * l2)
+            .max(config.min_turn_radius_m * half_tan);
         let radius = tdist / half_tan;
         let p_in = [
             corner[0] - d1[0] / l1 * tdist,
@@ -609,18 +640,24 @@ fn filleted_path(corners: &[[f64; 2]], rng: &mut impl Rng) -> (Vec<[f64; 2]>, Ve
         }
         cur = *b.pts.last().unwrap_or(&p_in);
     }
-    (b.pts, junction_s)
+    TurnPath {
+        points: b.pts,
+        junction_s,
+        pivots,
+    }
 }
 
-/// Drives the path with a speed profile (cruise, curvature-limited turns, acceleration
-/// limits, random stops at junctions) and returns trajectory samples every 50 ms.
+/// Drives the path with a speed profile (cruise, turns limited in lateral acceleration and
+/// yaw rate, acceleration limits, random stops at junctions, pivots on the spot where the
+/// path has them) and returns trajectory samples every 50 ms.
 #[allow(clippy::needless_range_loop)] // several arrays indexed in step
 fn drive(
     path: &Polyline,
-    junction_s: &[f64],
+    turns: &TurnPath,
     config: &RouteConfig,
     rng: &mut impl Rng,
 ) -> Vec<TrajectorySample> {
+    let junction_s = &turns.junction_s;
     let n = path.points.len();
     // curvature-limited speed at each point
     let mut vmax = vec![config.cruise_speed_mps; n];
@@ -632,7 +669,9 @@ fn drive(
         let ds = path.s[i] - path.s[i - 1];
         let kappa = if ds > 0.0 { dh.abs() / ds } else { 0.0 };
         if kappa > 1e-6 {
-            vmax[i] = vmax[i].min((config.lateral_accel_mps2 / kappa).sqrt());
+            vmax[i] = vmax[i]
+                .min((config.lateral_accel_mps2 / kappa).sqrt())
+                .min(config.max_yaw_rate_radps / kappa);
         }
     }
     // smooth the limit a little (heading differences are noisy on sampled arcs)
@@ -651,6 +690,16 @@ fn drive(
             vmax[i] = 0.0;
             dwell[i] = rng.gen_range(a..=b);
         }
+    }
+    // pivots: stop at the corner and turn on the spot (smoothstep in time, peak yaw rate
+    // pivot_yaw_rate_radps): index -> (heading before, angle, duration)
+    let mut pivot_at: HashMap<usize, (f64, f64, f64)> = HashMap::new();
+    for &(sp, h_in, phi) in &turns.pivots {
+        let i = path.s.partition_point(|&s| s < sp - 1e-6).min(n - 1);
+        let duration = 1.5 * phi.abs() / config.pivot_yaw_rate_radps;
+        vmax[i] = 0.0;
+        dwell[i] += duration;
+        pivot_at.insert(i, (h_in, phi, duration));
     }
     vmax[0] = 0.0;
     vmax[n - 1] = 0.0;
@@ -694,7 +743,13 @@ fn drive(
             let u = (t - t_dep[i]) / (t_arr[i + 1] - t_dep[i]).max(1e-9);
             path.s[i] + u.clamp(0.0, 1.0) * (path.s[i + 1] - path.s[i])
         };
-        let (p, h) = path.at(s);
+        let (p, mut h) = path.at(s);
+        if let Some(&(h_in, phi, duration)) = pivot_at.get(&i) {
+            if t >= t_arr[i] && t <= t_dep[i] {
+                let u = ((t - t_arr[i]) / duration).clamp(0.0, 1.0);
+                h = h_in + phi * u * u * (3.0 - 2.0 * u);
+            }
+        }
         out.push(TrajectorySample {
             t,
             x: p[0],

@@ -19,7 +19,7 @@ use rand::Rng;
 use rand_distr::StandardNormal;
 use rayon::prelude::*;
 
-use crate::config::{ArtefactConfig, SensorConfig};
+use crate::config::{ArtefactConfig, SensorConfig, WorldConfig};
 use crate::noise::{NoiseBank, Quantiser, SpeckleBank};
 use crate::rng;
 use crate::route::Route;
@@ -96,6 +96,10 @@ pub(crate) struct SensorModel {
     near_gain: Vec<f32>,
     /// Largest illuminated-area factor of a grazing surface return.
     area_gain_max: f64,
+    /// Skyline (world model v2) backscatter relative to street level, linear (0: none).
+    skyline_gain: f64,
+    /// Range from which skyline surfaces are fully in the elevation beam, metres.
+    skyline_full_range: f64,
     /// Exponent of the beam-width growth of the illuminated area with range (1: the beam
     /// covers `r dtheta` of a wall, so surfaces fade as `r^(1 - range_exponent)`).
     surface_area_exponent: f64,
@@ -103,6 +107,9 @@ pub(crate) struct SensorModel {
 
 /// Range at which surface returns are calibrated (`reference_wall_byte`), metres.
 const SURFACE_REFERENCE_RANGE_M: f64 = 10.0;
+
+/// Range depth over which a skyline building returns (wall top, parapet, roof), metres.
+const SKYLINE_DEPTH_M: f64 = 3.0;
 
 /// First bin offset of the range sidelobes (inside it, the main lobe dominates).
 const RANGE_SIDELOBE_START: isize = 8;
@@ -113,7 +120,7 @@ impl SensorModel {
     pub(crate) fn new(
         sensor: &SensorConfig,
         artefacts: &ArtefactConfig,
-        ground_clutter: f64,
+        world: &WorldConfig,
         quant: Quantiser,
         bank: SpeckleBank,
     ) -> Self {
@@ -180,11 +187,13 @@ impl SensorModel {
             .map(|k| ((k as f64 + 0.5) / k_min).min(1.0).powi(4) as f32)
             .collect();
         SensorModel {
+            skyline_gain: world.skyline_gain,
+            skyline_full_range: world.skyline_full_range_m,
+            ground_clutter: world.ground_clutter,
             near_gain,
             area_gain_max: 16.0,
             surface_area_exponent: 1.0,
             tail_decay,
-            ground_clutter,
             range_side_kernel,
             sensor: sensor.clone(),
             artefacts: artefacts.clone(),
@@ -377,7 +386,46 @@ impl SensorModel {
                 }
             }
         }
+        self.skyline_hits(f, o, d, &mut hits);
         (hits, end as f32)
+    }
+
+    /// Returns of the skyline layer (upper storeys seen over the first row): the first
+    /// skyline surface along the ray, from a third of the full-beam range on, its power
+    /// scaled by the skyline gain and, inside the full-beam range, by `(r / full)^2`.
+    fn skyline_hits(&self, f: &ScanFrame<'_>, o: [f64; 2], d: [f64; 2], hits: &mut Vec<Hit>) {
+        if self.skyline_gain <= 0.0 || f.world.skyline().is_empty() {
+            return;
+        }
+        let s = &self.sensor;
+        let start = s.min_range_m.max(self.skyline_full_range / 3.0);
+        f.world
+            .cast_skyline(o, d, start, s.max_range_m(), |h, surf| {
+                let props = surf.material.props();
+                let (extent, area) = self.footprint(h.t, h.cos_incidence, h.remaining_m);
+                let lift = (h.t / self.skyline_full_range).min(1.0).powi(2);
+                let peak = self.skyline_gain
+                    * lift
+                    * area
+                    * self.range_power(
+                        h.t,
+                        props.reflectivity * surf.material.incidence_gain(h.cos_incidence),
+                    );
+                // seen from above the first row, a building returns from its wall top,
+                // parapet and roof over SKYLINE_DEPTH_M of range, each bin at about the
+                // peak power of the wall alone
+                let depth = (SKYLINE_DEPTH_M / s.range_resolution_m) as f32;
+                let extent = extent.max(depth);
+                let e = peak as f32 * extent / self.psf_area;
+                hits.push(Hit {
+                    range: h.t as f32 + 0.5 * (extent - depth) * s.range_resolution_m as f32,
+                    energy: e,
+                    extent,
+                    tail: props.volume as f32,
+                    moving: false,
+                });
+                props.transmission > 0.5
+            });
     }
 
     /// Range extent (bins) of a ray's footprint on a surface, and its illuminated-area
@@ -510,17 +558,22 @@ impl SensorModel {
                 }
                 let dir = [dx / dist, dy / dist];
                 let o = [mid[0], mid[1]];
-                let tr = f.world.transmission(o, dir, s.min_range_m, dist - 0.3);
-                let blocked = vehicles.iter().any(|&vi| {
-                    f.traffic.vehicles[vi]
-                        .outline_at(f.route, f.mid_time_s)
-                        .is_some_and(|c| {
-                            (0..4).any(|e| {
-                                ray_segment(o, dir, c[e], c[(e + 1) % 4])
-                                    .is_some_and(|(t, _, _)| t < dist)
+                let tr = if pt.elevated {
+                    (dist / self.skyline_full_range).min(1.0).powi(2)
+                } else {
+                    f.world.transmission(o, dir, s.min_range_m, dist - 0.3)
+                };
+                let blocked = !pt.elevated
+                    && vehicles.iter().any(|&vi| {
+                        f.traffic.vehicles[vi]
+                            .outline_at(f.route, f.mid_time_s)
+                            .is_some_and(|c| {
+                                (0..4).any(|e| {
+                                    ray_segment(o, dir, c[e], c[(e + 1) % 4])
+                                        .is_some_and(|(t, _, _)| t < dist)
+                                })
                             })
-                        })
-                });
+                    });
                 if tr <= 0.0 || blocked {
                     return out;
                 }

@@ -109,7 +109,7 @@ impl Simulator {
         let model = SensorModel::new(
             &config.sensor,
             &config.artefacts,
-            config.world.ground_clutter,
+            &config.world,
             quant,
             bank,
         );

@@ -117,15 +117,27 @@ pub struct PointReflector {
     pub position: [f64; 2],
     /// Radar cross-section relative to 1 m of concrete wall at normal incidence (linear).
     pub rcs: f64,
+    /// Above the first row of buildings (chimneys, masts, rooftop plant, tall tree
+    /// crowns; world model v2): never occluded, and inside the skyline's full-beam range
+    /// weakened as the skyline layer.
+    #[serde(default)]
+    pub elevated: bool,
 }
 
 /// The static world with its ray-casting acceleration grid.
+///
+/// Besides the ground-level surfaces (which occlude each other), a world may have a
+/// *skyline* layer (world model v2): the upper storeys and roofs of taller buildings
+/// behind the first row, which the roof-mounted sensor sees over the buildings in front.
+/// Skyline surfaces are occluded only by each other.
 #[derive(Debug, Clone)]
 pub struct World {
     surfaces: Vec<Surface>,
     points: Vec<PointReflector>,
     grid: SegmentGrid,
     clutter: Option<ClutterMap>,
+    skyline: Vec<Surface>,
+    skyline_grid: Option<SegmentGrid>,
 }
 
 /// A ray intersection with a surface.
@@ -154,7 +166,23 @@ impl World {
             points,
             grid,
             clutter: None,
+            skyline: Vec::new(),
+            skyline_grid: None,
         }
+    }
+
+    /// The same world with a skyline layer (see [`World`]); `cell_m` as in
+    /// [`World::from_parts`].
+    pub fn with_skyline(mut self, skyline: Vec<Surface>, cell_m: f64) -> Self {
+        self.skyline_grid =
+            (!skyline.is_empty()).then(|| SegmentGrid::build(&skyline, cell_m.max(0.5), 200.0));
+        self.skyline = skyline;
+        self
+    }
+
+    /// The skyline surfaces (empty in a world without that layer).
+    pub fn skyline(&self) -> &[Surface] {
+        &self.skyline
     }
 
     /// The same world with distributed ground clutter.
@@ -186,29 +214,24 @@ impl World {
         dir: [f64; 2],
         t_min: f64,
         t_max: f64,
-        mut visit: impl FnMut(&SurfaceHit, &Surface) -> bool,
+        visit: impl FnMut(&SurfaceHit, &Surface) -> bool,
     ) {
-        let surfaces = &self.surfaces;
-        self.grid
-            .traverse(origin, dir, t_min, t_max, |ids, lo, hi, buf| {
-                buf.clear();
-                for &id in ids {
-                    if let Some(h) = intersect(&surfaces[id as usize], id, origin, dir) {
-                        if h.t >= lo && h.t < hi {
-                            buf.push(h);
-                        }
-                    }
-                }
-                buf.sort_by(|a, b| a.t.total_cmp(&b.t));
-                for h in buf.iter() {
-                    if !visit(h, &surfaces[h.surface as usize]) {
-                        return false;
-                    }
-                }
-                true
-            });
+        cast_in(&self.surfaces, &self.grid, origin, dir, t_min, t_max, visit);
     }
 
+    /// As [`World::cast`], over the skyline layer (nothing without one).
+    pub fn cast_skyline(
+        &self,
+        origin: [f64; 2],
+        dir: [f64; 2],
+        t_min: f64,
+        t_max: f64,
+        visit: impl FnMut(&SurfaceHit, &Surface) -> bool,
+    ) {
+        if let Some(grid) = &self.skyline_grid {
+            cast_in(&self.skyline, grid, origin, dir, t_min, t_max, visit);
+        }
+    }
     /// Two-way power transmission along the ray up to `t_max` (1 = clear line of sight).
     pub fn transmission(&self, origin: [f64; 2], dir: [f64; 2], t_min: f64, t_max: f64) -> f64 {
         let mut tr = 1.0;
@@ -223,6 +246,36 @@ impl World {
             0.0
         }
     }
+}
+
+/// Hits of a ray with `surfaces` (indexed by `grid`) in increasing `t`, until `visit`
+/// returns false.
+fn cast_in(
+    surfaces: &[Surface],
+    grid: &SegmentGrid,
+    origin: [f64; 2],
+    dir: [f64; 2],
+    t_min: f64,
+    t_max: f64,
+    mut visit: impl FnMut(&SurfaceHit, &Surface) -> bool,
+) {
+    grid.traverse(origin, dir, t_min, t_max, |ids, lo, hi, buf| {
+        buf.clear();
+        for &id in ids {
+            if let Some(h) = intersect(&surfaces[id as usize], id, origin, dir) {
+                if h.t >= lo && h.t < hi {
+                    buf.push(h);
+                }
+            }
+        }
+        buf.sort_by(|a, b| a.t.total_cmp(&b.t));
+        for h in buf.iter() {
+            if !visit(h, &surfaces[h.surface as usize]) {
+                return false;
+            }
+        }
+        true
+    });
 }
 
 /// Ray / surface intersection (`dir` unit length), nearest positive `t`.

@@ -13,7 +13,7 @@ use rand::Rng;
 use std::collections::HashMap;
 
 use crate::clutter::ClutterMap;
-use crate::config::WorldConfig;
+use crate::config::{WorldConfig, WorldModel};
 use crate::rng;
 use crate::route::{Polyline, Route};
 use crate::world::{Material, PointReflector, Shape, Surface, World};
@@ -31,6 +31,8 @@ pub fn generate(config: &WorldConfig, route: &Route, seed: u64) -> World {
         next_group: 0,
         surfaces: Vec::new(),
         points: Vec::new(),
+        skyline: Vec::new(),
+        seed,
     };
     for (ri, road) in route.roads.iter().enumerate() {
         for (si, side) in [1.0f64, -1.0].into_iter().enumerate() {
@@ -40,7 +42,8 @@ pub fn generate(config: &WorldConfig, route: &Route, seed: u64) -> World {
     }
     let mut rng = rng::stream(seed, rng::tag::WORLD, 1_000_000);
     g.background(route, &mut rng);
-    let world = World::from_parts(g.surfaces, g.points, config.grid_cell_m);
+    let world = World::from_parts(g.surfaces, g.points, config.grid_cell_m)
+        .with_skyline(g.skyline, config.grid_cell_m);
     if config.ground_clutter <= 0.0 {
         return world;
     }
@@ -120,6 +123,55 @@ struct Generator<'a> {
     next_group: u32,
     surfaces: Vec<Surface>,
     points: Vec<PointReflector>,
+    /// Skyline surfaces (v2: upper storeys seen over the first row).
+    skyline: Vec<Surface>,
+    seed: u64,
+}
+
+/// A district of the v2 world model: what kind of frontage a street has there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum District {
+    /// Dense centre: long continuous facades, few gaps, tall buildings behind.
+    Centre,
+    /// Residential: front gardens, fences and hedges, houses, trees.
+    Residential,
+    /// Open space: parks, playing fields, car parks; little structure.
+    Open,
+}
+
+impl District {
+    /// (facade, open) fractions of frontage in this district (the rest residential).
+    fn fractions(self) -> (f64, f64) {
+        match self {
+            District::Centre => (0.85, 0.03),
+            District::Residential => (0.3, 0.1),
+            District::Open => (0.1, 0.6),
+        }
+    }
+}
+
+/// The v2 district at world point `p` (metres): smooth value noise over cells of
+/// `scale_m`, deterministic in `seed`; about 40 % centre, 40 % residential, 20 % open.
+pub fn district_at(p: [f64; 2], scale_m: f64, seed: u64) -> District {
+    let (fx, fy) = (p[0] / scale_m, p[1] / scale_m);
+    let (ix, iy) = (fx.floor(), fy.floor());
+    let (u, v) = (fx - ix, fy - iy);
+    let h = |a: f64, b: f64| -> f64 {
+        let k = ((a as i64 as u64) << 32) ^ (b as i64 as u64 & 0xffff_ffff);
+        (rng::mix(seed ^ rng::mix(k ^ 0xd157_41c7)) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let (su, sv) = (u * u * (3.0 - 2.0 * u), v * v * (3.0 - 2.0 * v));
+    let top = h(ix, iy) * (1.0 - su) + h(ix + 1.0, iy) * su;
+    let bot = h(ix, iy + 1.0) * (1.0 - su) + h(ix + 1.0, iy + 1.0) * su;
+    let c = top * (1.0 - sv) + bot * sv;
+    // the bilinear mix of uniform values concentrates near 0.5
+    if c > 0.52 {
+        District::Centre
+    } else if c > 0.33 {
+        District::Residential
+    } else {
+        District::Open
+    }
 }
 
 /// A structure proposed for placement: surfaces, point reflectors, the footprint to test.
@@ -198,7 +250,11 @@ impl Proposal {
             let u = t / len;
             let position = [a[0] + u * e[0] + out * n[0], a[1] + u * e[1] + out * n[1]];
             let r = (rng.gen_range(rcs.0.ln()..rcs.1.ln())).exp();
-            self.points.push(PointReflector { position, rcs: r });
+            self.points.push(PointReflector {
+                position,
+                rcs: r,
+                elevated: false,
+            });
             t += rng.gen_range(spacing.0..spacing.1);
         }
     }
@@ -385,12 +441,21 @@ impl Generator<'_> {
         let len = road.length();
         let cfg = self.cfg;
         let mut s = 0.0;
+        let v2 = cfg.world_model == WorldModel::V2;
         while s < len {
-            let zone_len = rng.gen_range(25.0..90.0f64).min(len - s);
+            let district =
+                v2.then(|| district_at(local(road, s, 0.0, side), cfg.district_scale_m, self.seed));
+            let zone_len = match district {
+                Some(District::Centre) => rng.gen_range(40.0..160.0f64),
+                _ => rng.gen_range(25.0..90.0f64),
+            }
+            .min(len - s);
             let u: f64 = rng.gen();
-            let zone = if u < cfg.facade_fraction {
+            let (facade, open) =
+                district.map_or((cfg.facade_fraction, cfg.open_fraction), |d| d.fractions());
+            let zone = if u < facade {
                 Zone::Urban
-            } else if u < cfg.facade_fraction + cfg.open_fraction {
+            } else if u < facade + open {
                 Zone::Open
             } else {
                 Zone::Residential
@@ -400,7 +465,13 @@ impl Generator<'_> {
                 Zone::Residential => self.residential(road, side, s, s + zone_len, rng),
                 Zone::Open => self.open(road, side, s, s + zone_len, rng),
             }
-            if !matches!(zone, Zone::Open) && rng.gen::<f64>() < cfg.parked_car_fraction {
+            // v2: fewer parked cars (v1's kerbs were brighter than the real street's)
+            let parked = if v2 {
+                0.4 * cfg.parked_car_fraction
+            } else {
+                cfg.parked_car_fraction
+            };
+            if !matches!(zone, Zone::Open) && rng.gen::<f64>() < parked {
                 self.parked_cars(road, side, s, s + zone_len, rng);
             }
             self.clutter(road, side, s, s + zone_len, rng);
@@ -412,13 +483,22 @@ impl Generator<'_> {
             let off = rng.gen_range(5.0..6.5);
             let pos = local(road, s, off, side);
             let sign = rng.gen::<f64>() < 0.25;
-            let rcs = if sign {
+            let rcs = if cfg.world_model == WorldModel::V2 {
+                // v2: signs, lamp posts, bollards, railings' corners: log-uniform,
+                // a heavy tail of large metal signs
+                let (lo, hi): (f64, f64) = if sign { (1.5, 15.0) } else { (0.4, 4.0) };
+                rng.gen_range(lo.ln()..hi.ln()).exp()
+            } else if sign {
                 rng.gen_range(1.5..4.0)
             } else {
                 rng.gen_range(0.6..1.8)
             };
             let mut p = Proposal::default();
-            p.points.push(PointReflector { position: pos, rcs });
+            p.points.push(PointReflector {
+                position: pos,
+                rcs,
+                elevated: false,
+            });
             p.footprint.push(pos);
             self.place(p, ROAD_CLEARANCE_M, false);
             s += cfg.pole_spacing_m * rng.gen_range(0.5..1.5);
@@ -469,8 +549,13 @@ impl Generator<'_> {
                 }
             }
             s += w;
-            // driveway or alley gap
-            if rng.gen::<f64>() < 0.25 {
+            // driveway or alley gap (v2: terraces are more continuous)
+            let gap = if self.cfg.world_model == WorldModel::V2 {
+                0.1
+            } else {
+                0.25
+            };
+            if rng.gen::<f64>() < gap {
                 s += rng.gen_range(3.0..8.0);
             } else {
                 s += rng.gen_range(0.0..0.6);
@@ -574,6 +659,7 @@ impl Generator<'_> {
             p.points.push(PointReflector {
                 position: c,
                 rcs: rng.gen_range(0.15..0.5),
+                elevated: false,
             });
             let radius = rng.gen_range(1.5..3.0);
             let n = rng.gen_range(10..22);
@@ -657,7 +743,33 @@ impl Generator<'_> {
             let corners = box_corners(c, h, len, wid);
             p.closed_box(corners, m, m);
             p.box_details(corners, (1.0, 3.0), (0.1, 2.0), rng);
-            self.place(p, 10.0, true);
+            let v2 = self.cfg.world_model == WorldModel::V2;
+            let tall = v2 && rng.gen::<f64>() < self.cfg.skyline_fraction;
+            let fixtures = if tall { rng.gen_range(2..9usize) } else { 0 };
+            if self.place(p, 10.0, true) && tall {
+                // upper storeys above the first row, with chimneys, rooftop plant, masts
+                for k in 0..4 {
+                    self.skyline.push(Surface {
+                        shape: Shape::Segment {
+                            a: corners[k],
+                            b: corners[(k + 1) % 4],
+                        },
+                        material: m,
+                    });
+                }
+                for _ in 0..fixtures {
+                    let (u, v) = (rng.gen_range(-0.5..0.5), rng.gen_range(-0.5..0.5));
+                    let position = [
+                        c[0] + u * len * h.cos() - v * wid * h.sin(),
+                        c[1] + u * len * h.sin() + v * wid * h.cos(),
+                    ];
+                    self.points.push(PointReflector {
+                        position,
+                        rcs: rng.gen_range(1.0f64.ln()..20.0f64.ln()).exp(),
+                        elevated: true,
+                    });
+                }
+            }
         }
     }
 }

@@ -30,8 +30,10 @@ pub struct Args {
     /// Also write per-bin static/moving labels under labels/.
     #[arg(long)]
     pub labels: bool,
-    /// After simulating, compare raw-byte statistics with the real scans of this dataset
-    /// folder (e.g. ../shared/data/oxford/tiny) and print the table.
+    /// After simulating, compare the simulated scans (up to 22 spread over the drive) with
+    /// the real scans of this dataset folder (e.g. ../shared/data/oxford/tiny) and print two
+    /// tables: raw-byte statistics, and structure (strong returns per range band at bytes 60
+    /// and 90, azimuth share, bright runs, isolated point returns, near/far ratio).
     #[arg(long)]
     pub compare: Option<PathBuf>,
     /// Print one JSON summary on stdout and nothing else there.
@@ -100,12 +102,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let mut table = None;
     if let Some(real_dir) = &args.compare {
-        let real = read_scans(&real_dir.join("radar"), 11)?;
-        let simulated = read_scans(&args.output.join("radar"), 11)?;
-        let t = realism::comparison_table(
+        let real = read_scans(&real_dir.join("radar"), 22)?;
+        let simulated = read_scans(&args.output.join("radar"), 22)?;
+        let mut t = realism::comparison_table(
             &realism::ScanStatistics::compute(&real),
             &realism::ScanStatistics::compute(&simulated),
         );
+        t.push('\n');
+        t.push_str(&realism::structure_table(
+            &realism::StructureStatistics::compute(&real),
+            &realism::StructureStatistics::compute(&simulated),
+        ));
         table = Some(t);
     }
     if args.json {
