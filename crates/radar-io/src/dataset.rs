@@ -1,6 +1,7 @@
 //! A dataset folder in the Oxford layout: `radar/<t>.png` scans named by their first-row
 //! timestamp, `radar.timestamps` (`<t> <valid>` per line) and, optionally,
-//! `gt/radar_odometry.csv`.
+//! `gt/radar_odometry.csv`; or in the Boreas or MulRan layout (see [`crate::formats`]):
+//! [`Dataset::open`] detects which, [`Dataset::open_as`] takes it from the caller.
 //!
 //! What stops [`Dataset::open`] (an [`IoError`]) and what is only reported
 //! ([`Dataset::problems`]):
@@ -22,6 +23,12 @@
 //! of range, timestamps going backwards within the scan or from the previous scan, file
 //! name not matching row 0) are errors of that scan only: [`Dataset::stream`] yields them
 //! in place and carries on with the next scan.
+//!
+//! Boreas and MulRan folders: a missing scan folder, no scans, or a missing or malformed
+//! pose file (`applanix/radar_poses.csv`, `global_pose.csv`) is an error naming the file;
+//! scans without a pose are a warning (no gt into or out of them), pose rows without a scan
+//! a note. Their ground truth is built from the absolute poses between consecutive scans
+//! present, in our convention ([`crate::formats`]).
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -29,6 +36,7 @@ use std::path::{Path, PathBuf};
 use crossbeam_channel::{bounded, Receiver};
 
 use crate::error::{IoError, Result};
+use crate::formats::{self, AbsolutePose, DatasetFormat};
 use crate::gt::read_odometry_csv;
 use crate::polar::{write_atomically, PolarScan, DEFAULT_RANGE_RESOLUTION_M};
 use crate::se2::{Pose2, RelativePose, StampedPose, TimestampUs};
@@ -115,13 +123,30 @@ pub struct Dataset {
     gt_by_source: HashMap<TimestampUs, usize>,
     problems: Vec<Problem>,
     range_resolution: f64,
+    format: DatasetFormat,
 }
 
 impl Dataset {
     /// Opens a dataset folder, lists its scans and reads its ground truth (see the module
-    /// documentation for what is an error and what is a reported problem).
+    /// documentation for what is an error and what is a reported problem). The layout is
+    /// detected with [`DatasetFormat::detect`].
     pub fn open(root: impl AsRef<Path>) -> Result<Self> {
-        let root = root.as_ref().to_path_buf();
+        let root = root.as_ref();
+        Self::open_as(root, DatasetFormat::detect(root))
+    }
+
+    /// Opens a dataset folder in the given layout (no detection).
+    pub fn open_as(root: impl AsRef<Path>, format: DatasetFormat) -> Result<Self> {
+        match format {
+            DatasetFormat::Oxford => Self::open_oxford(root.as_ref()),
+            DatasetFormat::Boreas | DatasetFormat::Mulran => {
+                Self::open_posed(root.as_ref(), format)
+            }
+        }
+    }
+
+    fn open_oxford(root: &Path) -> Result<Self> {
+        let root = root.to_path_buf();
         let dataset_err = |path: &Path, reason: String| IoError::Dataset {
             path: path.to_path_buf(),
             reason,
@@ -183,7 +208,184 @@ impl Dataset {
             gt_by_source,
             problems,
             range_resolution: DEFAULT_RANGE_RESOLUTION_M,
+            format: DatasetFormat::Oxford,
         })
+    }
+
+    /// Opens a Boreas or MulRan folder: scans from the radar folder, gt from the absolute
+    /// poses.
+    fn open_posed(root: &Path, format: DatasetFormat) -> Result<Self> {
+        let dataset_err = |path: &Path, reason: String| IoError::Dataset {
+            path: path.to_path_buf(),
+            reason,
+        };
+        if !root.is_dir() {
+            return Err(dataset_err(root, "not a folder".into()));
+        }
+        let radar_rel = format.radar_dir();
+        let radar = root.join(radar_rel);
+        if !radar.is_dir() {
+            return Err(dataset_err(
+                root,
+                format!("no `{radar_rel}/` folder: not a {format} dataset"),
+            ));
+        }
+        let pose_rel = format.ground_truth_file();
+        let pose_path = formats::require_file(root, pose_rel, format)?;
+        let mut problems = Vec::new();
+        let (named, ignored) = list_named_pngs(&radar)?;
+        if let Some(first) = ignored.first() {
+            problems.push(Problem {
+                severity: Severity::Note,
+                path: first.clone(),
+                message: format!(
+                    "not `<integer timestamp>.png`: ignored ({} such files in `{radar_rel}/`)",
+                    ignored.len()
+                ),
+            });
+        }
+        if named.is_empty() {
+            return Err(dataset_err(
+                root,
+                format!("no scans found in `{radar_rel}/`"),
+            ));
+        }
+        // (entry, time of its pose, its pose)
+        let mut scans: Vec<(ScanEntry, TimestampUs, Option<AbsolutePose>)> = Vec::new();
+        let mut unread = Vec::new();
+        let pose_rows;
+        match format {
+            DatasetFormat::Boreas => {
+                let poses = formats::read_boreas_poses(&pose_path)?;
+                pose_rows = poses.len();
+                let by_time: HashMap<TimestampUs, AbsolutePose> =
+                    poses.into_iter().map(|p| (p.time_us, p)).collect();
+                for (name, path) in named {
+                    // keyed by row 0, as everywhere in radar-slam; the name is the middle
+                    let first = formats::peek_first_timestamp(&path).unwrap_or_else(|_| {
+                        unread.push(name);
+                        name
+                    });
+                    let pose = by_time.get(&name).copied();
+                    scans.push((
+                        ScanEntry {
+                            radar_timestamp: first,
+                            path,
+                        },
+                        name,
+                        pose,
+                    ));
+                }
+            }
+            _ => {
+                let poses = formats::read_mulran_poses(&pose_path)?;
+                pose_rows = poses.len();
+                for (name_ns, path) in named {
+                    let mid = formats::mulran_mid_timestamp(name_ns, formats::MULRAN_AZIMUTHS);
+                    let pose =
+                        formats::interpolate_mulran(&poses, mid.saturating_mul(1000)).map(|base| {
+                            let p = formats::mulran_radar_pose(base);
+                            let (s, c) = p.rotation.angle().sin_cos();
+                            AbsolutePose {
+                                time_us: mid,
+                                rotation: nalgebra::Matrix3::new(
+                                    c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0,
+                                ),
+                                translation: nalgebra::Vector3::new(
+                                    p.translation.x,
+                                    p.translation.y,
+                                    0.0,
+                                ),
+                            }
+                        });
+                    scans.push((
+                        ScanEntry {
+                            radar_timestamp: name_ns.div_euclid(1000),
+                            path,
+                        },
+                        mid,
+                        pose,
+                    ));
+                }
+            }
+        }
+        if let Some(first) = unread.first() {
+            problems.push(Problem {
+                severity: Severity::Warning,
+                path: radar.clone(),
+                message: format!(
+                    "row 0 of {} scans could not be read (first: {first}.png); they are kept under their file name and fail when decoded",
+                    unread.len()
+                ),
+            });
+        }
+        scans.sort_by_key(|(e, _, _)| e.radar_timestamp);
+        let without: Vec<&ScanEntry> = scans
+            .iter()
+            .filter(|(_, _, p)| p.is_none())
+            .map(|(e, _, _)| e)
+            .collect();
+        if let Some(first) = without.first() {
+            problems.push(Problem {
+                severity: Severity::Warning,
+                path: pose_path.clone(),
+                message: format!(
+                    "{} scans have no pose (first: {}); no gt into or out of them",
+                    without.len(),
+                    first.path.display()
+                ),
+            });
+        }
+        let with_pose = scans.len() - without.len();
+        if pose_rows > with_pose {
+            problems.push(Problem {
+                severity: Severity::Note,
+                path: pose_path.clone(),
+                message: format!(
+                    "{} of {pose_rows} pose rows are not used by a scan present",
+                    pose_rows - with_pose
+                ),
+            });
+        }
+        let gt: Vec<RelativePose> = scans
+            .windows(2)
+            .filter_map(|w| {
+                let (dst, dst_time, Some(a)) = &w[0] else {
+                    return None;
+                };
+                let (src, src_time, Some(b)) = &w[1] else {
+                    return None;
+                };
+                Some(RelativePose {
+                    source_timestamp: *src_time,
+                    destination_timestamp: *dst_time,
+                    source_radar_timestamp: src.radar_timestamp,
+                    destination_radar_timestamp: dst.radar_timestamp,
+                    pose: formats::relative_planar(a, b),
+                    covariance: None,
+                })
+            })
+            .collect();
+        let scans: Vec<ScanEntry> = scans.into_iter().map(|(e, _, _)| e).collect();
+        let mut gt_by_source = HashMap::new();
+        for (i, r) in gt.iter().enumerate() {
+            gt_by_source.entry(r.source_radar_timestamp).or_insert(i);
+        }
+        check_gt(&gt, &scans, &pose_path, &mut problems);
+        Ok(Dataset {
+            root: root.to_path_buf(),
+            range_resolution: format.range_resolution(scans[0].radar_timestamp),
+            scans,
+            ground_truth: Some(gt),
+            gt_by_source,
+            problems,
+            format,
+        })
+    }
+
+    /// The layout this dataset was read in.
+    pub fn format(&self) -> DatasetFormat {
+        self.format
     }
 
     /// The dataset folder.
@@ -218,7 +420,8 @@ impl Dataset {
         &self.problems
     }
 
-    /// Metres per range bin given to decoded scans. Default
+    /// Metres per range bin given to decoded scans. Default from the format
+    /// ([`DatasetFormat::range_resolution`] of the first scan): for Oxford
     /// [`DEFAULT_RANGE_RESOLUTION_M`] (0.0432, as the SDK).
     pub fn range_resolution(&self) -> f64 {
         self.range_resolution
@@ -321,7 +524,7 @@ impl Dataset {
                 self.scans.len()
             ))
         })?;
-        decode_entry(entry, self.range_resolution)
+        decode_entry(entry, self.range_resolution, self.format)
     }
 
     /// Streams scans in order, decoded ahead on worker threads with bounded memory.
@@ -331,13 +534,40 @@ impl Dataset {
     /// before the previous good scan's last row is an error (timestamps going backwards
     /// between scans).
     pub fn stream(&self, opts: StreamOptions) -> ScanStream {
-        ScanStream::new(self.scans.clone(), self.range_resolution, opts)
+        ScanStream::new(self.scans.clone(), self.range_resolution, self.format, opts)
     }
 }
 
-/// Decodes one dataset entry and checks its name against row 0.
-fn decode_entry(entry: &ScanEntry, range_resolution: f64) -> Result<PolarScan> {
+/// Decodes one dataset entry and checks its name against row 0 (Boreas: its key, from row 0
+/// when opening, and its name, the middle, inside the scan's time span).
+fn decode_entry(
+    entry: &ScanEntry,
+    range_resolution: f64,
+    format: DatasetFormat,
+) -> Result<PolarScan> {
+    let name = || {
+        formats::parse_png_name(&entry.path).ok_or_else(|| IoError::BadScan {
+            path: entry.path.clone(),
+            reason: "file name is not `<integer timestamp>.png`".into(),
+        })
+    };
+    if format == DatasetFormat::Mulran {
+        return formats::read_mulran_scan(&entry.path, name()?, range_resolution);
+    }
     let mut scan = PolarScan::read_png(&entry.path)?;
+    if format == DatasetFormat::Boreas {
+        let name = name()?;
+        if name < scan.first_timestamp() || name > scan.last_timestamp() {
+            return Err(IoError::BadScan {
+                path: entry.path.clone(),
+                reason: format!(
+                    "file name says {name} but the scan's rows span {} to {} (a Boreas name is the scan's middle)",
+                    scan.first_timestamp(),
+                    scan.last_timestamp()
+                ),
+            });
+        }
+    }
     scan.range_resolution = range_resolution;
     if scan.first_timestamp() != entry.radar_timestamp {
         return Err(IoError::BadScan {
@@ -374,6 +604,25 @@ fn list_pngs(radar: &Path) -> Result<(Vec<ScanEntry>, usize)> {
         }
     }
     out.sort_by_key(|s| s.radar_timestamp);
+    Ok((out, ignored))
+}
+
+/// The `<integer>.png` files of a scan folder with their number, sorted, and the other files.
+type NamedPngs = (Vec<(i64, PathBuf)>, Vec<PathBuf>);
+
+/// Lists a scan folder (see [`NamedPngs`]).
+fn list_named_pngs(dir: &Path) -> Result<NamedPngs> {
+    let mut out = Vec::new();
+    let mut ignored = Vec::new();
+    for item in std::fs::read_dir(dir).map_err(|e| IoError::io(dir, e))? {
+        let path = item.map_err(|e| IoError::io(dir, e))?.path();
+        match formats::parse_png_name(&path) {
+            Some(t) if path.is_file() => out.push((t, path)),
+            _ => ignored.push(path),
+        }
+    }
+    out.sort();
+    ignored.sort();
     Ok((out, ignored))
 }
 
@@ -563,7 +812,12 @@ pub struct ScanStream {
 }
 
 impl ScanStream {
-    fn new(scans: Vec<ScanEntry>, range_resolution: f64, opts: StreamOptions) -> Self {
+    fn new(
+        scans: Vec<ScanEntry>,
+        range_resolution: f64,
+        format: DatasetFormat,
+        opts: StreamOptions,
+    ) -> Self {
         let end = opts.end.unwrap_or(scans.len()).min(scans.len());
         let start = opts.start.min(end);
         let threads = opts.threads.max(1).min((end - start).max(1));
@@ -577,7 +831,7 @@ impl ScanStream {
                 .name(format!("scan-decode-{w}"))
                 .spawn(move || {
                     for i in (start + w..end).step_by(threads) {
-                        let result = decode_entry(&scans[i], range_resolution);
+                        let result = decode_entry(&scans[i], range_resolution, format);
                         if tx.send((i, result)).is_err() {
                             return; // the stream was dropped
                         }
