@@ -124,6 +124,8 @@ pub struct Dataset {
     problems: Vec<Problem>,
     range_resolution: f64,
     format: DatasetFormat,
+    /// MulRan: each scan's sweep time, us ([`formats::mulran_sweeps`]); empty otherwise.
+    sweeps: Vec<i64>,
 }
 
 impl Dataset {
@@ -209,6 +211,7 @@ impl Dataset {
             problems,
             range_resolution: DEFAULT_RANGE_RESOLUTION_M,
             format: DatasetFormat::Oxford,
+            sweeps: Vec::new(),
         })
     }
 
@@ -280,8 +283,11 @@ impl Dataset {
             _ => {
                 let poses = formats::read_mulran_poses(&pose_path)?;
                 pose_rows = poses.len();
-                for (name_ns, path) in named {
-                    let mid = formats::mulran_mid_timestamp(name_ns, formats::MULRAN_AZIMUTHS);
+                let names: Vec<i64> = named.iter().map(|(n, _)| *n).collect();
+                let sweeps = formats::mulran_sweeps(&names);
+                for ((name_ns, path), sweep) in named.into_iter().zip(sweeps) {
+                    let mid =
+                        formats::mulran_mid_timestamp(name_ns, formats::MULRAN_AZIMUTHS, sweep);
                     let pose =
                         formats::interpolate_mulran(&poses, mid.saturating_mul(1000)).map(|base| {
                             let p = formats::mulran_radar_pose(base);
@@ -367,6 +373,16 @@ impl Dataset {
             })
             .collect();
         let scans: Vec<ScanEntry> = scans.into_iter().map(|(e, _, _)| e).collect();
+        let sweeps = match format {
+            DatasetFormat::Mulran => {
+                let names: Vec<i64> = scans
+                    .iter()
+                    .map(|e| formats::parse_png_name(&e.path).unwrap_or_default())
+                    .collect();
+                formats::mulran_sweeps(&names)
+            }
+            _ => Vec::new(),
+        };
         let mut gt_by_source = HashMap::new();
         for (i, r) in gt.iter().enumerate() {
             gt_by_source.entry(r.source_radar_timestamp).or_insert(i);
@@ -380,6 +396,7 @@ impl Dataset {
             gt_by_source,
             problems,
             format,
+            sweeps,
         })
     }
 
@@ -524,7 +541,12 @@ impl Dataset {
                 self.scans.len()
             ))
         })?;
-        decode_entry(entry, self.range_resolution, self.format)
+        decode_entry(
+            entry,
+            self.range_resolution,
+            self.format,
+            self.sweeps.get(i).copied(),
+        )
     }
 
     /// Streams scans in order, decoded ahead on worker threads with bounded memory.
@@ -534,7 +556,13 @@ impl Dataset {
     /// before the previous good scan's last row is an error (timestamps going backwards
     /// between scans).
     pub fn stream(&self, opts: StreamOptions) -> ScanStream {
-        ScanStream::new(self.scans.clone(), self.range_resolution, self.format, opts)
+        ScanStream::new(
+            self.scans.clone(),
+            self.sweeps.clone(),
+            self.range_resolution,
+            self.format,
+            opts,
+        )
     }
 }
 
@@ -544,6 +572,7 @@ fn decode_entry(
     entry: &ScanEntry,
     range_resolution: f64,
     format: DatasetFormat,
+    sweep_us: Option<i64>,
 ) -> Result<PolarScan> {
     let name = || {
         formats::parse_png_name(&entry.path).ok_or_else(|| IoError::BadScan {
@@ -552,7 +581,8 @@ fn decode_entry(
         })
     };
     if format == DatasetFormat::Mulran {
-        return formats::read_mulran_scan(&entry.path, name()?, range_resolution);
+        let sweep = sweep_us.unwrap_or(formats::MULRAN_SWEEP_US);
+        return formats::read_mulran_scan(&entry.path, name()?, sweep, range_resolution);
     }
     let mut scan = PolarScan::read_png(&entry.path)?;
     if format == DatasetFormat::Boreas {
@@ -814,6 +844,7 @@ pub struct ScanStream {
 impl ScanStream {
     fn new(
         scans: Vec<ScanEntry>,
+        sweeps: Vec<i64>,
         range_resolution: f64,
         format: DatasetFormat,
         opts: StreamOptions,
@@ -822,16 +853,23 @@ impl ScanStream {
         let start = opts.start.min(end);
         let threads = opts.threads.max(1).min((end - start).max(1));
         let scans = std::sync::Arc::new(scans);
+        let sweeps = std::sync::Arc::new(sweeps);
         let mut queues = Vec::with_capacity(threads);
         let mut workers = Vec::with_capacity(threads);
         for w in 0..threads {
             let (tx, rx) = bounded(opts.lookahead);
             let scans = scans.clone();
+            let sweeps = sweeps.clone();
             let spawned = std::thread::Builder::new()
                 .name(format!("scan-decode-{w}"))
                 .spawn(move || {
                     for i in (start + w..end).step_by(threads) {
-                        let result = decode_entry(&scans[i], range_resolution, format);
+                        let result = decode_entry(
+                            &scans[i],
+                            range_resolution,
+                            format,
+                            sweeps.get(i).copied(),
+                        );
                         if tx.send((i, result)).is_err() {
                             return; // the stream was dropped
                         }

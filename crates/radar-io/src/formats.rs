@@ -57,8 +57,9 @@
 //! - Scans: 8-bit grey, one row per azimuth and one column per range bin, **no metadata
 //!   columns**. The reader requires [`MULRAN_AZIMUTHS`] (400) rows, gives them evenly spaced
 //!   encoder values (`round(i * 5600 / rows)`) and times from the file name:
-//!   row `i` at `t_ns / 1000 + i * 250000 / rows` us (a 4 Hz sweep starting at the name;
-//!   MulRan does not say whether the name is the start or the middle, we take the start).
+//!   row `i` at `t_ns / 1000 + i * sweep / rows` us, the sweep being the time to the next
+//!   scan, at most 250 ms (4 Hz; [`mulran_sweeps`]). MulRan does not say whether the name is
+//!   the start or the middle of the sweep; we take the start.
 //!   All rows are marked valid. 0.0596 m per bin (the CIR204-H of Boreas; MulRan's own
 //!   documentation gives no value, so this is an assumption worth checking on real data).
 //! - Poses: no header; `t_ns, r00, r01, r02, tx, r10, r11, r12, ty, r20, r21, r22, tz`, the
@@ -422,18 +423,34 @@ pub fn mulran_radar_pose(base: [f64; 3]) -> Pose2 {
     pose_from_xyyaw(base[0], base[1], base[2]) * pose_from_xyyaw(ex, ey, eyaw)
 }
 
-/// Row timestamps the MulRan reader gives a scan named `name_ns` with `rows` azimuths: row
-/// `i` at `name_ns / 1000 + i * 250000 / rows` us (rounded down).
-pub fn mulran_row_timestamps(name_ns: i64, rows: usize) -> Vec<TimestampUs> {
+/// The sweep time (us) the MulRan reader gives each scan of a sequence named `names_ns`
+/// (sorted): the time to the next scan, at most [`MULRAN_SWEEP_US`] (a longer gap is a
+/// dropped scan); the last scan takes the previous one's; a lone scan 250 ms.
+pub fn mulran_sweeps(names_ns: &[i64]) -> Vec<i64> {
+    let us: Vec<i64> = names_ns.iter().map(|n| n.div_euclid(1000)).collect();
+    let mut out: Vec<i64> = us
+        .windows(2)
+        .map(|w| (w[1] - w[0]).clamp(0, MULRAN_SWEEP_US))
+        .collect();
+    if !us.is_empty() {
+        out.push(out.last().copied().unwrap_or(MULRAN_SWEEP_US));
+    }
+    out
+}
+
+/// Row timestamps the MulRan reader gives a scan named `name_ns` with `rows` azimuths and a
+/// sweep of `sweep_us` ([`mulran_sweeps`]): row `i` at `name_ns / 1000 + i * sweep_us / rows`
+/// us (rounded down), so the last row comes before the next scan.
+pub fn mulran_row_timestamps(name_ns: i64, rows: usize, sweep_us: i64) -> Vec<TimestampUs> {
     let t0 = name_ns.div_euclid(1000);
     (0..rows as i64)
-        .map(|i| t0 + i * MULRAN_SWEEP_US / rows.max(1) as i64)
+        .map(|i| t0 + i * sweep_us / rows.max(1) as i64)
         .collect()
 }
 
-/// Mid-time (us) of a MulRan scan named `name_ns` with `rows` azimuths, as the reader times it.
-pub fn mulran_mid_timestamp(name_ns: i64, rows: usize) -> TimestampUs {
-    let t = mulran_row_timestamps(name_ns, rows);
+/// Mid-time (us) of a MulRan scan, as the reader times it ([`mulran_row_timestamps`]).
+pub fn mulran_mid_timestamp(name_ns: i64, rows: usize, sweep_us: i64) -> TimestampUs {
+    let t = mulran_row_timestamps(name_ns, rows, sweep_us);
     mid_timestamp(t[0], t[t.len() - 1])
 }
 
@@ -446,10 +463,12 @@ pub fn even_encoders(rows: usize) -> Vec<u16> {
 }
 
 /// Decodes a MulRan polar PNG (8-bit grey, rows = azimuths, columns = range bins) named
-/// `name_ns` into a scan with even azimuths and times from the name (module documentation).
+/// `name_ns` with a sweep of `sweep_us` into a scan with even azimuths and times from the
+/// name (module documentation).
 pub fn read_mulran_scan(
     path: &Path,
     name_ns: i64,
+    sweep_us: i64,
     range_resolution: f64,
 ) -> Result<crate::PolarScan> {
     let bytes = std::fs::read(path).map_err(|e| IoError::io(path, e))?;
@@ -478,7 +497,7 @@ pub fn read_mulran_scan(
         )));
     }
     let scan = crate::PolarScan {
-        timestamps: mulran_row_timestamps(name_ns, rows),
+        timestamps: mulran_row_timestamps(name_ns, rows, sweep_us),
         encoders: even_encoders(rows),
         valid_bytes: vec![crate::polar::VALID_BYTE; rows],
         power: grey.into_raw(),

@@ -162,6 +162,12 @@ pub fn write_layout(
     let mut names: Vec<i64> = Vec::new();
     let mut files = Vec::new();
     let mut oxford_listing = Vec::new();
+    let mulran_names: Vec<i64> = dataset
+        .scans()
+        .iter()
+        .map(|s| s.radar_timestamp.saturating_mul(1000))
+        .collect();
+    let sweeps = formats::mulran_sweeps(&mulran_names);
     for (i, scan) in dataset.stream(StreamOptions::default()) {
         let scan = scan?;
         let scan = if resampled {
@@ -201,7 +207,7 @@ pub fn write_layout(
                 write_atomically(&path, &mulran_png(&scan)?)?;
                 names.push(name_ns);
                 if let Some(w) = world {
-                    let mid = formats::mulran_mid_timestamp(name_ns, scan.rows());
+                    let mid = formats::mulran_mid_timestamp(name_ns, scan.rows(), sweeps[i]);
                     poses.push((mid, w));
                 }
                 path

@@ -142,7 +142,7 @@ fn mulran_forward_then_right_turn_gives_positive_x_and_positive_yaw() {
     // base_link heading west (pi), 3 m forward, then turning 0.3 rad right (clockwise)
     let mids: Vec<i64> = names
         .iter()
-        .map(|&n| formats::mulran_mid_timestamp(n, ROWS) * 1000)
+        .map(|&n| formats::mulran_mid_timestamp(n, ROWS, SWEEP_US) * 1000)
         .collect();
     let base = [(10.0, 5.0, PI), (7.0, 5.0, PI), (4.0, 5.5, PI - 0.3)];
     // pose rows around the scans (before, at the mids, after) so interpolation is exercised
