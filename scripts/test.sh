@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The project's test command (README): sets up everything on a fresh machine, then runs the suite.
-#   scripts/test.sh            Python env + cargo test --workspace
+#   scripts/test.sh            Python env + cargo test --workspace + pytest of training/
 #   scripts/test.sh --lint     also cargo fmt --check and clippy -D warnings
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -11,3 +11,10 @@ if [ "${1:-}" = "--lint" ]; then
 fi
 # Tests locate the real Oxford sample at ../shared/data/oxford (or RADAR_SLAM_OXFORD).
 cargo test --workspace --locked
+# The training package's tests (seconds; they use the radar-slam binary cargo test just built).
+# Threads limited so they share the machine; pytest's exit status is the script's.
+cd training
+XLA_FLAGS="${XLA_FLAGS:---xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1}" \
+    OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}" \
+    RADAR_SLAM_BIN="${RADAR_SLAM_BIN:-$(pwd)/../target/debug/radar-slam}" \
+    ../.venv/bin/python -m pytest -q -p no:cacheprovider

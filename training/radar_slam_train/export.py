@@ -1,0 +1,117 @@
+"""ONNX export of the mask U-Net with `onnx`'s helper API (DESIGN.md section 5).
+
+Input `scan` f32 [N, C, W, W], output `mask` f32 [N, C, W, W]; ops Pad, Conv, Relu,
+MaxPool, Resize (nearest, x2), Concat, Sigmoid, Slice; opset 17; metadata
+`radar_slam.kind=mask`, `resolution_m`, `width_px`, `representation=cartesian`,
+`trained_on`, plus `seed`, `training_steps`, `channels`, `val_loss` and `supervision`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import onnx
+from onnx import TensorProto, helper, numpy_helper
+
+from . import unet
+
+OPSET = 17
+IR_VERSION = 9
+
+
+def mask_model(params, in_channels: int, channels, width: int, metadata: dict) -> onnx.ModelProto:
+    levels = len(channels)
+    p = unet.padded_size(width, levels)
+    nodes, inits = [], []
+
+    def const(name, arr):
+        inits.append(numpy_helper.from_array(np.asarray(arr), name))
+        return name
+
+    const("pads", np.array([0, 0, 0, 0, 0, 0, p - width, p - width], np.int64))
+    nodes.append(helper.make_node("Pad", ["scan", "pads"], ["x_pad"], mode="constant"))
+
+    def conv(x, name, relu=True):
+        w = np.asarray(params[name]["w"], np.float32)
+        b = np.asarray(params[name]["b"], np.float32)
+        k = w.shape[-1]
+        pad = k // 2
+        out = f"{name}_z"
+        nodes.append(
+            helper.make_node(
+                "Conv",
+                [x, const(f"{name}.w", w), const(f"{name}.b", b)],
+                [out],
+                kernel_shape=[k, k],
+                pads=[pad, pad, pad, pad],
+            )
+        )
+        if relu:
+            nodes.append(helper.make_node("Relu", [out], [f"{name}_r"]))
+            return f"{name}_r"
+        return out
+
+    x = "x_pad"
+    skips = []
+    for lvl in range(levels):
+        if lvl > 0:
+            nodes.append(helper.make_node("MaxPool", [x], [f"pool{lvl}"], kernel_shape=[2, 2], strides=[2, 2]))
+            x = f"pool{lvl}"
+        x = conv(x, f"enc{lvl}a")
+        x = conv(x, f"enc{lvl}b")
+        skips.append(x)
+    const("scales", np.array([1.0, 1.0, 2.0, 2.0], np.float32))
+    for lvl in range(levels - 2, -1, -1):
+        nodes.append(
+            helper.make_node(
+                "Resize",
+                [x, "", "scales"],
+                [f"up{lvl}"],
+                mode="nearest",
+                coordinate_transformation_mode="asymmetric",
+                nearest_mode="floor",
+            )
+        )
+        nodes.append(helper.make_node("Concat", [f"up{lvl}", skips[lvl]], [f"cat{lvl}"], axis=1))
+        x = conv(f"cat{lvl}", f"dec{lvl}a")
+        x = conv(x, f"dec{lvl}b")
+    z = conv(x, "head", relu=False)
+    const("starts", np.array([0, 0], np.int64))
+    const("ends", np.array([width, width], np.int64))
+    const("axes", np.array([2, 3], np.int64))
+    nodes.append(helper.make_node("Slice", [z, "starts", "ends", "axes"], ["z_crop"]))
+    nodes.append(helper.make_node("Sigmoid", ["z_crop"], ["mask"]))
+    shape = ["N", in_channels, width, width]
+    graph = helper.make_graph(
+        nodes,
+        "radar_slam_mask_unet",
+        [helper.make_tensor_value_info("scan", TensorProto.FLOAT, shape)],
+        [helper.make_tensor_value_info("mask", TensorProto.FLOAT, shape)],
+        inits,
+    )
+    model = helper.make_model(
+        graph, opset_imports=[helper.make_opsetid("", OPSET)], producer_name="radar_slam_train"
+    )
+    model.ir_version = IR_VERSION
+    helper.set_model_props(model, {k: str(v) for k, v in metadata.items()})
+    onnx.checker.check_model(model)
+    return model
+
+
+def save(model: onnx.ModelProto, path: str) -> None:
+    import os
+
+    tmp = path + ".tmp"
+    onnx.save(model, tmp)
+    os.replace(tmp, path)
+
+
+def run_onnx(path_or_model, scan: np.ndarray) -> np.ndarray:
+    """The mask ONNX Runtime computes (1 thread)."""
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = 1
+    opts.inter_op_num_threads = 1
+    src = path_or_model if isinstance(path_or_model, str) else path_or_model.SerializeToString()
+    sess = ort.InferenceSession(src, opts, providers=["CPUExecutionProvider"])
+    return sess.run(["mask"], {"scan": scan.astype(np.float32)})[0]

@@ -1,0 +1,302 @@
+"""Training of the mask U-Net: pose-supervised (Masking by Moving) or directly supervised on
+the simulator's static-structure labels (the baseline), with periodic checkpoints, exact
+resume after an interruption, a validation loss on held-out pairs and ONNX export.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from . import export, unet
+from .data import DataError, Dataset, ScanCache, iterate_pairs
+from .geometry import EstimatorConfig, estimate_poses, pose_loss
+
+
+@dataclass
+class MaskTrainConfig:
+    """Every setting of a mask training run (stored in the checkpoint and the model)."""
+
+    data: list = field(default_factory=list)
+    val: list = field(default_factory=list)  # held-out datasets; empty: last val_fraction of each
+    val_fraction: float = 0.1
+    val_pairs: int = 16
+    resolution_m: float = 0.4
+    width_px: int = 251  # the dense odometry's grid: 2 round(50 / 0.4) + 1
+    min_range_m: float = 2.0
+    dual: bool = False
+    channels: tuple = (8, 16, 32)
+    supervision: str = "pose"  # pose | labels
+    max_gap: int = 4  # pairs (k - s, k), s = 1..max_gap (the odometry's keyframe spacing)
+    steps: int = 300
+    batch: int = 4
+    lr: float = 1e-3
+    seed: int = 0
+    yaw_weight: float = 1.0  # loss: dx^2 + dy^2 [m^2] + yaw_weight dyaw^2 [deg^2]
+    prior_std_m: float = 0.5
+    prior_std_deg: float = 0.5
+    checkpoint_every: int = 25
+    val_every: int = 50
+    half_shift_px: int = 12
+    half_yaw_steps: int = 6
+    beta: float = 400.0
+
+
+def estimator(cfg: MaskTrainConfig) -> EstimatorConfig:
+    return EstimatorConfig(
+        resolution_m=cfg.resolution_m,
+        half_shift_px=cfg.half_shift_px,
+        half_yaw_steps=cfg.half_yaw_steps,
+        beta=cfg.beta,
+        smoothing_px=max(0.4 / cfg.resolution_m, 0.85),
+    )
+
+
+def split_pairs(cfg: MaskTrainConfig):
+    """(train datasets + val datasets, train pairs, val pairs)."""
+    train_ds = [Dataset(p) for p in cfg.data]
+    val_ds = [Dataset(p) for p in cfg.val]
+    datasets = train_ds + val_ds
+    train, val = [], []
+    for i, d in enumerate(train_ds):
+        pairs = d.pairs(cfg.max_gap, i)
+        if not pairs:
+            raise DataError(f"{d.root}: no scan pairs with ground truth (gt/radar_odometry.csv)")
+        if cfg.val:
+            train += pairs
+        else:
+            cut = int(len(d) * (1 - cfg.val_fraction))
+            train += [p for p in pairs if p.later < cut]
+            val += [p for p in pairs if p.earlier >= cut]
+    for j, d in enumerate(val_ds):
+        val += d.pairs(1, len(train_ds) + j)
+    if not train:
+        raise DataError("no training pairs")
+    if cfg.supervision == "labels":
+        for d in datasets:
+            if not d.has_labels:
+                raise DataError(f"{d.root}: --supervision labels needs labels/ (radar-slam simulate --labels)")
+    # a fixed, spread-out subset of the held-out pairs
+    if len(val) > cfg.val_pairs:
+        idx = np.linspace(0, len(val) - 1, cfg.val_pairs).round().astype(int)
+        val = [val[i] for i in idx]
+    return datasets, train, val
+
+
+def priors_for(poses: np.ndarray, cfg: MaskTrainConfig, seed_key) -> np.ndarray:
+    """The search window's centre: gt plus Gaussian noise (a motion prior's error)."""
+    rng = np.random.default_rng(seed_key)
+    noise = rng.normal(size=poses.shape) * np.array(
+        [cfg.prior_std_m, cfg.prior_std_m, np.deg2rad(cfg.prior_std_deg)]
+    )
+    lim = np.array([0.5 * cfg.half_shift_px * cfg.resolution_m] * 2 + [np.deg2rad(0.25 * cfg.half_yaw_steps)])
+    return (poses + np.clip(noise, -lim, lim)).astype(np.float32)
+
+
+def masked_pair(params, e, l_, cfg: MaskTrainConfig):
+    """Applies the mask as the Rust odometry does: single input masks each image alone,
+    dual input masks the pair (earlier, later) together. Returns (masked e, masked l, logits)."""
+    levels = len(cfg.channels)
+    n = e.shape[0]
+    if cfg.dual:
+        z = unet.logits(params, jnp.stack([e, l_], axis=1), levels)
+        m = jax.nn.sigmoid(z)
+        return e * m[:, 0], l_ * m[:, 1], z
+    z = unet.logits(params, jnp.concatenate([e, l_])[:, None], levels)
+    m = jax.nn.sigmoid(z[:, 0])
+    return e * m[:n], l_ * m[n:], jnp.concatenate([z[:n], z[n:]], axis=1)
+
+
+def make_loss(cfg: MaskTrainConfig):
+    est = estimator(cfg)
+    disk = None
+
+    def pose_objective(params, e, l_, poses, priors):
+        em, lm, _ = masked_pair(params, e, l_, cfg)
+        return pose_loss(estimate_poses(em, lm, priors, est), poses, cfg.yaw_weight)
+
+    def label_objective(params, e, l_, le, ll):
+        nonlocal disk
+        w = cfg.width_px
+        c = w // 2
+        ii, jj = np.meshgrid(np.arange(w), np.arange(w), indexing="ij")
+        disk = jnp.asarray(((ii - c) ** 2 + (jj - c) ** 2 <= c * c).astype(np.float32))
+        _, _, z = masked_pair(params, e, l_, cfg)
+        target = jnp.stack([le, ll], axis=1)
+        bce = optax.sigmoid_binary_cross_entropy(z, target)
+        return jnp.sum(bce * disk) / (jnp.sum(disk) * z.shape[0] * z.shape[1])
+
+    return pose_objective, label_objective
+
+
+def _flatten(tree, prefix):
+    leaves = jax.tree_util.tree_leaves(tree)
+    return {f"{prefix}{i}": np.asarray(v) for i, v in enumerate(leaves)}
+
+
+def _unflatten(template, arrays, prefix):
+    treedef = jax.tree_util.tree_structure(template)
+    n = treedef.num_leaves
+    return jax.tree_util.tree_unflatten(treedef, [jnp.asarray(arrays[f"{prefix}{i}"]) for i in range(n)])
+
+
+def save_checkpoint(path, params, opt_state, step, cfg, history):
+    tmp = path + ".tmp.npz"
+    np.savez(
+        tmp,
+        step=np.array(step),
+        config=np.array(json.dumps(asdict(cfg))),
+        history=np.array(json.dumps(history)),
+        **_flatten(params, "p"),
+        **_flatten(opt_state, "o"),
+    )
+    os.replace(tmp, path)
+
+
+def _comparable(d):
+    d = dict(d)
+    d.pop("steps", None)
+    d["channels"] = list(d["channels"])
+    return d
+
+
+class Progress:
+    """A progress bar on a terminal (steps/s, ETA), plain log lines otherwise."""
+
+    def __init__(self, total, start, every=10):
+        self.total, self.start, self.every = total, start, every
+        self.t0 = time.time()
+        self.tty = sys.stderr.isatty()
+
+    def update(self, step, loss):
+        done = step + 1 - self.start
+        rate = done / max(time.time() - self.t0, 1e-9)
+        eta = (self.total - step - 1) / max(rate, 1e-9)
+        line = f"step {step + 1}/{self.total}  loss {loss:.4f}  {rate:.2f} steps/s  ETA {eta:.0f} s"
+        if self.tty:
+            frac = (step + 1) / self.total
+            bar = "#" * int(30 * frac)
+            print(f"\r[{bar:<30}] {line}", end="", file=sys.stderr, flush=True)
+        elif (step + 1) % self.every == 0 or step + 1 == self.total:
+            print(line, file=sys.stderr, flush=True)
+
+    def log(self, msg):
+        print(("\n" if self.tty else "") + msg, file=sys.stderr, flush=True)
+
+
+def train_mask(cfg: MaskTrainConfig, out: str, checkpoint: str | None = None, resume: bool = True):
+    """Trains, checkpointing to `checkpoint` (default `<out>.ckpt.npz`), resuming from it when
+    present, and exports `out` (ONNX). Returns the history dict."""
+    checkpoint = checkpoint or out + ".ckpt.npz"
+    datasets, train_pairs, val_pairs = split_pairs(cfg)
+    labels = cfg.supervision == "labels"
+    if cfg.supervision not in ("pose", "labels"):
+        raise ValueError(f"supervision {cfg.supervision!r}: expected pose or labels")
+    cache = ScanCache(datasets, cfg.resolution_m, cfg.width_px, capacity=max(64, 4 * cfg.batch), min_range_m=cfg.min_range_m)
+    c_in = 2 if cfg.dual else 1
+    params = unet.init_params(jax.random.PRNGKey(cfg.seed), c_in, cfg.channels)
+    opt = optax.adam(cfg.lr)
+    opt_state = opt.init(params)
+    start = 0
+    history = {"train": [], "val": [], "val_raw": None, "seconds": 0.0}
+    if resume and os.path.isfile(checkpoint):
+        ck = np.load(checkpoint)
+        saved = json.loads(str(ck["config"]))
+        if _comparable(saved) != _comparable(asdict(cfg)):
+            raise ValueError(f"{checkpoint}: saved with other settings; remove it or use the same ones")
+        params = _unflatten(params, ck, "p")
+        opt_state = _unflatten(opt_state, ck, "o")
+        start = int(ck["step"])
+        history = json.loads(str(ck["history"]))
+    pose_obj, label_obj = make_loss(cfg)
+    objective = label_obj if labels else pose_obj
+
+    @jax.jit
+    def step_fn(params, opt_state, *batch):
+        loss, grads = jax.value_and_grad(objective)(params, *batch)
+        updates, opt_state = opt.update(grads, opt_state, params)
+        return optax.apply_updates(params, updates), opt_state, loss
+
+    est = estimator(cfg)
+
+    @jax.jit
+    def val_pose(params, e, l_, poses, priors):
+        em, lm, _ = masked_pair(params, e, l_, cfg)
+        return pose_loss(estimate_poses(em, lm, priors, est), poses, cfg.yaw_weight)
+
+    @jax.jit
+    def raw_pose(e, l_, poses, priors):
+        return pose_loss(estimate_poses(e, l_, priors, est), poses, cfg.yaw_weight)
+
+    def validate(fn):
+        if not val_pairs:
+            return None
+        total = 0.0
+        for i in range(0, len(val_pairs), cfg.batch):
+            chunk = val_pairs[i : i + cfg.batch]
+            e, l_, poses = cache.batch(chunk)
+            pri = priors_for(poses, cfg, [cfg.seed, 10**9 + i])
+            total += float(fn(e, l_, poses, pri)) * len(chunk)
+        return total / len(val_pairs)
+
+    prog = Progress(cfg.steps, start)
+    prog.log(
+        f"training a {'dual' if cfg.dual else 'single'}-input mask ({cfg.supervision} supervision, "
+        f"channels {list(cfg.channels)}, {unet.count(params)} parameters) on {len(train_pairs)} pairs, "
+        f"{len(val_pairs)} held out; steps {start}..{cfg.steps}, checkpoint {checkpoint}"
+    )
+    if history["val_raw"] is None and val_pairs:
+        history["val_raw"] = validate(raw_pose)
+        prog.log(f"validation pose loss with the raw power (no mask): {history['val_raw']:.4f}")
+    t0 = time.time()
+    seconds0 = history["seconds"]
+    for step, pairs in iterate_pairs(train_pairs, cfg.seed, start, cfg.batch):
+        if step >= cfg.steps:
+            break
+        if labels:
+            e, l_, poses, le, ll = cache.batch(pairs, labels=True)
+            batch = (e, l_, le, ll)
+        else:
+            e, l_, poses = cache.batch(pairs)
+            batch = (e, l_, poses, priors_for(poses, cfg, [cfg.seed, step]))
+        params, opt_state, loss = step_fn(params, opt_state, *batch)
+        history["train"].append([step + 1, float(loss)])
+        prog.update(step, float(loss))
+        done = step + 1
+        if done % cfg.val_every == 0 or done == cfg.steps:
+            v = validate(lambda *b: val_pose(params, *b))
+            if v is not None:
+                history["val"].append([done, v])
+                prog.log(f"step {done}: validation pose loss {v:.4f} (raw power {history['val_raw']:.4f})")
+        if done % cfg.checkpoint_every == 0 or done == cfg.steps:
+            history["seconds"] = seconds0 + time.time() - t0
+            save_checkpoint(checkpoint, params, opt_state, done, cfg, history)
+    history["seconds"] = seconds0 + time.time() - t0
+    final_val = history["val"][-1][1] if history["val"] else None
+    names = ", ".join(os.path.basename(os.path.normpath(p)) for p in cfg.data)
+    meta = {
+        "radar_slam.kind": "mask",
+        "resolution_m": repr(float(cfg.resolution_m)),
+        "width_px": str(cfg.width_px),
+        "representation": "cartesian",
+        "trained_on": f"{len(train_pairs)} scan pairs of {names} ({cfg.supervision} supervision)",
+        "seed": str(cfg.seed),
+        "supervision": cfg.supervision,
+        "inputs": "dual" if cfg.dual else "single",
+        "channels": ",".join(str(c) for c in cfg.channels),
+        "training_steps": str(cfg.steps),
+        "val_loss": "" if final_val is None else f"{final_val:.6g}",
+        "val_loss_raw": "" if history["val_raw"] is None else f"{history['val_raw']:.6g}",
+    }
+    model = export.mask_model(jax.device_get(params), c_in, cfg.channels, cfg.width_px, meta)
+    export.save(model, out)
+    prog.log(f"wrote {out} ({os.path.getsize(out)} bytes) after {history['seconds']:.0f} s of training")
+    return history, params
