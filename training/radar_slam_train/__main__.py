@@ -36,16 +36,31 @@ def main(argv=None) -> int:
     m.add_argument("--checkpoint-every", type=int, default=25)
     m.add_argument("--val-every", type=int, default=50)
     m.add_argument("--val-pairs", type=int, default=16)
+    m.add_argument("--cache-dir", default="", help="keep converted images here as float16 .npy (faster epochs)")
     r = sub.add_parser("reference", help="write a mask model's reference output on real scans (for the Rust load test)")
     r.add_argument("model", help="the .onnx mask model")
     r.add_argument("--scan", nargs="+", required=True, help="polar PNG(s): one per input channel")
     r.add_argument("--out", required=True, help="JSON file to write")
     r.add_argument("--stride", type=int, default=10)
+    ev = sub.add_parser("evaluate", help="the experiment table: radar-slam odometry + eval per dataset and mask")
+    ev.add_argument("--bin", default="target/debug/radar-slam", help="the radar-slam binary")
+    ev.add_argument("--data", nargs="+", required=True, help="held-out datasets")
+    ev.add_argument("--mask", nargs="+", default=["raw", "classical"], help="raw, classical or .onnx models")
+    ev.add_argument("--json", help="also write the rows as JSON here")
     args = parser.parse_args(argv)
     _threads()
     from .data import DataError
     from .train import MaskTrainConfig, train_mask
 
+    if args.command == "evaluate":
+        from .evaluate import evaluate
+
+        try:
+            print(evaluate(args.bin, args.data, args.mask, args.json))
+        except RuntimeError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 1
+        return 0
     if args.command == "reference":
         from .reference import write_reference
 
@@ -69,6 +84,7 @@ def main(argv=None) -> int:
             checkpoint_every=args.checkpoint_every,
             val_every=args.val_every,
             val_pairs=args.val_pairs,
+            cache_dir=args.cache_dir,
         )
         try:
             train_mask(cfg, args.out, args.checkpoint, resume=not args.no_resume)

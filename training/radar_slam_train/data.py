@@ -25,6 +25,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+import zlib
 from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Iterator, Sequence
@@ -285,8 +286,20 @@ class Dataset:
 class ScanCache:
     """Bounded LRU of converted Cartesian images (and label targets), keyed by (dataset, k)."""
 
-    def __init__(self, datasets: Sequence[Dataset], resolution: float, width: int, capacity: int = 64, min_range_m: float = 2.0):
+    def __init__(
+        self,
+        datasets: Sequence[Dataset],
+        resolution: float,
+        width: int,
+        capacity: int = 64,
+        min_range_m: float = 2.0,
+        disk_dir: str | None = None,
+    ):
+        """`disk_dir`: optionally also keep every converted image as a float16 .npy there
+        (decoding a 3768-bin PNG costs ~60 ms, reading the .npy well under 1 ms); memory
+        stays bounded by `capacity` either way."""
         self.datasets = list(datasets)
+        self.disk_dir = disk_dir
         self.resolution = resolution
         self.width = width
         self.capacity = capacity
@@ -305,6 +318,15 @@ class ScanCache:
             self._cache.move_to_end(key)
             return self._cache[key]
         ds = self.datasets[d]
+        disk = None
+        if self.disk_dir:
+            tag = f"{os.path.basename(os.path.normpath(ds.root))}-{zlib.crc32(os.path.abspath(ds.root).encode()):08x}"
+            name = f"{ds.timestamps[k]}{'_labels' if labels else ''}_{self.resolution}_{self.width}.npy"
+            disk = os.path.join(self.disk_dir, tag, name)
+            if os.path.isfile(disk):
+                img = np.load(disk).astype(np.float32)
+                self._remember(key, img)
+                return img
         scan = ds.read(k)
         grid = self._grid_for(scan)
         if labels:
@@ -316,10 +338,18 @@ class ScanCache:
             img = grid.convert((lab == 1).astype(np.float32))
         else:
             img = grid.convert(scan.power.astype(np.float32) / np.float32(255.0))
+        if disk:
+            os.makedirs(os.path.dirname(disk), exist_ok=True)
+            img = img.astype(np.float16).astype(np.float32)  # the same values from disk or not
+            np.save(disk + ".tmp.npy", img.astype(np.float16))
+            os.replace(disk + ".tmp.npy", disk)
+        self._remember(key, img)
+        return img
+
+    def _remember(self, key, img):
         self._cache[key] = img
         if len(self._cache) > self.capacity:
             self._cache.popitem(last=False)
-        return img
 
     def batch(self, pairs: Sequence[Pair], labels: bool = False):
         """(earlier [B,W,W], later [B,W,W], poses [B,3]) float32; with labels, the static

@@ -48,6 +48,7 @@ class MaskTrainConfig:
     half_shift_px: int = 12
     half_yaw_steps: int = 6
     beta: float = 400.0
+    cache_dir: str = ""  # optional disk cache of converted images (not part of the result)
 
 
 def estimator(cfg: MaskTrainConfig) -> EstimatorConfig:
@@ -164,6 +165,7 @@ def save_checkpoint(path, params, opt_state, step, cfg, history):
 def _comparable(d):
     d = dict(d)
     d.pop("steps", None)
+    d.pop("cache_dir", None)
     d["channels"] = list(d["channels"])
     return d
 
@@ -200,7 +202,7 @@ def train_mask(cfg: MaskTrainConfig, out: str, checkpoint: str | None = None, re
     labels = cfg.supervision == "labels"
     if cfg.supervision not in ("pose", "labels"):
         raise ValueError(f"supervision {cfg.supervision!r}: expected pose or labels")
-    cache = ScanCache(datasets, cfg.resolution_m, cfg.width_px, capacity=max(64, 4 * cfg.batch), min_range_m=cfg.min_range_m)
+    cache = ScanCache(datasets, cfg.resolution_m, cfg.width_px, capacity=max(64, 4 * cfg.batch), min_range_m=cfg.min_range_m, disk_dir=cfg.cache_dir or None)
     c_in = 2 if cfg.dual else 1
     params = unet.init_params(jax.random.PRNGKey(cfg.seed), c_in, cfg.channels)
     opt = optax.adam(cfg.lr)
