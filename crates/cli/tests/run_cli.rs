@@ -258,6 +258,11 @@ fn the_mcap_opens_in_python_with_the_expected_channels_and_counts() {
         ("/slam/pose", "foxglove.PoseInFrame", Some(n)),
         ("/slam/odometry_pose", "foxglove.PoseInFrame", Some(n)),
         ("/radar/keypoints", "foxglove.PointCloud", Some(n)),
+        (
+            "/slam/odometry_health",
+            "radar_slam.OdometryHealth",
+            Some(n),
+        ),
         ("/slam/trajectory", "foxglove.PosesInFrame", None),
         ("/slam/loop_closures", "foxglove.SceneUpdate", None),
     ];

@@ -13,6 +13,7 @@ use crate::error::{KeypointError, Result};
 use crate::frame::Frame;
 use crate::grid::CartesianGeometry;
 use crate::learned::LearnedDetector;
+use crate::loop_closure::{LoopCloser, LoopClosureConfig};
 use crate::motion::ScanTiming;
 use crate::pose::FitQuality;
 use crate::register::{register_with_timing, Registration, RegistrationConfig};
@@ -53,6 +54,12 @@ pub struct KeypointOdometryConfig {
     /// Compensate motion distortion with the row timestamps (constant velocity), so poses
     /// refer to the scans' mid-times. Default true.
     pub motion_compensation: bool,
+    /// When the local search fails (a retry was needed: a rotation beyond its reach, e.g.
+    /// a pivot) or has no motion prior yet (the first pair), also register the pair at any
+    /// rotation (the loop-closure registration: Hough
+    /// vote over the full yaw range, then the verified fit) before falling back to the
+    /// motion prior. Default true (classical front end only).
+    pub any_rotation_fallback: bool,
 }
 
 impl Default for KeypointOdometryConfig {
@@ -71,6 +78,7 @@ impl Default for KeypointOdometryConfig {
             constant_velocity_prior: true,
             retry_radius_m: 8.0,
             motion_compensation: true,
+            any_rotation_fallback: true,
         }
     }
 }
@@ -118,6 +126,9 @@ pub struct OdometryStats {
     /// Registrations that failed even after the retry: the motion prior was returned, with
     /// a large covariance.
     pub failures: usize,
+    /// Registrations whose local search failed and whose pose came from the any-rotation
+    /// registration (it failed the retry too, or explained more matches).
+    pub recoveries: usize,
 }
 
 /// The previous scan, kept as the next registration's destination.
@@ -141,6 +152,8 @@ pub struct KeypointOdometry {
     velocity: Pose2,
     last_quality: Option<FitQuality>,
     stats: OdometryStats,
+    /// The any-rotation registration (classical front end with the fallback on).
+    closer: Option<LoopCloser>,
 }
 
 impl KeypointOdometry {
@@ -171,7 +184,17 @@ impl KeypointOdometry {
                 config.classical.clone(),
             )?),
         };
+        let closer = match (&front, config.any_rotation_fallback) {
+            (FrontEnd::Classical(_), true) => Some(LoopCloser::new(LoopClosureConfig {
+                resolution_m: config.resolution_m,
+                width_px: config.width_px,
+                classical: config.classical.clone(),
+                ..LoopClosureConfig::default()
+            })?),
+            _ => None,
+        };
         Ok(Self {
+            closer,
             config,
             front,
             grid: None,
@@ -213,7 +236,8 @@ impl KeypointOdometry {
     /// Processes the next scan: `Ok(None)` for the first, then `T_{k-1,k}` with covariance.
     ///
     /// A registration that fails its quality checks is retried from identity with a wider
-    /// search; if that fails too, the motion prior is returned with a covariance of 1 m and
+    /// search, then at any rotation (`any_rotation_fallback`); if that fails too, the
+    /// motion prior is returned with a covariance of 1 m and
     /// 0.3 rad standard deviation (counted in [`stats`](Self::stats)).
     pub fn process(&mut self, scan: &PolarScan) -> Result<Option<RelativePose>> {
         scan.validate(std::path::Path::new("<keypoint odometry input>"))?;
@@ -247,7 +271,8 @@ impl KeypointOdometry {
         };
         let timing = current.timing.as_ref().zip(previous.timing.as_ref());
         let mut reg = register_with_timing(&current.frame, &previous.frame, &prior, cfg, timing)?;
-        if !reg.accepted {
+        let retried = !reg.accepted;
+        if retried {
             self.stats.retries += 1;
             let mut wide = self.config.registration.clone();
             wide.search_radii_m.insert(0, self.config.retry_radius_m);
@@ -260,6 +285,30 @@ impl KeypointOdometry {
             )?;
             if retry.accepted || retry.quality.inlier_weight > reg.quality.inlier_weight {
                 reg = retry;
+            }
+        }
+        // the local search failed (a retry was needed), or had no motion prior to start from
+        // (its small rotation is an assumption): the any-rotation registration wins when the
+        // local one failed or when it explains more of the matches
+        if retried || !tracking {
+            if let Some(m) = self
+                .closer
+                .as_ref()
+                .and_then(|c| c.register_frames(&previous.frame, &current.frame).ok())
+                .filter(|m| !reg.accepted || m.inlier_weight > reg.quality.inlier_weight)
+            {
+                self.stats.recoveries += 1;
+                reg = Registration {
+                    pose: m.pose,
+                    covariance: m.covariance,
+                    quality: FitQuality {
+                        inliers: m.inliers,
+                        inlier_weight: m.inlier_weight,
+                        residual_m: m.residual_m,
+                        ..reg.quality
+                    },
+                    accepted: true,
+                };
             }
         }
         if !reg.accepted {

@@ -643,7 +643,7 @@ fn circular_tukey(w: usize, taper: f64) -> Vec<f32> {
 
 /// `J(q) = I(R(yaw)^T q)` about the sensor pixel (bilinear, 0 outside): the image of a frame
 /// rotated by `-yaw`. For `I_b(p) = I_a(R p + t)`, `J(q) = I_a(q + t)`.
-fn rotate_about_centre(image: &[f32], w: usize, yaw: f64) -> Vec<f32> {
+pub(crate) fn rotate_about_centre(image: &[f32], w: usize, yaw: f64) -> Vec<f32> {
     let c = (w as f64 - 1.0) / 2.0;
     let (s, co) = yaw.sin_cos();
     let mut out = vec![0.0f32; w * w];

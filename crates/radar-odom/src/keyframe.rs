@@ -165,6 +165,13 @@ impl KeyframeTrack {
         far
     }
 
+    /// Scan k is unusable (it is neither matched nor a keyframe candidate): `T_{kf,k}` is
+    /// `T_{kf,k-1}` advanced by its predicted `step`, so the next scan's increment is still
+    /// relative to scan k.
+    pub(crate) fn skip(&mut self, step: &Pose2) {
+        self.previous_in_keyframe *= step;
+    }
+
     /// The previous scan is the keyframe.
     pub(crate) fn restart(&mut self) {
         *self = Self::default();

@@ -20,6 +20,7 @@ mod disk;
 pub mod error;
 mod fft2;
 pub mod fourier_mellin;
+pub mod health;
 pub mod keyframe;
 pub mod learned;
 pub mod mask;
@@ -33,6 +34,7 @@ pub use calibration::{
     calibrate_beta_cov, mahalanobis_squared, BetaGrid, CalibrationFrame, CalibrationReport,
 };
 pub use error::OdomError;
+pub use health::{FrameHealth, HealthConfig, HealthReason, Verdict};
 pub use keyframe::{KeyframeConfig, KeyframeMatch};
 pub use learned::LearnedMask;
 pub use mask::{CfarConfig, ClassicalMaskConfig, ImageMask, MaskConfig};

@@ -122,6 +122,12 @@ impl Velocity {
         self.vx.hypot(self.vy)
     }
 
+    /// Whether the twist is finite and within `config`'s speed and yaw-rate limits (what
+    /// a vehicle can do; a failed match can give far more).
+    pub fn is_plausible(&self, config: &MotionCompensationConfig) -> bool {
+        self.check(config).is_ok()
+    }
+
     fn check(&self, config: &MotionCompensationConfig) -> Result<(), MotionError> {
         let finite = self.vx.is_finite() && self.vy.is_finite() && self.yaw_rate.is_finite();
         if !finite

@@ -10,14 +10,18 @@ use serde::{Deserialize, Serialize};
 
 use crate::cartesian::PolarToCartesian;
 use crate::error::OdomError;
+use crate::fourier_mellin::FourierMellin;
+use crate::health::{FrameHealth, HealthConfig, ScanCheck};
 use crate::keyframe::{KeyframeConfig, KeyframeMatch, KeyframeTrack};
 use crate::learned::LearnedMask;
 use crate::mask::{apply_polar_mask, kept_bins, ImageMask, MaskConfig};
 use crate::matcher::{DenseMatcher, MatchResult, MatcherConfig};
 use crate::motion::{MotionCompensatedGrid, MotionCompensationConfig, Velocity};
 
+mod recovery;
+
 /// Configuration of [`DenseOdometry`] (TOML sections `[matcher]`, `[mask]`,
-/// `[motion_compensation]`, `[keyframe]`).
+/// `[motion_compensation]`, `[keyframe]`, `[health]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DenseOdometryConfig {
@@ -43,6 +47,9 @@ pub struct DenseOdometryConfig {
     /// Frame-to-keyframe matching (TOML section `[keyframe]`, default on: a keyframe 6 m,
     /// 5 deg or 8 scans back; see [`KeyframeConfig`]).
     pub keyframe: KeyframeConfig,
+    /// Per-frame health checks and recovery (TOML section `[health]`, default on; see
+    /// [`HealthConfig`] and [`crate::health`]).
+    pub health: HealthConfig,
 }
 
 impl Default for DenseOdometryConfig {
@@ -54,6 +61,7 @@ impl Default for DenseOdometryConfig {
             constant_velocity_prior: true,
             motion_compensation: Some(MotionCompensationConfig::default()),
             keyframe: KeyframeConfig::default(),
+            health: HealthConfig::default(),
         }
     }
 }
@@ -75,6 +83,7 @@ impl DenseOdometryConfig {
     pub fn validate(&self) -> Result<(), OdomError> {
         self.matcher.validate()?;
         self.keyframe.validate()?;
+        self.health.validate()?;
         if !(self.min_range_m.is_finite() && self.min_range_m >= 0.0) {
             return Err(OdomError::Config(format!(
                 "min_range_m = {} must be >= 0",
@@ -127,6 +136,15 @@ pub struct DenseOdometry {
     pair_previous: Array2<f32>,
     pair_earlier: Array2<f32>,
     pair_pending: Array2<f32>,
+    /// Scan-level health checks (keeps the previous scan's fingerprint).
+    scan_check: ScanCheck,
+    /// Health of the last scan processed.
+    health: Option<FrameHealth>,
+    /// `T_{u,k-1}`: the previous scan in the frame of the last usable scan `u` (whose
+    /// image is the consecutive reference); identity unless unusable scans came between.
+    bridge: Pose2,
+    /// Any-rotation registration for the wide search, built on first use.
+    wide: Option<FourierMellin>,
 }
 
 impl DenseOdometry {
@@ -195,6 +213,10 @@ impl DenseOdometry {
             pair_previous: Array2::zeros(pair),
             pair_earlier: Array2::zeros(pair),
             pair_pending: Array2::zeros(pair),
+            scan_check: ScanCheck::default(),
+            health: None,
+            bridge: Pose2::identity(),
+            wide: None,
         })
     }
 
@@ -228,6 +250,15 @@ impl DenseOdometry {
         self.last_match = None;
         self.keyframe.restart();
         self.last_keyframe_match = None;
+        self.scan_check.reset();
+        self.health = None;
+        self.bridge = Pose2::identity();
+    }
+
+    /// Health of the last scan processed (`None` before the first): `ok`, or why its
+    /// estimate is doubtful or failed (see [`crate::health`]).
+    pub fn last_health(&self) -> Option<FrameHealth> {
+        self.health
     }
 
     /// The last match's keyframe geometry (`None` when scans are matched consecutively):
@@ -261,9 +292,17 @@ impl DenseOdometry {
             // the same masked bins as the plain path (so both see the same returns),
             // box-averaged along range over one pixel (the compensated conversion samples
             // bins bilinearly)
+            // an implausible velocity (a failed match) compensates nothing rather than
+            // folding the image or refusing the scan
             let velocity = match self.last_motion {
                 Some((p, dt)) if dt > 0 => Velocity::from_relative_pose(&p, dt as f64 * 1e-6),
                 _ => Velocity::zero(),
+            };
+            let limits = self.config.motion_compensation.unwrap_or_default();
+            let velocity = if velocity.is_plausible(&limits) {
+                velocity
+            } else {
+                Velocity::zero()
             };
             let bins = grid.used_bins().min(scan.bins);
             self.polar_full.resize(scan.rows() * bins, 0.0);
@@ -308,15 +347,22 @@ impl DenseOdometry {
     }
 
     /// Processes the next scan (time order). The first scan (or the first after
-    /// [`Self::reset`]) gives `Ok(None)`; every later one `T_{k-1,k}` with covariance.
+    /// [`Self::reset`]) gives `Ok(None)`; every later one `T_{k-1,k}` with covariance, and
+    /// [`Self::last_health`] says how far to trust it. An unusable scan (blank, saturated,
+    /// frozen, too few returns) gets the constant-velocity prediction with the covariance of
+    /// [`HealthConfig::predicted_covariance`] and never becomes the reference; a doubtful
+    /// match is redone with the wide search (see [`crate::health`]).
     /// On error the previous scan stays the reference.
     pub fn process(&mut self, scan: &PolarScan) -> Result<Option<RelativePose>, OdomError> {
+        let scan_health = self.scan_check.check(&self.config.health, scan);
         self.prepare(scan)?;
+        let scan_health = scan_health.or_else(|| self.returns_check());
         let stamp = Stamp {
             first: scan.first_timestamp(),
             mid: scan.mid_timestamp(),
         };
         let Some(prev) = self.previous else {
+            // the first scan is the reference even when unusable (there is nothing else)
             if self.dual() {
                 self.pair_previous.assign(&self.image);
             } else {
@@ -324,23 +370,50 @@ impl DenseOdometry {
                 self.previous_image.assign(&self.image);
                 self.keyframe.restart();
             }
+            self.bridge = Pose2::identity();
             self.previous = Some(stamp);
+            self.health = Some(scan_health.unwrap_or(FrameHealth::OK));
             return Ok(None);
         };
         let dt = stamp.mid - prev.mid;
-        let prior = if self.config.constant_velocity_prior {
-            self.last_motion.map(|(p, last_dt)| {
-                let ratio = if last_dt > 0 && dt > 0 {
-                    dt as f64 / last_dt as f64
-                } else {
-                    1.0
-                };
-                Pose2::new(p.translation.vector * ratio, p.rotation.angle() * ratio)
-            })
-        } else {
-            None
-        };
+        let prior = self.predicted_step(dt);
         self.last_keyframe_match = None;
+        let (pose, covariance, health) = match scan_health.filter(|h| h.reason.unusable_scan()) {
+            Some(h) => {
+                let (pose, covariance) = self.skip_unusable(prior);
+                self.last_match = None;
+                (pose, covariance, h)
+            }
+            None => {
+                let m = self.match_usable(prior.as_ref())?;
+                let (m, health) = self.assess(m, prior, dt)?;
+                // scan k is the consecutive reference of the next match
+                self.previous_image.assign(&self.image);
+                self.bridge = Pose2::identity();
+                let health = health.worst(scan_health.unwrap_or(FrameHealth::OK));
+                let (pose, covariance) = (m.pose, m.covariance);
+                self.last_match = Some(m);
+                (pose, covariance, health)
+            }
+        };
+        self.previous = Some(stamp);
+        // the motion prior and compensation only ever carry a plausible velocity
+        self.last_motion = self.plausible(&pose, dt).then_some((pose, dt));
+        self.health = Some(health);
+        Ok(Some(RelativePose {
+            source_timestamp: stamp.mid,
+            destination_timestamp: prev.mid,
+            source_radar_timestamp: stamp.first,
+            destination_radar_timestamp: prev.first,
+            pose,
+            covariance: Some(covariance),
+        }))
+    }
+
+    /// Matches the usable scan k (in [`Self::last_image`]) against its reference, giving
+    /// `T_{k-1,k}`; `step` is the predicted `T_{k-1,k}`.
+    fn match_usable(&mut self, step: Option<&Pose2>) -> Result<MatchResult, OdomError> {
+        let bridged = self.bridged(step);
         let m = match self.image_mask.as_mut().filter(|m| m.inputs() == 2) {
             Some(mask) => {
                 // mask the pair together, then match it; the unmasked image is kept for
@@ -350,29 +423,22 @@ impl DenseOdometry {
                 mask.apply_pair(&mut self.pair_earlier, &mut self.image)?;
                 let m =
                     self.matcher
-                        .match_images(&self.pair_earlier, &self.image, prior.as_ref())?;
+                        .match_images(&self.pair_earlier, &self.image, bridged.as_ref())?;
                 std::mem::swap(&mut self.pair_previous, &mut self.pair_pending);
-                m
+                self.unbridge(m)
             }
-            None if self.config.keyframe.enabled => self.match_keyframe(prior.as_ref())?,
-            None => self.matcher.match_next(&self.image, prior.as_ref())?,
+            None if self.config.keyframe.enabled => return self.match_keyframe(step),
+            None => {
+                let m = self.matcher.match_next(&self.image, bridged.as_ref())?;
+                self.unbridge(m)
+            }
         };
-        self.previous = Some(stamp);
-        self.last_motion = Some((m.pose, dt));
-        self.last_match = Some(m);
-        Ok(Some(RelativePose {
-            source_timestamp: stamp.mid,
-            destination_timestamp: prev.mid,
-            source_radar_timestamp: stamp.first,
-            destination_radar_timestamp: prev.first,
-            pose: m.pose,
-            covariance: Some(m.covariance),
-        }))
+        Ok(m)
     }
 
     /// Matches [`Self::last_image`] against the keyframe and returns `T_{k-1,k}` with its
     /// covariance; a match outside the gate of the `step` prediction is redone against the
-    /// previous scan. Scan k becomes the keyframe when it is far enough from it.
+    /// previous (usable) scan. Scan k becomes the keyframe when it is far enough from it.
     fn match_keyframe(&mut self, step: Option<&Pose2>) -> Result<MatchResult, OdomError> {
         let cfg = self.config.keyframe;
         let prior = self.keyframe.prior(step);
@@ -396,18 +462,19 @@ impl DenseOdometry {
                 ..m
             }
         } else {
-            // a failed keyframe match: the consecutive match, and scan k is the keyframe
+            // a failed keyframe match: the consecutive match (against the last usable
+            // scan), and scan k is the keyframe
             self.keyframe.restart();
-            let m = self
-                .matcher
-                .match_images(&self.previous_image, &self.image, step)?;
+            let bridged = self.bridged(step);
+            let m =
+                self.matcher
+                    .match_images(&self.previous_image, &self.image, bridged.as_ref())?;
             self.last_keyframe_match = Some(KeyframeMatch {
                 in_keyframe: m.pose,
-                previous_in_keyframe: Pose2::identity(),
+                previous_in_keyframe: self.bridge,
             });
-            m
+            self.unbridge(m)
         };
-        self.previous_image.assign(&self.image);
         Ok(result)
     }
 }

@@ -19,6 +19,12 @@ pub trait Odometry: Send {
     fn keypoints(&self) -> Vec<([f64; 2], f32)> {
         Vec::new()
     }
+
+    /// Health of the last processed scan's estimate (radar-odom's verdict and reason);
+    /// `None` when the method does not judge its estimates (then taken as `ok`).
+    fn health(&self) -> Option<radar_odom::FrameHealth> {
+        None
+    }
 }
 
 /// A keyframe's description for loop closure.

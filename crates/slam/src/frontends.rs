@@ -85,6 +85,10 @@ impl Odometry for Dense {
             .process(scan)
             .map_err(|e| SlamError::Odometry(e.to_string()))
     }
+
+    fn health(&self) -> Option<radar_odom::FrameHealth> {
+        self.0.last_health()
+    }
 }
 
 /// The odometry `config.odometry` selects.

@@ -19,14 +19,34 @@ use crate::components::{Odometry, PlaceDescription, PlaceRecognition, Registrati
 use crate::frontends::PlaceRecognitionConfig;
 use crate::{Result, SlamConfig, SlamError};
 
-/// Keypoint odometry (radar-keypoints).
-struct Keypoint(radar_keypoints::odometry::KeypointOdometry);
+/// Keypoint odometry (radar-keypoints) and the health of its last estimate.
+struct Keypoint(
+    radar_keypoints::odometry::KeypointOdometry,
+    Option<radar_odom::FrameHealth>,
+);
 
 impl Odometry for Keypoint {
     fn process(&mut self, scan: &PolarScan) -> Result<Option<RelativePose>> {
-        self.0
+        use radar_odom::{FrameHealth, HealthReason};
+        let before = self.0.stats();
+        let r = self
+            .0
             .process(scan)
-            .map_err(|e| SlamError::Odometry(e.to_string()))
+            .map_err(|e| SlamError::Odometry(e.to_string()))?;
+        let after = self.0.stats();
+        // a failure returns the motion prior; a recovery came from the any-rotation search
+        self.1 = Some(if after.failures > before.failures {
+            FrameHealth::failed(HealthReason::WeakPeak)
+        } else if after.recoveries > before.recoveries {
+            FrameHealth::doubtful(HealthReason::Recovered)
+        } else {
+            FrameHealth::OK
+        });
+        Ok(r)
+    }
+
+    fn health(&self) -> Option<radar_odom::FrameHealth> {
+        self.1
     }
 }
 
@@ -34,7 +54,7 @@ impl Odometry for Keypoint {
 pub(crate) fn build_odometry(config: &SlamConfig) -> Result<Box<dyn Odometry>> {
     let odom = radar_keypoints::odometry::KeypointOdometry::new(config.odometry.keypoints.clone())
         .map_err(|e| SlamError::Config(format!("odometry.keypoints: {e}")))?;
-    Ok(Box::new(Keypoint(odom)))
+    Ok(Box::new(Keypoint(odom, None)))
 }
 
 /// Place embeddings and any-rotation registration from radar-keypoints.

@@ -192,6 +192,8 @@ impl Slam {
         }
         let started = Instant::now();
         let relative = self.odometry.process(&scan)?;
+        let health = self.odometry.health();
+        let usable = health.is_none_or(|h| h.verdict != radar_odom::Verdict::Failed);
         self.stats.odometry_s += started.elapsed().as_secs_f64();
         let frame = self.frames.len();
         let relative = match (frame, relative) {
@@ -213,7 +215,7 @@ impl Slam {
                     .covariance
                     .filter(|c| c.iter().all(|v| v.is_finite()))
                     .unwrap_or_else(|| self.config.pose_graph.default_odometry_covariance());
-                keyframe_edge = self.selector.push(&r.pose, &cov);
+                keyframe_edge = self.selector.push(&r.pose, &cov, usable);
                 keyframe_edge.is_some()
             }
         };
@@ -247,6 +249,7 @@ impl Slam {
             timestamp,
             odometry: relative,
             odometry_pose: self.odometry_pose,
+            health,
             pose: self.pose_of(frame),
             keyframe,
             loop_closures,

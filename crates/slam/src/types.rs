@@ -63,6 +63,10 @@ pub struct Update {
     pub odometry: Option<RelativePose>,
     /// Dead-reckoned pose `T_0_k` (odometry chained from the first scan).
     pub odometry_pose: Pose2,
+    /// How far the odometry estimate can be trusted, and why (`None` when the odometry
+    /// does not judge its estimates). A `failed` scan (unusable, or no plausible match) is
+    /// never a keyframe.
+    pub health: Option<radar_odom::FrameHealth>,
     /// The current best (optimised) pose `T_map_k`, map frame = the first scan's frame.
     pub pose: Pose2,
     /// The keyframe index when this scan became a keyframe.

@@ -5,12 +5,13 @@ use std::time::Instant;
 
 use anyhow::Context as _;
 use radar_io::dataset::{Dataset, StreamOptions};
-use radar_io::gt::OdometryCsvWriter;
 use radar_io::{PolarScan, RelativePose};
 use radar_keypoints::{KeypointOdometry, KeypointOdometryConfig};
 use radar_odom::{DenseOdometry, DenseOdometryConfig, MaskConfig, MatchMode};
 
+use crate::output::odometry_csv::{HealthCounts, OdometryCsv};
 use crate::output::progress::Progress;
+use radar_odom::{FrameHealth, HealthReason};
 
 /// Which odometry front end to run.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -26,7 +27,7 @@ pub enum Method {
 pub struct Args {
     /// Dataset folder in the Oxford layout (`radar/<ts>.png`, `radar.timestamps`).
     pub dataset: PathBuf,
-    /// Output CSV (gt format plus covariance columns), written row by row.
+    /// Output CSV (gt format plus covariance and health columns), written row by row.
     #[arg(short, long)]
     pub output: PathBuf,
     /// Odometry front end.
@@ -99,10 +100,26 @@ enum FrontEnd {
 }
 
 impl FrontEnd {
-    fn process(&mut self, scan: &PolarScan) -> anyhow::Result<Option<RelativePose>> {
+    /// The relative pose of `scan` and its health.
+    fn process(
+        &mut self,
+        scan: &PolarScan,
+    ) -> anyhow::Result<(Option<RelativePose>, Option<FrameHealth>)> {
         Ok(match self {
-            FrontEnd::Dense(o) => o.process(scan)?,
-            FrontEnd::Keypoints(o) => o.process(scan)?,
+            FrontEnd::Dense(o) => (o.process(scan)?, o.last_health()),
+            FrontEnd::Keypoints(o) => {
+                let before = o.stats();
+                let r = o.process(scan)?;
+                let after = o.stats();
+                let health = if after.failures > before.failures {
+                    FrameHealth::failed(HealthReason::WeakPeak)
+                } else if after.recoveries > before.recoveries {
+                    FrameHealth::doubtful(HealthReason::Recovered)
+                } else {
+                    FrameHealth::OK
+                };
+                (r, Some(health))
+            }
         })
     }
 }
@@ -127,7 +144,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             )?))
         }
     };
-    let mut writer = OdometryCsvWriter::create(&args.output, true)?;
+    let mut writer = OdometryCsv::create(&args.output)?;
+    let mut health = HealthCounts::default();
     let total = dataset.len();
     let mut progress = Progress::new(total, args.quiet);
     let started = Instant::now();
@@ -139,11 +157,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 progress.println(&format!("scan {i}: skipped: {e}"));
             }
             Ok(scan) => match front.process(&scan) {
-                Ok(Some(rel)) => {
-                    writer.write(&rel)?;
+                Ok((Some(rel), h)) => {
+                    writer.write(&rel, h)?;
+                    if let Some(h) = h {
+                        health.add(rel.source_radar_timestamp, h);
+                    }
                     poses += 1;
                 }
-                Ok(None) => {}
+                Ok((None, _)) => {}
                 Err(e) => {
                     odom_errors += 1;
                     progress.println(&format!("scan {i}: odometry failed: {e:#}"));
@@ -163,6 +184,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.output.display(),
             total as f64 / secs.max(1e-9)
         );
+        let counts: Vec<String> = health
+            .reasons
+            .iter()
+            .map(|(r, n)| format!("{r} {n}"))
+            .collect();
+        eprintln!("health: {}", counts.join(", "));
     }
     Ok(())
 }

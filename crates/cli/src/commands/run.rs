@@ -15,18 +15,23 @@
 //!   waits for the run instead and drops nothing.
 //!
 //! Outputs (DESIGN.md section 3), in the output folder:
-//! - `odometry.csv`: odometry `T_{k-1,k}` with covariance, gt format, written row by row;
+//! - `odometry.csv`: odometry `T_{k-1,k}` with covariance, gt format, written row by row,
+//!   then each estimate's `health` and `health_reason` (see [`crate::output::odometry_csv`]);
 //! - `poses.csv`, `poses_kitti.txt`, `poses_tum.txt`: the optimised trajectory;
 //! - `loop_closures.csv`: every registered candidate, accepted or rejected (and why);
 //! - `run.mcap`: Foxglove view (scan image, pose, trajectory, loop closures, keypoints);
 //! - `trajectory.png`: odometry, optimised trajectory, gt and loop closures, top view;
-//! - `summary.json`: counts, timings, metrics.
+//! - `summary.json`: counts, timings, metrics, health counts per verdict and reason.
 //!
 //! Policy for bad scans: a scan that cannot be read or decoded (corrupt PNG, wrong layout,
 //! timestamps going backwards) or that the pipeline rejects is reported on stderr, skipped
 //! and listed in `summary.json` (`scans_skipped`); the next scan is registered against the
 //! last good one. More than `output.max_skipped_scans` skipped scans stop the run, keeping
-//! valid outputs for the scans processed, and the command fails.
+//! valid outputs for the scans processed, and the command fails. A scan that decodes but
+//! cannot be matched (blank, saturated, frozen, a failed match) is not skipped: the
+//! odometry predicts its step with a large covariance and flags it `failed` in
+//! `odometry.csv`, the MCAP and `summary.json` (`odometry_health`), and it never becomes a
+//! keyframe; so only unreadable data counts towards `max_skipped_scans`.
 //!
 //! Ctrl-C stops after the current scan: the background work is drained and every output is
 //! written for the scans processed so far (`summary.json` says `interrupted`).
@@ -38,13 +43,13 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use radar_io::dataset::{Dataset, StreamOptions};
-use radar_io::gt::OdometryCsvWriter;
 use radar_io::{PolarScan, Pose2, RelativePose, StampedPose};
 use radar_slam::{Slam, SlamError, SlamResult};
 
 use crate::output::foxglove::{McapSink, Record};
 use crate::output::loops;
 use crate::output::metrics::{self, Metrics};
+use crate::output::odometry_csv::{HealthCounts, OdometryCsv};
 use crate::output::plot::{self, PlotInput};
 use crate::output::poses;
 use crate::output::progress::Progress;
@@ -359,7 +364,8 @@ pub fn run_input(
 
     let out = &config.output;
     let mut slam = Slam::new(config.slam.clone())?;
-    let mut odometry_csv = OdometryCsvWriter::create(output.join("odometry.csv"), true)?;
+    let mut odometry_csv = OdometryCsv::create(output.join("odometry.csv"))?;
+    let mut health_counts = HealthCounts::default();
     let mcap = if out.mcap {
         Some(McapSink::create(&output.join("run.mcap"))?)
     } else {
@@ -489,7 +495,10 @@ pub fn run_input(
             Err(e) => return Err(e.into()),
         };
         if let Some(r) = &update.odometry {
-            odometry_csv.write(r)?;
+            odometry_csv.write(r, update.health)?;
+            if let Some(h) = update.health {
+                health_counts.add(update.radar_timestamp, h);
+            }
         }
         if publisher.active() {
             let stamped = |pose| StampedPose {
@@ -536,6 +545,7 @@ pub fn run_input(
                 pose: update.pose,
                 odometry_pose: update.odometry_pose,
                 keypoints,
+                health: update.health,
             })?;
             trajectory_dirty |= update.keyframe.is_some() || update.trajectory_updated;
             let due = out.mcap_trajectory_every_scans > 0
@@ -691,6 +701,7 @@ pub fn run_input(
         path_length_m: radar_io::path_length(&path),
         odometry_metrics,
         optimised_metrics,
+        odometry_health: health_counts,
         outputs,
     };
     summary::write(&output.join("summary.json"), &summary)?;

@@ -32,6 +32,9 @@ pub const TOPIC_TRAJECTORY: &str = "/slam/trajectory";
 pub const TOPIC_LOOPS: &str = "/slam/loop_closures";
 /// Topic of the scan's keypoints in the map frame (foxglove.PointCloud).
 pub const TOPIC_KEYPOINTS: &str = "/radar/keypoints";
+/// Topic of each odometry estimate's health (radar_slam.OdometryHealth: `verdict` ok /
+/// doubtful / failed and `reason`, as the `health` columns of `odometry.csv`).
+pub const TOPIC_HEALTH: &str = "/slam/odometry_health";
 
 /// One record for the writer thread.
 pub enum Record {
@@ -47,6 +50,8 @@ pub enum Record {
         odometry_pose: Pose2,
         /// Keypoints already in the map frame (our convention), metres.
         keypoints: Vec<[f64; 2]>,
+        /// The odometry estimate's health, when the odometry judges it.
+        health: Option<radar_odom::FrameHealth>,
     },
     /// The trajectory (keyframe poses, map frame).
     Trajectory {
@@ -134,6 +139,7 @@ struct Channels {
     trajectory: u16,
     loops: u16,
     keypoints: u16,
+    health: u16,
 }
 
 struct Writer {
@@ -157,6 +163,7 @@ impl Writer {
         let poses_s = schema("foxglove.PosesInFrame", schemas::poses_in_frame())?;
         let scene_s = schema("foxglove.SceneUpdate", schemas::scene_update())?;
         let cloud_s = schema("foxglove.PointCloud", schemas::point_cloud())?;
+        let health_s = schema("radar_slam.OdometryHealth", schemas::odometry_health())?;
         let meta = BTreeMap::new();
         let mut channel = |schema: u16, topic: &str| -> anyhow::Result<u16> {
             Ok(mcap.add_channel(schema, topic, "json", &meta)?)
@@ -168,6 +175,7 @@ impl Writer {
             trajectory: channel(poses_s, TOPIC_TRAJECTORY)?,
             loops: channel(scene_s, TOPIC_LOOPS)?,
             keypoints: channel(cloud_s, TOPIC_KEYPOINTS)?,
+            health: channel(health_s, TOPIC_HEALTH)?,
         };
         let names = BTreeMap::from([
             (channels.image, TOPIC_IMAGE),
@@ -176,6 +184,7 @@ impl Writer {
             (channels.trajectory, TOPIC_TRAJECTORY),
             (channels.loops, TOPIC_LOOPS),
             (channels.keypoints, TOPIC_KEYPOINTS),
+            (channels.health, TOPIC_HEALTH),
         ]);
         Ok(Writer {
             mcap,
@@ -207,8 +216,10 @@ impl Writer {
                 pose,
                 odometry_pose,
                 keypoints,
+                health,
             } => {
                 let stamp = stamp(time_us);
+                let health_stamp = stamp.clone();
                 if let Some((pixels, w, h)) = image {
                     let png = encode_png(&pixels, w, h)?;
                     let m = json!({
@@ -240,6 +251,11 @@ impl Writer {
                     "data": base64(&data)
                 });
                 self.put(self.channels.keypoints, time_us, &m)?;
+                if let Some(h) = health {
+                    let m = json!({"timestamp": health_stamp, "verdict": h.verdict.as_str(),
+                        "reason": h.reason.as_str()});
+                    self.put(self.channels.health, time_us, &m)?;
+                }
             }
             Record::Trajectory { time_us, poses } => {
                 let m = json!({
@@ -398,6 +414,12 @@ mod schemas {
                 "cylinders": any, "triangles": any, "texts": any, "models": any,
                 "lines": {"type": "array", "items": line}}}}}})
     }
+    pub fn odometry_health() -> Value {
+        json!({"title": "radar_slam.OdometryHealth", "type": "object", "properties": {
+            "timestamp": time(),
+            "verdict": {"type": "string", "enum": ["ok", "doubtful", "failed"]},
+            "reason": {"type": "string"}}})
+    }
     pub fn point_cloud() -> Value {
         json!({"title": "foxglove.PointCloud", "type": "object", "properties": {
             "timestamp": time(), "frame_id": {"type": "string"}, "pose": pose(),
@@ -440,6 +462,7 @@ mod tests {
                 pose: Pose2::identity(),
                 odometry_pose: Pose2::identity(),
                 keypoints: vec![[1.0, 2.0]],
+                health: Some(radar_odom::FrameHealth::OK),
             })
             .unwrap();
         }
@@ -459,10 +482,11 @@ mod tests {
         assert_eq!(counts[TOPIC_KEYPOINTS], 3);
         assert_eq!(counts[TOPIC_TRAJECTORY], 1);
         assert_eq!(counts[TOPIC_LOOPS], 1);
+        assert_eq!(counts[TOPIC_HEALTH], 3);
         let bytes = std::fs::read(&path).unwrap();
         let messages: Vec<_> = mcap::MessageStream::new(&bytes).unwrap().collect();
-        // 3 scans x (pose, odometry pose, keypoints) + 1 image + trajectory + loops
-        assert_eq!(messages.len(), 3 * 3 + 1 + 2);
+        // 3 scans x (pose, odometry pose, keypoints, health) + 1 image + trajectory + loops
+        assert_eq!(messages.len(), 3 * 4 + 1 + 2);
         let first = messages[0].as_ref().unwrap();
         assert_eq!(
             first.channel.schema.as_ref().unwrap().name,

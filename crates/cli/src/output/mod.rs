@@ -3,6 +3,7 @@
 pub mod foxglove;
 pub mod loops;
 pub mod metrics;
+pub mod odometry_csv;
 pub mod plot;
 pub mod poses;
 pub mod progress;

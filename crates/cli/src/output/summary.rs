@@ -53,6 +53,9 @@ pub struct Summary {
     pub odometry_metrics: Option<Metrics>,
     /// Metrics of the optimised trajectory against gt (absent without gt).
     pub optimised_metrics: Option<Metrics>,
+    /// Health of the odometry estimates (one per scan after the first): counts per verdict
+    /// and reason, and the scans not `ok`.
+    pub odometry_health: super::odometry_csv::HealthCounts,
     /// Files written, relative to the output folder.
     pub outputs: Vec<String>,
 }

@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# Soak test of issue 15: a long simulated drive run with `--publish` while a subscriber
+# (`radar-slam listen`) is killed and restarted several times. Reports the run's resident
+# memory over time (it must stay flat), checks that every output is written and that the
+# poses are identical to a run without publishing.
+#
+#   bash scripts/soak.sh [seconds of driving (default 500, about 2000 scans)] [work dir]
+#
+# Uses target/debug/radar-slam (build it first: cargo build -p radar-slam-cli).
+set -euo pipefail
+SECONDS_DRIVEN=${1:-500}
+WORK=${2:-/tmp/rel/soak}
+BIN=${BIN:-target/debug/radar-slam}
+SERVICE="soak/$$"
+mkdir -p "$WORK"
+DATA="$WORK/data"
+[ -d "$DATA/radar" ] || "$BIN" simulate -o "$DATA" --duration "$SECONDS_DRIVEN" --seed 21 --traffic 4
+echo "dataset: $(ls "$DATA/radar" | wc -l) scans"
+
+# reference run, no publishing
+"$BIN" run "$DATA" -o "$WORK/plain" -q > "$WORK/plain.log"
+
+# published run, with a subscriber killed and restarted
+"$BIN" run "$DATA" -o "$WORK/published" -q --publish "$SERVICE" > "$WORK/published.log" &
+RUN=$!
+: > "$WORK/rss.txt"
+restarts=0
+while kill -0 "$RUN" 2>/dev/null; do
+    "$BIN" listen "$SERVICE" --timeout 30 > "$WORK/listen_$restarts.txt" 2>/dev/null &
+    LISTEN=$!
+    for _ in 1 2 3 4 5 6 7 8 9 10; do
+        rss=$(ps -o rss= -p "$RUN" 2>/dev/null || true)
+        [ -n "$rss" ] && echo "$(date +%s) $rss" >> "$WORK/rss.txt"
+        sleep 1
+    done
+    kill "$LISTEN" 2>/dev/null || true
+    wait "$LISTEN" 2>/dev/null || true
+    restarts=$((restarts + 1))
+done
+wait "$RUN"
+echo "subscriber restarts: $restarts"
+for f in odometry.csv poses.csv poses_kitti.txt poses_tum.txt loop_closures.csv run.mcap trajectory.png summary.json; do
+    [ -f "$WORK/published/$f" ] || { echo "missing $f"; exit 1; }
+done
+if cmp -s "$WORK/plain/poses.csv" "$WORK/published/poses.csv" && cmp -s "$WORK/plain/odometry.csv" "$WORK/published/odometry.csv"; then
+    echo "poses identical with and without publishing"
+else
+    echo "POSES DIFFER"; exit 1
+fi
+awk 'NR == 1 { first = $2 } { last = $2; if ($2 > max) max = $2 } NR == 10 { early = $2 }
+     END { printf "RSS MB: first %.0f, after 10 s %.0f, last %.0f, max %.0f (%d samples)\n", first / 1024, early / 1024, last / 1024, max / 1024, NR }' "$WORK/rss.txt"
+tail -n 3 "$WORK/published.log"
