@@ -30,8 +30,7 @@ fn extremes(route: &Route, pivot_window: usize) -> Extremes {
             (v, (w[1][2] - w[0][2]) / dt)
         })
         .collect();
-    for k in 0..vel.len() {
-        let (v, yaw_rate) = vel[k];
+    for &(v, yaw_rate) in &vel {
         let speed = v[0].hypot(v[1]);
         e.yaw_rate = e.yaw_rate.max(yaw_rate.abs());
         e.lateral_accel = e.lateral_accel.max(speed * yaw_rate.abs());
