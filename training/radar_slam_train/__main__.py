@@ -36,6 +36,7 @@ def main(argv=None) -> int:
     m.add_argument("--checkpoint-every", type=int, default=25)
     m.add_argument("--val-every", type=int, default=50)
     m.add_argument("--val-pairs", type=int, default=16)
+    m.add_argument("--trained-on", default="", help="the model's trained_on line (default: pairs and dataset names)")
     m.add_argument("--cache-dir", default="", help="keep converted images here as float16 .npy (faster epochs)")
     r = sub.add_parser("reference", help="write a mask model's reference output on real scans (for the Rust load test)")
     r.add_argument("model", help="the .onnx mask model")
@@ -85,6 +86,7 @@ def main(argv=None) -> int:
             val_every=args.val_every,
             val_pairs=args.val_pairs,
             cache_dir=args.cache_dir,
+            trained_on=args.trained_on,
         )
         try:
             train_mask(cfg, args.out, args.checkpoint, resume=not args.no_resume)

@@ -48,6 +48,7 @@ class MaskTrainConfig:
     half_shift_px: int = 12
     half_yaw_steps: int = 6
     beta: float = 400.0
+    trained_on: str = ""  # the model's trained_on line; empty: pairs and dataset names
     cache_dir: str = ""  # optional disk cache of converted images (not part of the result)
 
 
@@ -166,6 +167,7 @@ def _comparable(d):
     d = dict(d)
     d.pop("steps", None)
     d.pop("cache_dir", None)
+    d.pop("trained_on", None)
     d["channels"] = list(d["channels"])
     return d
 
@@ -289,7 +291,7 @@ def train_mask(cfg: MaskTrainConfig, out: str, checkpoint: str | None = None, re
         "resolution_m": repr(float(cfg.resolution_m)),
         "width_px": str(cfg.width_px),
         "representation": "cartesian",
-        "trained_on": f"{len(train_pairs)} scan pairs of {names} ({cfg.supervision} supervision)",
+        "trained_on": cfg.trained_on or f"{len(train_pairs)} scan pairs of {names} ({cfg.supervision} supervision)",
         "seed": str(cfg.seed),
         "supervision": cfg.supervision,
         "inputs": "dual" if cfg.dual else "single",
