@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::OdomError;
 use crate::fft2::{Fft2, Fft2Work};
+use crate::mode::{select_mode, ModeSelectionConfig};
 use crate::shear::{ShearScratch, SmoothRotation};
 use crate::volume::CorrelationVolume;
 
@@ -98,6 +99,10 @@ pub struct MatcherConfig {
     pub min_std_xy_m: f64,
     /// Standard deviation added in quadrature to yaw, radians (default 1e-4).
     pub min_std_yaw_rad: f64,
+    /// Mode selection (TOML section `[matcher.mode_selection]`, default off): the pose and
+    /// covariance about one mode of a multi-modal volume, chosen with the motion prior
+    /// (see [`crate::mode`]).
+    pub mode_selection: ModeSelectionConfig,
 }
 
 impl Default for MatcherConfig {
@@ -115,6 +120,7 @@ impl Default for MatcherConfig {
             subcell_refinement: true,
             min_std_xy_m: 0.01,
             min_std_yaw_rad: 1e-4,
+            mode_selection: ModeSelectionConfig::default(),
         }
     }
 }
@@ -135,6 +141,7 @@ impl MatcherConfig {
         pos(self.beta, "beta")?;
         pos(self.beta_cov, "beta_cov")?;
         pos(self.fast.tail, "fast.tail")?;
+        self.mode_selection.validate()?;
         if !(self.theta_max_rad.is_finite() && self.theta_max_rad >= 0.0) {
             return Err(OdomError::Config(format!(
                 "theta_max_rad = {} must be >= 0",
@@ -455,16 +462,30 @@ impl DenseMatcher {
             MatchMode::Fast => Some(tail),
         };
         let peak = self.volume.max().map(|(g, _)| g as f64).unwrap_or(0.0);
+        let choice = if self.config.mode_selection.enabled {
+            select_mode(
+                &self.volume,
+                &self.config.mode_selection,
+                self.config.beta,
+                prior,
+            )
+        } else {
+            None
+        };
+        // the refined peak is the global maximum's: only used when that is the chosen mode
+        let global_chosen = choice.as_ref().is_none_or(|c| c.chosen == 0);
+        let window = choice.as_ref().map(|c| &c.window);
+        let empty = || OdomError::InvalidInput("empty correlation volume".into());
         let pose_m = self
             .volume
-            .softmax_moments(self.config.beta, gate)
-            .ok_or_else(|| OdomError::InvalidInput("empty correlation volume".into()))?;
+            .softmax_moments_within(self.config.beta, gate, window)
+            .ok_or_else(empty)?;
         let cov_m = self
             .volume
-            .softmax_moments(self.config.beta_cov, gate)
-            .ok_or_else(|| OdomError::InvalidInput("empty correlation volume".into()))?;
+            .softmax_moments_within(self.config.beta_cov, gate, window)
+            .ok_or_else(empty)?;
         let mut p = pose_m.mean;
-        if self.config.subcell_refinement {
+        if self.config.subcell_refinement && global_chosen {
             // where the softmax has collapsed below the grid, the soft-argmax is locked to a
             // cell centre: take the parabolic sub-cell peak on those axes instead
             if let Some(r) = self.volume.refined_peak() {
@@ -482,6 +503,9 @@ impl DenseMatcher {
             }
         }
         let mut covariance = cov_m.spread_about(&p);
+        if let Some(c) = &choice {
+            covariance += c.ambiguity(self.config.beta_cov, &p);
+        }
         let fxy = self.config.min_std_xy_m.powi(2);
         let fyaw = self.config.min_std_yaw_rad.powi(2);
         covariance[(0, 0)] += fxy;

@@ -222,12 +222,21 @@ impl CorrelationVolume {
     /// below `exp(-g)`); `None` sums every cell (the exact reference). Returns `None` when no
     /// plane was evaluated.
     pub fn softmax_moments(&self, beta: f64, gate: Option<f64>) -> Option<SoftmaxMoments> {
-        let (gmax, _) = self.max()?;
-        let gmax = gmax as f64;
+        self.softmax_moments_within(beta, gate, None)
+    }
+
+    /// [`Self::softmax_moments`] over the cells of `window` only (all cells with `None`);
+    /// `max` is then the largest correlation inside the window. `None` when no evaluated
+    /// cell is inside it.
+    pub fn softmax_moments_within(
+        &self,
+        beta: f64,
+        gate: Option<f64>,
+        window: Option<&VolumeWindow>,
+    ) -> Option<SoftmaxMoments> {
         let n = self.n;
         let nn = n * n;
         let res = self.resolution_m;
-        let threshold = gate.map(|g| (gmax - g / beta.max(f64::MIN_POSITIVE)) as f32);
         let d = |a: usize| -> f64 {
             if a < n / 2 {
                 a as f64
@@ -235,10 +244,50 @@ impl CorrelationVolume {
                 a as f64 - n as f64
             }
         };
+        let in_plane = |k: usize| {
+            self.evaluated[k]
+                && window.is_none_or(|w| (self.thetas[k] - w.centre.z).abs() <= w.radius_rad)
+        };
+        // the window's rows and, per row, its half-width in y
+        let row_half = |x: f64| -> Option<f64> {
+            match window {
+                None => Some(f64::INFINITY),
+                Some(w) => {
+                    let dx = x - w.centre.x;
+                    let r2 = w.radius_m * w.radius_m - dx * dx;
+                    (r2 >= 0.0).then(|| r2.sqrt())
+                }
+            }
+        };
+        let inside_y = |y: f64, half: f64| window.is_none_or(|w| (y - w.centre.y).abs() <= half);
+        let gmax = match window {
+            None => self.max()?.0 as f64,
+            Some(_) => {
+                let mut m = f32::NEG_INFINITY;
+                for k in (0..self.thetas.len()).filter(|&k| in_plane(k)) {
+                    let plane = &self.data[k * nn..(k + 1) * nn];
+                    for (u, row) in plane.chunks_exact(n).enumerate() {
+                        let Some(half) = row_half(-d(u) * res) else {
+                            continue;
+                        };
+                        for (v, &c) in row.iter().enumerate() {
+                            if c > m && inside_y(d(v) * res, half) {
+                                m = c;
+                            }
+                        }
+                    }
+                }
+                if !m.is_finite() {
+                    return None;
+                }
+                m as f64
+            }
+        };
+        let threshold = gate.map(|g| (gmax - g / beta.max(f64::MIN_POSITIVE)) as f32);
         // per plane: w, w x, w y, w th, w x^2, w x y, w x th, w y^2, w y th, w th^2
         let sums = (0..self.thetas.len())
             .into_par_iter()
-            .filter(|&k| self.evaluated[k])
+            .filter(|&k| in_plane(k))
             .map(|k| {
                 let plane = &self.data[k * nn..(k + 1) * nn];
                 let th = self.thetas[k];
@@ -250,6 +299,9 @@ impl CorrelationVolume {
                 }
                 for (u, row) in plane.chunks_exact(n).enumerate() {
                     let x = -d(u) * res;
+                    let Some(half) = row_half(x) else {
+                        continue;
+                    };
                     let (mut sw, mut swy, mut swyy) = (0.0f64, 0.0f64, 0.0f64);
                     for (v, &c) in row.iter().enumerate() {
                         if let Some(t) = threshold {
@@ -257,8 +309,11 @@ impl CorrelationVolume {
                                 continue;
                             }
                         }
-                        let w = (beta * (c as f64 - gmax)).exp();
                         let y = d(v) * res;
+                        if !inside_y(y, half) {
+                            continue;
+                        }
+                        let w = (beta * (c as f64 - gmax)).exp();
                         sw += w;
                         swy += w * y;
                         swyy += w * y * y;
@@ -315,6 +370,69 @@ impl CorrelationVolume {
         })
     }
 
+    /// Per evaluated plane, its maximum and the largest cell farther than `separation_px`
+    /// cells from it (a second mode), as `(C, x, y, yaw)`.
+    pub fn plane_peaks(&self, separation_px: f64) -> Vec<crate::mode::Mode> {
+        let n = self.n;
+        let nn = n * n;
+        let s2 = separation_px * separation_px;
+        let wrap = |a: i64| {
+            let a = a.rem_euclid(n as i64);
+            if a > n as i64 / 2 {
+                a - n as i64
+            } else {
+                a
+            }
+        };
+        let mut out = Vec::new();
+        for k in (0..self.thetas.len()).filter(|&k| self.evaluated[k]) {
+            let plane = &self.data[k * nn..(k + 1) * nn];
+            let best = self.plane_argmax[k] as usize;
+            let (bu, bv) = ((best / n) as i64, (best % n) as i64);
+            let (mut second, mut at) = (f32::NEG_INFINITY, None);
+            for (i, &c) in plane.iter().enumerate() {
+                if c <= second {
+                    continue;
+                }
+                let (u, v) = (i as i64 / n as i64, i as i64 % n as i64);
+                let (du, dv) = (wrap(u - bu), wrap(v - bv));
+                if ((du * du + dv * dv) as f64) < s2 {
+                    continue;
+                }
+                // a local maximum, not the flank of the first peak
+                let at_cell = |a: i64, b: i64| {
+                    plane[(a.rem_euclid(n as i64) * n as i64 + b.rem_euclid(n as i64)) as usize]
+                };
+                let local = [
+                    (-1, -1),
+                    (-1, 0),
+                    (-1, 1),
+                    (0, -1),
+                    (0, 1),
+                    (1, -1),
+                    (1, 0),
+                    (1, 1),
+                ]
+                .iter()
+                .all(|&(a, b)| at_cell(u + a, v + b) <= c);
+                if local {
+                    second = c;
+                    at = Some(i);
+                }
+            }
+            for (c, i) in std::iter::once((self.plane_max[k], Some(best))).chain([(second, at)]) {
+                if let Some(i) = i {
+                    let (x, y) = self.translation_of(i / n, i % n);
+                    out.push(crate::mode::Mode {
+                        ncc: c,
+                        pose: Vector3::new(x, y, self.thetas[k]),
+                    });
+                }
+            }
+        }
+        out
+    }
+
     /// The cells whose weight at temperature `beta_min` is above `exp(-tail)` relative to the
     /// peak, as `(C, x, y, yaw)`, at most `max_cells` of them (the strongest): enough to
     /// recompute the softmax for any `beta >= beta_min` (used by covariance calibration
@@ -357,6 +475,18 @@ impl CorrelationVolume {
             })
             .collect()
     }
+}
+
+/// A neighbourhood of one pose in the volume: the cells within `radius_m` of
+/// `centre`'s translation and `radius_rad` of its yaw.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VolumeWindow {
+    /// `(x, y, yaw)`, metres and radians.
+    pub centre: Vector3<f64>,
+    /// Translation radius, metres.
+    pub radius_m: f64,
+    /// Yaw half-width, radians.
+    pub radius_rad: f64,
 }
 
 /// Offset in `[-0.5, 0.5]` cells of the vertex of the parabola through `(-1, m)`, `(0, c)`,
