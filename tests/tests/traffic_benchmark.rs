@@ -71,13 +71,44 @@ impl Row {
     }
 }
 
-fn run_dense(scans: &[SimScan], config: &DenseOdometryConfig) -> (Vec<RelativePose>, f64) {
+/// The odometry over `scans`; with `TRAFFIC_TRACE=<metres>` every step farther than that
+/// from the ground truth is printed. A failing scan is reported and ends the drive.
+fn run_dense(
+    scans: &[SimScan],
+    gt: &[RelativePose],
+    config: &DenseOdometryConfig,
+) -> (Vec<RelativePose>, f64) {
+    let trace: Option<f64> = std::env::var("TRAFFIC_TRACE")
+        .ok()
+        .and_then(|v| v.parse().ok());
     let mut odo = DenseOdometry::new(config.clone()).expect("odometry config");
     let started = Instant::now();
-    let est: Vec<RelativePose> = scans
-        .iter()
-        .filter_map(|s| odo.process(&s.scan).expect("odometry"))
-        .collect();
+    let mut est = Vec::new();
+    for (k, s) in scans.iter().enumerate() {
+        match odo.process(&s.scan) {
+            Ok(Some(r)) => {
+                if let (Some(t), Some(g)) = (trace, gt.get(k.wrapping_sub(1))) {
+                    let e = g.pose.inverse() * r.pose;
+                    if e.translation.vector.norm() > t {
+                        eprintln!(
+                            "    scan {k}: error {:.2} m {:.2} deg (gt {:.2} {:.2} {:.2} deg)",
+                            e.translation.vector.norm(),
+                            e.rotation.angle().to_degrees(),
+                            g.pose.translation.x,
+                            g.pose.translation.y,
+                            g.pose.rotation.angle().to_degrees()
+                        );
+                    }
+                }
+                est.push(r);
+            }
+            Ok(None) => {}
+            Err(e) => {
+                eprintln!("    scan {k}: odometry failed ({e}); the drive ends here");
+                break;
+            }
+        }
+    }
     (est, scans.len() as f64 / started.elapsed().as_secs_f64())
 }
 
@@ -202,14 +233,14 @@ fn traffic_robustness_table() {
             let drive_name = format!("{route} seed {seed}, {traffic} vehicles");
             eprintln!("{drive_name}: {} scans, {length:.0} m", scans.len());
             for (name, c) in &configs {
-                let (est, rate) = run_dense(&scans, c);
+                let (est, rate) = run_dense(&scans, &gt, c);
                 let row = Row::of(&eval(&gt, &est), Some(rate));
                 eprintln!("  {name}: {}", row.cells());
                 table.push((drive_name.clone(), name.clone(), row));
             }
             if oracle {
                 let zeroed = moving_zeroed(&scans);
-                let (est, rate) = run_dense(&zeroed, &configs[0].1);
+                let (est, rate) = run_dense(&zeroed, &gt, &configs[0].1);
                 let row = Row::of(&eval(&gt, &est), Some(rate));
                 let name = format!("{} (oracle: moving zeroed)", configs[0].0);
                 eprintln!("  {name}: {}", row.cells());

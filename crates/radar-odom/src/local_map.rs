@@ -28,6 +28,20 @@ pub struct LocalMapConfig {
     pub enabled: bool,
     /// Keyframes fused, the newest included (default 3).
     pub keyframes: usize,
+    /// How the keyframes are fused per pixel (default `median`).
+    pub fusion: MapFusion,
+}
+
+/// Per-pixel fusion of the local map's keyframes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum MapFusion {
+    /// The median of the keyframes that see the pixel: a return seen by a minority is
+    /// dropped.
+    #[default]
+    Median,
+    /// The mean: a return seen by one keyframe of `n` keeps `1 / n` of its value.
+    Mean,
 }
 
 impl Default for LocalMapConfig {
@@ -35,6 +49,7 @@ impl Default for LocalMapConfig {
         Self {
             enabled: false,
             keyframes: 3,
+            fusion: MapFusion::Median,
         }
     }
 }
@@ -146,7 +161,10 @@ impl LocalMap {
                         samples.push(v);
                     }
                 }
-                out[(i, j)] = median(&mut samples);
+                out[(i, j)] = match self.config.fusion {
+                    MapFusion::Median => median(&mut samples),
+                    MapFusion::Mean => samples.iter().sum::<f32>() / samples.len() as f32,
+                };
             }
         }
     }
@@ -211,6 +229,7 @@ mod tests {
             LocalMapConfig {
                 enabled: true,
                 keyframes: 3,
+                fusion: MapFusion::Median,
             },
             0.5,
         );
