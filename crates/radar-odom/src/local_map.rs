@@ -6,9 +6,15 @@
 //! several keyframes 2-6 m apart, a return fixed in the world lands on the same pixel in
 //! each of them, while a vehicle (moving through the world, or alongside at the ego speed)
 //! lands somewhere else in each and a shadow covers a different part of the world in each.
-//! The fusion is the per-pixel median over the keyframes that see the pixel (not a sum):
-//! a return seen by only one keyframe of three is dropped, a wall hidden from one of them is
-//! kept.
+//! The simulator's labels say that occlusion, not the moving returns themselves, is most of
+//! the traffic's damage: zeroing every moving return takes a 20-vehicle loop drive from
+//! 1.43 % only to 1.20 % (no traffic: 0.30 %).
+//!
+//! Fusion per pixel over the keyframes that see it ([`MapFusion`]): the mean (default: a
+//! return seen by one keyframe of three keeps a third of its value, a wall hidden from one
+//! keeps two thirds) or the median (a minority return is dropped). The median was measured
+//! worse: the 40-strongest-bins mask picks different bins of one surface from different
+//! viewpoints, so the median map is sparse and a 20-vehicle drive lost track.
 //!
 //! Feedback guard: a keyframe joins the map only when its own match passed the keyframe
 //! gate; after a failed match the map restarts from the new keyframe alone, so a wrong
@@ -28,7 +34,7 @@ pub struct LocalMapConfig {
     pub enabled: bool,
     /// Keyframes fused, the newest included (default 3).
     pub keyframes: usize,
-    /// How the keyframes are fused per pixel (default `median`).
+    /// How the keyframes are fused per pixel (default `mean`).
     pub fusion: MapFusion,
 }
 
@@ -36,12 +42,12 @@ pub struct LocalMapConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum MapFusion {
-    /// The median of the keyframes that see the pixel: a return seen by a minority is
-    /// dropped.
-    #[default]
-    Median,
     /// The mean: a return seen by one keyframe of `n` keeps `1 / n` of its value.
+    #[default]
     Mean,
+    /// The median of the keyframes that see the pixel: a return seen by a minority is
+    /// dropped (measured worse, see the module docs).
+    Median,
 }
 
 impl Default for LocalMapConfig {
@@ -49,7 +55,7 @@ impl Default for LocalMapConfig {
         Self {
             enabled: false,
             keyframes: 3,
-            fusion: MapFusion::Median,
+            fusion: MapFusion::Mean,
         }
     }
 }
@@ -73,7 +79,7 @@ struct MapKeyframe {
     in_newest: Pose2,
 }
 
-/// The local map: the last keyframes and their median fusion.
+/// The local map: the last keyframes and their fusion.
 pub(crate) struct LocalMap {
     config: LocalMapConfig,
     resolution_m: f64,
@@ -117,7 +123,7 @@ impl LocalMap {
     }
 
     /// The fused map in the newest keyframe's frame, written into `out` (same size as the
-    /// images): per pixel the median of the keyframes whose view holds it (bilinear
+    /// images): per pixel the mean or median of the keyframes whose view holds it (bilinear
     /// samples), the newest keyframe alone where no other sees it.
     pub(crate) fn fuse_into(&self, out: &mut Array2<f32>) {
         let Some(newest) = self.keyframes.first() else {
@@ -224,7 +230,7 @@ mod tests {
     }
 
     #[test]
-    fn the_median_map_drops_a_moving_blob_and_keeps_a_wall() {
+    fn the_map_drops_or_dilutes_a_moving_blob_and_keeps_a_wall() {
         let mut map = LocalMap::new(
             LocalMapConfig {
                 enabled: true,
@@ -259,5 +265,14 @@ mod tests {
         map.fuse_into(&mut out);
         let wall: f32 = (20..60).map(|i| out[(i, c + 16)]).sum();
         assert!(wall > 39.0, "occluded wall {wall}");
+        // the mean keeps a third of a one-keyframe blob and two thirds of a hidden wall
+        map.config.fusion = MapFusion::Mean;
+        map.clear();
+        map.push(&scene(0.0, false), None);
+        map.push(&scene(4.0, false), Some(&step));
+        map.push(&scene(8.0, true), Some(&step));
+        map.fuse_into(&mut out);
+        let blob = out[(c - 10, c - 12)];
+        assert!((blob - 1.0 / 3.0).abs() < 1e-6, "mean blob {blob}");
     }
 }

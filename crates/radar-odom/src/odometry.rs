@@ -16,7 +16,6 @@ use crate::local_map::{LocalMap, LocalMapConfig};
 use crate::mask::{apply_polar_mask, kept_bins, ImageMask, MaskConfig};
 use crate::matcher::{DenseMatcher, MatchResult, MatcherConfig};
 use crate::motion::{MotionCompensatedGrid, MotionCompensationConfig, Velocity};
-use crate::moving::{MovingRejectionConfig, MovingReturnFilter};
 
 /// Configuration of [`DenseOdometry`] (TOML sections `[matcher]`, `[mask]`,
 /// `[motion_compensation]`, `[keyframe]`).
@@ -45,10 +44,6 @@ pub struct DenseOdometryConfig {
     /// Frame-to-keyframe matching (TOML section `[keyframe]`, default on: a keyframe 6 m,
     /// 5 deg or 8 scans back; see [`KeyframeConfig`]).
     pub keyframe: KeyframeConfig,
-    /// Moving-return rejection (TOML section `[moving_rejection]`, default off): each new
-    /// keyframe loses the returns its earlier scans did not see at the same place in the
-    /// world (see [`crate::moving`]).
-    pub moving_rejection: MovingRejectionConfig,
     /// Scan-to-local-map matching (TOML section `[local_map]`, default off): scans are
     /// matched against the median of the last keyframes in the newest one's frame (see
     /// [`crate::local_map`]).
@@ -64,7 +59,6 @@ impl Default for DenseOdometryConfig {
             constant_velocity_prior: true,
             motion_compensation: Some(MotionCompensationConfig::default()),
             keyframe: KeyframeConfig::default(),
-            moving_rejection: MovingRejectionConfig::default(),
             local_map: LocalMapConfig::default(),
         }
     }
@@ -87,7 +81,6 @@ impl DenseOdometryConfig {
     pub fn validate(&self) -> Result<(), OdomError> {
         self.matcher.validate()?;
         self.keyframe.validate()?;
-        self.moving_rejection.validate()?;
         self.local_map.validate()?;
         if !(self.min_range_m.is_finite() && self.min_range_m >= 0.0) {
             return Err(OdomError::Config(format!(
@@ -141,11 +134,8 @@ pub struct DenseOdometry {
     pair_previous: Array2<f32>,
     pair_earlier: Array2<f32>,
     pair_pending: Array2<f32>,
-    /// Moving-return rejection: the last scans' occupancy, and scratch for the filtered
-    /// keyframe image.
-    moving: Option<MovingReturnFilter>,
-    filtered: Array2<f32>,
-    /// Scan-to-local-map matching: the last keyframes.
+    /// Scan-to-local-map matching: the last keyframes, and the fused map.
+    fused: Array2<f32>,
     local_map: Option<LocalMap>,
 }
 
@@ -214,10 +204,7 @@ impl DenseOdometry {
             pair_previous: Array2::zeros(pair),
             pair_earlier: Array2::zeros(pair),
             pair_pending: Array2::zeros(pair),
-            moving: config.moving_rejection.enabled.then(|| {
-                MovingReturnFilter::new(config.moving_rejection, config.matcher.resolution_m, w)
-            }),
-            filtered: Array2::zeros((w, w)),
+            fused: Array2::zeros((w, w)),
             local_map: config
                 .local_map
                 .enabled
@@ -256,9 +243,6 @@ impl DenseOdometry {
         self.last_match = None;
         self.keyframe.restart();
         self.last_keyframe_match = None;
-        if let Some(m) = self.moving.as_mut() {
-            m.clear();
-        }
         if let Some(m) = self.local_map.as_mut() {
             m.clear();
         }
@@ -357,9 +341,6 @@ impl DenseOdometry {
                 self.matcher.set_reference(&self.image)?;
                 self.previous_image.assign(&self.image);
                 self.keyframe.restart();
-                if let Some(m) = self.moving.as_mut() {
-                    m.push(&self.image, None);
-                }
                 if let Some(m) = self.local_map.as_mut() {
                     m.push(&self.image, None);
                 }
@@ -428,9 +409,7 @@ impl DenseOdometry {
             });
             let covariance = self.keyframe.increment_covariance(&m.covariance);
             if self.keyframe.advance(&cfg, &m.pose) {
-                self.promote_keyframe(&increment, Some(&m.pose))?;
-            } else {
-                self.remember(&increment);
+                self.promote_keyframe(Some(&m.pose))?;
             }
             MatchResult {
                 pose: increment,
@@ -442,7 +421,7 @@ impl DenseOdometry {
             self.keyframe.restart();
             self.matcher.set_reference(&self.previous_image)?;
             let m = self.matcher.match_to_reference(&self.image, step)?;
-            self.promote_keyframe(&m.pose, None)?;
+            self.promote_keyframe(None)?;
             self.last_keyframe_match = Some(KeyframeMatch {
                 in_keyframe: m.pose,
                 previous_in_keyframe: Pose2::identity(),
@@ -453,36 +432,21 @@ impl DenseOdometry {
         Ok(result)
     }
 
-    /// Records scan k (step `T_{k-1,k}`) for moving-return rejection.
-    fn remember(&mut self, step: &Pose2) {
-        if let Some(m) = self.moving.as_mut() {
-            m.push(&self.image, Some(step));
+    /// Makes scan k the keyframe: the matcher's reference becomes its image, or, with the
+    /// local map on, its image fused with the earlier keyframes (`T_{kf,k}` = `in_keyframe`;
+    /// `None` after a failed keyframe match restarts the map).
+    fn promote_keyframe(&mut self, in_keyframe: Option<&Pose2>) -> Result<(), OdomError> {
+        match self.local_map.as_mut() {
+            None => {
+                self.matcher.promote_later();
+                Ok(())
+            }
+            Some(map) => {
+                map.push(&self.image, in_keyframe);
+                map.fuse_into(&mut self.fused);
+                self.matcher.set_reference(&self.fused)
+            }
         }
-    }
-
-    /// Makes scan k (step `T_{k-1,k}`) the keyframe: the matcher's reference becomes its
-    /// image, without the returns its earlier scans did not see when moving-return
-    /// rejection is on, fused with the earlier keyframes (`T_{kf,k}` = `in_keyframe`, `None`
-    /// after a failed keyframe match) when the local map is on.
-    fn promote_keyframe(
-        &mut self,
-        step: &Pose2,
-        in_keyframe: Option<&Pose2>,
-    ) -> Result<(), OdomError> {
-        self.remember(step);
-        if self.moving.is_none() && self.local_map.is_none() {
-            self.matcher.promote_later();
-            return Ok(());
-        }
-        self.filtered.assign(&self.image);
-        if let Some(m) = self.moving.as_ref() {
-            m.filter(&mut self.filtered);
-        }
-        if let Some(map) = self.local_map.as_mut() {
-            map.push(&self.filtered, in_keyframe);
-            map.fuse_into(&mut self.filtered);
-        }
-        self.matcher.set_reference(&self.filtered)
     }
 }
 
