@@ -14,6 +14,7 @@ use crate::fourier_mellin::FourierMellin;
 use crate::health::{FrameHealth, HealthConfig, ScanCheck};
 use crate::keyframe::{KeyframeConfig, KeyframeMatch, KeyframeTrack};
 use crate::learned::LearnedMask;
+use crate::local_map::{LocalMap, LocalMapConfig};
 use crate::mask::{apply_polar_mask, kept_bins, ImageMask, MaskConfig};
 use crate::matcher::{DenseMatcher, MatchResult, MatcherConfig};
 use crate::motion::{MotionCompensatedGrid, MotionCompensationConfig, Velocity};
@@ -50,6 +51,10 @@ pub struct DenseOdometryConfig {
     /// Per-frame health checks and recovery (TOML section `[health]`, default on; see
     /// [`HealthConfig`] and [`crate::health`]).
     pub health: HealthConfig,
+    /// Scan-to-local-map matching (TOML section `[local_map]`, default off): scans are
+    /// matched against the median of the last keyframes in the newest one's frame (see
+    /// [`crate::local_map`]).
+    pub local_map: LocalMapConfig,
 }
 
 impl Default for DenseOdometryConfig {
@@ -62,6 +67,7 @@ impl Default for DenseOdometryConfig {
             motion_compensation: Some(MotionCompensationConfig::default()),
             keyframe: KeyframeConfig::default(),
             health: HealthConfig::default(),
+            local_map: LocalMapConfig::default(),
         }
     }
 }
@@ -84,6 +90,7 @@ impl DenseOdometryConfig {
         self.matcher.validate()?;
         self.keyframe.validate()?;
         self.health.validate()?;
+        self.local_map.validate()?;
         if !(self.min_range_m.is_finite() && self.min_range_m >= 0.0) {
             return Err(OdomError::Config(format!(
                 "min_range_m = {} must be >= 0",
@@ -145,6 +152,9 @@ pub struct DenseOdometry {
     bridge: Pose2,
     /// Any-rotation registration for the wide search, built on first use.
     wide: Option<FourierMellin>,
+    /// Scan-to-local-map matching: the last keyframes, and the fused map.
+    fused: Array2<f32>,
+    local_map: Option<LocalMap>,
 }
 
 impl DenseOdometry {
@@ -196,7 +206,6 @@ impl DenseOdometry {
             (0, 0)
         };
         Ok(Self {
-            config,
             matcher,
             grid: None,
             compensated,
@@ -217,6 +226,12 @@ impl DenseOdometry {
             health: None,
             bridge: Pose2::identity(),
             wide: None,
+            fused: Array2::zeros((w, w)),
+            local_map: config
+                .local_map
+                .enabled
+                .then(|| LocalMap::new(config.local_map, config.matcher.resolution_m)),
+            config,
         })
     }
 
@@ -253,6 +268,9 @@ impl DenseOdometry {
         self.scan_check.reset();
         self.health = None;
         self.bridge = Pose2::identity();
+        if let Some(m) = self.local_map.as_mut() {
+            m.clear();
+        }
     }
 
     /// Health of the last scan processed (`None` before the first): `ok`, or why its
@@ -369,6 +387,9 @@ impl DenseOdometry {
                 self.matcher.set_reference(&self.image)?;
                 self.previous_image.assign(&self.image);
                 self.keyframe.restart();
+                if let Some(m) = self.local_map.as_mut() {
+                    m.push(&self.image, None);
+                }
             }
             self.bridge = Pose2::identity();
             self.previous = Some(stamp);
@@ -454,7 +475,7 @@ impl DenseOdometry {
             });
             let covariance = self.keyframe.increment_covariance(&m.covariance);
             if self.keyframe.advance(&cfg, &m.pose) {
-                self.matcher.promote_later();
+                self.promote_keyframe(Some(&m.pose))?;
             }
             MatchResult {
                 pose: increment,
@@ -466,9 +487,11 @@ impl DenseOdometry {
             // scan), and scan k is the keyframe
             self.keyframe.restart();
             let bridged = self.bridged(step);
-            let m =
-                self.matcher
-                    .match_images(&self.previous_image, &self.image, bridged.as_ref())?;
+            self.matcher.set_reference(&self.previous_image)?;
+            let m = self
+                .matcher
+                .match_to_reference(&self.image, bridged.as_ref())?;
+            self.promote_keyframe(None)?;
             self.last_keyframe_match = Some(KeyframeMatch {
                 in_keyframe: m.pose,
                 previous_in_keyframe: self.bridge,
@@ -476,6 +499,23 @@ impl DenseOdometry {
             self.unbridge(m)
         };
         Ok(result)
+    }
+
+    /// Makes scan k the keyframe: the matcher's reference becomes its image, or, with the
+    /// local map on, its image fused with the earlier keyframes (`T_{kf,k}` = `in_keyframe`;
+    /// `None` after a failed keyframe match restarts the map).
+    fn promote_keyframe(&mut self, in_keyframe: Option<&Pose2>) -> Result<(), OdomError> {
+        match self.local_map.as_mut() {
+            None => {
+                self.matcher.promote_later();
+                Ok(())
+            }
+            Some(map) => {
+                map.push(&self.image, in_keyframe);
+                map.fuse_into(&mut self.fused);
+                self.matcher.set_reference(&self.fused)
+            }
+        }
     }
 }
 
