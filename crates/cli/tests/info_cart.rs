@@ -60,6 +60,35 @@ fn info_json_is_exactly_one_object() {
     let len = v["gt_path_length_m"].as_f64().unwrap();
     assert!((len - 19.41).abs() < 0.005, "{len}");
     assert_eq!(v["first_timestamp_us"], 1547131046353776i64);
+    assert_eq!(v["format"], "oxford");
+    assert_eq!(v["format_source"], "detected");
+    assert_eq!(v["range_resolution_m"], 0.0432);
+}
+
+#[test]
+fn info_names_the_format_and_reports_a_missing_pose_file() {
+    let Some(tiny) = oxford_tiny() else { return };
+    let t = tiny.to_str().unwrap();
+    let out = radar_slam(&["info", t]);
+    let s = text(&out.stdout);
+    assert!(
+        s.contains("format:             oxford (detected; 0.0432 m bins"),
+        "{s}"
+    );
+    // the tiny set read as Boreas: its scans are there but not its pose file
+    assert_one_line_error(
+        &radar_slam(&["info", t, "--format", "boreas"]),
+        "applanix/radar_poses.csv",
+    );
+    let out = radar_slam(&["info", t, "--format", "kitti"]);
+    assert!(!out.status.success() && text(&out.stderr).contains("unknown dataset format `kitti`"));
+    // a folder with MulRan's scan folder but no global_pose.csv
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir_all(dir.path().join("sensor_data/radar/polar")).unwrap();
+    assert_one_line_error(
+        &radar_slam(&["info", dir.path().to_str().unwrap()]),
+        "global_pose.csv",
+    );
 }
 
 #[test]

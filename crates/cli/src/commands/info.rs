@@ -10,17 +10,27 @@ use std::path::PathBuf;
 
 use anyhow::Context as _;
 use radar_io::dataset::{Dataset, Severity, StreamOptions};
+use radar_io::DatasetFormat;
 use serde::Serialize;
 
 /// Arguments of `radar-slam info`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Dataset folder in the Oxford layout (`radar/<t>.png`, `radar.timestamps`,
-    /// optional `gt/radar_odometry.csv`).
+    /// optional `gt/radar_odometry.csv`), the Boreas layout (`radar/<t>.png`,
+    /// `applanix/radar_poses.csv`) or the MulRan layout (`sensor_data/radar/polar/<t_ns>.png`,
+    /// `global_pose.csv`).
     pub dataset: PathBuf,
+    /// Layout of the folder: oxford, boreas or mulran. Default: detected from its files.
+    #[arg(long, value_parser = parse_format)]
+    pub format: Option<DatasetFormat>,
     /// Print one JSON object on stdout and nothing else there.
     #[arg(long)]
     pub json: bool,
+}
+
+fn parse_format(s: &str) -> Result<DatasetFormat, String> {
+    s.parse().map_err(|e: radar_io::IoError| e.to_string())
 }
 
 /// Scans sharing one polar geometry.
@@ -48,6 +58,16 @@ struct ProblemOut {
 struct Info {
     /// The dataset folder.
     dataset: PathBuf,
+    /// The layout read: `oxford`, `boreas` or `mulran`.
+    format: DatasetFormat,
+    /// How the layout was chosen: `detected` or `given` (`--format`).
+    format_source: &'static str,
+    /// Metres per range bin given to the scans (from the format).
+    range_resolution_m: f64,
+    /// Range bins of the format's radar (the scans' own count is `bins`).
+    format_nominal_bins: usize,
+    /// The ground-truth file of the format (present or not).
+    gt_file: PathBuf,
     /// Scans found.
     scans: usize,
     /// Scans that decoded without error.
@@ -90,8 +110,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 fn gather(args: &Args) -> anyhow::Result<Info> {
-    let ds = Dataset::open(&args.dataset)
-        .with_context(|| format!("cannot open dataset {}", args.dataset.display()))?;
+    let format = args
+        .format
+        .unwrap_or_else(|| DatasetFormat::detect(&args.dataset));
+    let ds = Dataset::open_as(&args.dataset, format).with_context(|| {
+        format!(
+            "cannot open dataset {} ({format} layout)",
+            args.dataset.display()
+        )
+    })?;
     let mut problems: Vec<ProblemOut> = ds
         .problems()
         .iter()
@@ -139,6 +166,15 @@ fn gather(args: &Args) -> anyhow::Result<Info> {
     };
     Ok(Info {
         dataset: args.dataset.clone(),
+        format,
+        format_source: if args.format.is_some() {
+            "given"
+        } else {
+            "detected"
+        },
+        range_resolution_m: ds.range_resolution(),
+        format_nominal_bins: format.nominal_bins(),
+        gt_file: args.dataset.join(format.ground_truth_file()),
         scans: ds.len(),
         readable_scans: readable,
         first_timestamp_us: first,
@@ -160,6 +196,11 @@ fn render(info: &Info) -> String {
     use std::fmt::Write as _;
     let mut s = String::new();
     let _ = writeln!(s, "dataset:            {}", info.dataset.display());
+    let _ = writeln!(
+        s,
+        "format:             {} ({}; {} m bins, {} bins nominal)",
+        info.format, info.format_source, info.range_resolution_m, info.format_nominal_bins
+    );
     let _ = writeln!(
         s,
         "scans:              {} ({} readable)",
@@ -195,7 +236,11 @@ fn render(info: &Info) -> String {
             info.gt_path_length_m, info.gt_pairs_present
         );
     } else {
-        let _ = writeln!(s, "gt:                 none (no gt/radar_odometry.csv)");
+        let _ = writeln!(
+            s,
+            "gt:                 none (no {})",
+            info.gt_file.display()
+        );
     }
     if info.problems.is_empty() {
         let _ = writeln!(s, "problems:           none");
