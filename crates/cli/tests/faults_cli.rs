@@ -204,9 +204,11 @@ fn metric(s: &serde_json::Value, what: &str) -> f64 {
 
 type Inject = fn(&Path, &Clean, usize);
 
-/// Ignored for now: a gap of 10 missing scans (about 20 m) is survived and tracked again
-/// afterwards (0.05 m median frame error) but its one bridging step is wrong, so the drive's
-/// drift is 23 % against 2.2 % clean; run with `--ignored --nocapture` (about a minute).
+/// Ignored for now, two rows fail the whole-drive drift bound: a gap of 10 missing scans
+/// (about 20 m) is survived and tracked again afterwards (0.05 m median frame error) but its
+/// one bridging step is wrong (drift 23 % against 2.2 % clean), and the kidnap is flagged
+/// (2 frames) and tracked again (0.06 m) but its unknowable teleport step counts as drift
+/// (57 %; the bound should exempt it). Run with `--ignored --nocapture` (about 30 s).
 #[test]
 #[ignore]
 fn every_injected_fault_is_survived_accounted_for_and_recovered_from() {
