@@ -102,3 +102,50 @@ fn boreas_and_mulran_round_trip_through_odometry_and_eval() {
         assert!(ate < 0.5, "{format}: ATE {ate} m");
     }
 }
+
+/// `simulate --layout` writes a Boreas / MulRan folder directly, and `eval` reads its ground
+/// truth from the folder (the absolute poses converted by radar-io), so the odometry of the
+/// folder evaluates without an intermediate CSV.
+#[test]
+fn simulate_writes_each_layout_and_eval_reads_its_poses() {
+    let tmp = tempfile::tempdir().unwrap();
+    for format in ["boreas", "mulran"] {
+        let dir = tmp.path().join(format);
+        let d = dir.to_str().unwrap();
+        let sim = json(&[
+            "simulate",
+            "-o",
+            d,
+            "--duration",
+            "5",
+            "--seed",
+            "23",
+            "--layout",
+            format,
+            "--json",
+        ]);
+        assert!(sim["scans"].as_u64().unwrap() >= 19, "{sim}");
+        // only the requested layout is left behind
+        let left: Vec<_> = std::fs::read_dir(tmp.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .filter(|n| n.contains("oxford-tmp"))
+            .collect();
+        assert!(left.is_empty(), "{left:?}");
+        let info = json(&["info", d, "--json"]);
+        assert_eq!(info["format"], format);
+        assert_eq!(info["bins"], 3360);
+        let odom = dir.join("odometry.csv");
+        let out = radar_slam(&["odometry", d, "-o", odom.to_str().unwrap(), "-q"]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let eval = json(&["eval", d, odom.to_str().unwrap(), "--json"]);
+        let seq = &eval["report"]["sequences"][0];
+        assert_eq!(seq["frames"], sim["scans"], "{seq}");
+        let ate = seq["ate"]["translation_m"]["rmse"].as_f64().expect("ATE");
+        assert!(ate < 0.5, "{format}: ATE {ate} m");
+    }
+}

@@ -83,6 +83,35 @@ fn ground_truth_path(dataset: &Path) -> PathBuf {
     }
 }
 
+/// The ground truth of a dataset argument and the file it came from: a CSV file itself, an
+/// Oxford folder's `gt/radar_odometry.csv`, or a Boreas / MulRan folder's absolute poses
+/// converted to relative ones by radar-io.
+fn read_ground_truth(dataset: &Path) -> anyhow::Result<(PathBuf, Vec<radar_io::RelativePose>)> {
+    let format = radar_io::DatasetFormat::detect(dataset);
+    if dataset.is_dir() && format != radar_io::DatasetFormat::Oxford {
+        let path = dataset.join(format.ground_truth_file());
+        let opened = radar_io::Dataset::open_as(dataset, format)?;
+        let Some(gt) = opened.ground_truth() else {
+            anyhow::bail!(
+                "{}: no ground truth (expected {})",
+                dataset.display(),
+                path.display()
+            );
+        };
+        return Ok((path, gt.to_vec()));
+    }
+    let gt_path = ground_truth_path(dataset);
+    if !gt_path.is_file() {
+        anyhow::bail!(
+            "{}: no ground truth (expected {})",
+            dataset.display(),
+            gt_path.display()
+        );
+    }
+    let gt = radar_io::gt::read_odometry_csv(&gt_path)?;
+    Ok((gt_path, gt))
+}
+
 fn evaluate_inputs(args: &Args) -> anyhow::Result<EvalOutput> {
     if args.inputs.len() % 2 != 0 {
         anyhow::bail!(
@@ -100,15 +129,7 @@ fn evaluate_inputs(args: &Args) -> anyhow::Result<EvalOutput> {
     let mut sequences = Vec::new();
     for pair in args.inputs.chunks(2) {
         let (dataset, poses) = (&pair[0], &pair[1]);
-        let gt_path = ground_truth_path(dataset);
-        if !gt_path.is_file() {
-            anyhow::bail!(
-                "{}: no ground truth (expected {})",
-                dataset.display(),
-                gt_path.display()
-            );
-        }
-        let gt = radar_io::gt::read_odometry_csv(&gt_path)?;
+        let (gt_path, gt) = read_ground_truth(dataset)?;
         let est = radar_io::gt::read_odometry_csv(poses)?;
         let matching = match_to_ground_truth(&gt, &est);
         inputs.push(InputSummary {

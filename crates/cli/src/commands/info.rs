@@ -29,7 +29,8 @@ pub struct Args {
     pub json: bool,
 }
 
-fn parse_format(s: &str) -> Result<DatasetFormat, String> {
+/// Parses `oxford`, `boreas` or `mulran` (also for `simulate --layout`).
+pub(crate) fn parse_format(s: &str) -> Result<DatasetFormat, String> {
     s.parse().map_err(|e: radar_io::IoError| e.to_string())
 }
 

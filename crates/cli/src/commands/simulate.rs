@@ -1,6 +1,8 @@
-//! `radar-slam simulate`: simulate a realistic radar traversal into a folder in the Oxford layout.
+//! `radar-slam simulate`: simulate a realistic radar traversal into a folder in the Oxford
+//! layout (or, with `--layout`, the Boreas or MulRan layout).
 
 use anyhow::Context;
+use radar_io::DatasetFormat;
 use radar_sim::{realism, RouteSource, SimConfig, Simulator};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -36,6 +38,11 @@ pub struct Args {
     /// and 90, azimuth share, bright runs, isolated point returns, near/far ratio).
     #[arg(long)]
     pub compare: Option<PathBuf>,
+    /// Folder layout to write: `oxford` (default), `boreas` or `mulran`. Boreas and MulRan
+    /// get their radar's 0.0596 m x 3360 bins and their absolute pose files (converted by
+    /// `radar_io::write_layout` from a simulated Oxford folder, which is then removed).
+    #[arg(long, value_parser = super::info::parse_format, default_value = "oxford")]
+    pub layout: DatasetFormat,
     /// Print one JSON summary on stdout and nothing else there.
     #[arg(long)]
     pub json: bool,
@@ -63,6 +70,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         RouteSource::GroundTruth(PathBuf::from(&args.route))
     };
     config.write_labels |= args.labels;
+    // Boreas and MulRan: simulate their radar into an Oxford folder beside the output, then
+    // convert it
+    let converted = args.layout != DatasetFormat::Oxford;
+    if converted {
+        config.sensor.range_resolution_m = args.layout.range_resolution(config.start_time_us);
+        config.sensor.bins = args.layout.nominal_bins();
+    }
+    let oxford_dir = if converted {
+        let mut name = args.output.file_name().unwrap_or_default().to_os_string();
+        name.push(".oxford-tmp");
+        args.output.with_file_name(name)
+    } else {
+        args.output.clone()
+    };
+    let range_resolution_m = config.sensor.range_resolution_m;
     let sim = Simulator::new(config).context("setting up the simulation")?;
     let total = sim.len();
     let tty = std::io::stderr().is_terminal() && !args.json;
@@ -95,15 +117,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
         }
     };
-    let summary = radar_sim::write_dataset(&sim, &args.output, &progress)
-        .with_context(|| format!("writing {}", args.output.display()))?;
+    let mut summary = radar_sim::write_dataset(&sim, &oxford_dir, &progress)
+        .with_context(|| format!("writing {}", oxford_dir.display()))?;
     if tty {
         eprintln!();
     }
     let mut table = None;
     if let Some(real_dir) = &args.compare {
         let real = read_scans(&real_dir.join("radar"), 22)?;
-        let simulated = read_scans(&args.output.join("radar"), 22)?;
+        let simulated = read_scans(&oxford_dir.join("radar"), 22)?;
         let mut t = realism::comparison_table(
             &realism::ScanStatistics::compute(&real),
             &realism::ScanStatistics::compute(&simulated),
@@ -114,6 +136,31 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             &realism::StructureStatistics::compute(&simulated),
         ));
         table = Some(t);
+    }
+    if converted {
+        let options = radar_io::LayoutOptions {
+            source_range_resolution_m: Some(range_resolution_m),
+            ..Default::default()
+        };
+        radar_io::write_layout(&oxford_dir, &args.output, args.layout, &options).with_context(
+            || {
+                format!(
+                    "writing {} in the {} layout",
+                    args.output.display(),
+                    args.layout.name()
+                )
+            },
+        )?;
+        for file in ["sim.json"] {
+            let from = oxford_dir.join(file);
+            if from.exists() {
+                std::fs::copy(&from, args.output.join(file))
+                    .with_context(|| format!("copying {}", from.display()))?;
+            }
+        }
+        std::fs::remove_dir_all(&oxford_dir)
+            .with_context(|| format!("removing {}", oxford_dir.display()))?;
+        summary.out_dir = args.output.clone();
     }
     if args.json {
         let mut v = serde_json::to_value(&summary)?;
