@@ -318,7 +318,7 @@ fn every_injected_fault_is_survived_accounted_for_and_recovered_from() {
             flagged + skipped
         );
         // tracking after the fault is as good as on the clean drive
-        if !(after <= 2.0 * clean_after + 0.05) {
+        if after.is_nan() || after > 2.0 * clean_after + 0.05 {
             fail(format!(
                 "median frame error after the fault {after:.3} m (clean {clean_after:.3} m)"
             ));
@@ -331,7 +331,7 @@ fn every_injected_fault_is_survived_accounted_for_and_recovered_from() {
             fail(format!("{} frames affected", flagged + skipped));
         }
         // the whole drive stays close to the clean one (the rotations' gt included)
-        if !(drift <= clean_drift + 3.0) {
+        if drift.is_nan() || drift > clean_drift + 3.0 {
             fail(format!("drift {drift:.2} % (clean {clean_drift:.2} %)"));
         }
     }

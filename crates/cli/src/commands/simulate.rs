@@ -151,12 +151,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 )
             },
         )?;
-        for file in ["sim.json"] {
-            let from = oxford_dir.join(file);
-            if from.exists() {
-                std::fs::copy(&from, args.output.join(file))
-                    .with_context(|| format!("copying {}", from.display()))?;
-            }
+        // the simulation's description (world model, seed) stays with the data
+        let from = oxford_dir.join("sim.json");
+        if from.exists() {
+            std::fs::copy(&from, args.output.join("sim.json"))
+                .with_context(|| format!("copying {}", from.display()))?;
         }
         std::fs::remove_dir_all(&oxford_dir)
             .with_context(|| format!("removing {}", oxford_dir.display()))?;
