@@ -218,9 +218,18 @@ fn header(with_covariance: bool) -> String {
     h
 }
 
-/// One data line (with its `\n`). Floats use the shortest representation that reads back
-/// to the same `f64`. Without a covariance the covariance cells are left empty.
+/// One data line (with its `\n`): [`format_odometry_fields`] and a newline.
 fn format_row(r: &RelativePose, with_covariance: bool) -> String {
+    let mut s = format_odometry_fields(r, with_covariance);
+    s.push('\n');
+    s
+}
+
+/// The fields of one `radar_odometry.csv` data line, without the newline, so writers of
+/// extended files can append their own columns. Floats use the shortest representation that
+/// reads back to the same `f64`; with `with_covariance` and a pose without one, the six
+/// covariance cells are left empty.
+pub fn format_odometry_fields(r: &RelativePose, with_covariance: bool) -> String {
     let [x, y, yaw] = pose_to_xyyaw(&r.pose);
     let mut s = format!(
         "{},{},{x:?},{y:?},0.0,0.0,0.0,{yaw:?},{},{}",
@@ -246,7 +255,6 @@ fn format_row(r: &RelativePose, with_covariance: bool) -> String {
             None => s.push_str(",,,,,,"),
         }
     }
-    s.push('\n');
     s
 }
 

@@ -41,7 +41,9 @@ pub use keyframe::{KeyframeConfig, KeyframeMatch};
 pub use learned::LearnedMask;
 pub use local_map::LocalMapConfig;
 pub use mask::{CfarConfig, ClassicalMaskConfig, ImageMask, MaskConfig};
-pub use matcher::{DenseMatcher, FastModeConfig, MatchMode, MatchResult, MatcherConfig};
+pub use matcher::{
+    DenseMatcher, FastModeConfig, MatchMode, MatchResult, MatcherConfig, MatcherState,
+};
 pub use mode::ModeSelectionConfig;
 pub use odometry::{DenseOdometry, DenseOdometryConfig};
 pub use volume::{Cell, CorrelationVolume, SoftmaxMoments, VolumeWindow};

@@ -212,6 +212,7 @@ enum Target {
 }
 
 /// The spectrum and energy of a disk-masked image.
+#[derive(Clone)]
 struct Reference {
     spectrum: Vec<Complex32>,
     energy: f64,
@@ -224,6 +225,17 @@ struct Workspace {
     shear: ShearScratch,
     image: Vec<f32>,
     spectrum: Vec<Complex32>,
+}
+
+/// What a match changes in a [`DenseMatcher`]: its reference spectra and last volume.
+/// [`DenseMatcher::save_state`] before trial matches (e.g. a wide search) and
+/// [`DenseMatcher::restore_state`] after make them leave no trace.
+#[derive(Clone)]
+pub struct MatcherState {
+    reference: Reference,
+    next_reference: Reference,
+    volume: CorrelationVolume,
+    selected: Vec<bool>,
 }
 
 /// FFT correlative matcher for one grid geometry; plans and buffers are made once and
@@ -376,6 +388,25 @@ impl DenseMatcher {
         let m = self.match_to_reference(later, prior)?;
         self.promote_later();
         Ok(m)
+    }
+
+    /// A copy of the reference spectra and the last volume (see [`MatcherState`]).
+    pub fn save_state(&self) -> MatcherState {
+        MatcherState {
+            reference: self.reference.clone(),
+            next_reference: self.next_reference.clone(),
+            volume: self.volume.clone(),
+            selected: self.selected.clone(),
+        }
+    }
+
+    /// Puts back what [`Self::save_state`] copied: the next match and [`Self::volume`] are as
+    /// if no match had run since.
+    pub fn restore_state(&mut self, state: MatcherState) {
+        self.reference = state.reference;
+        self.next_reference = state.next_reference;
+        self.volume = state.volume;
+        self.selected = state.selected;
     }
 
     /// Makes the `later` image of the last [`Self::match_to_reference`] the reference (its

@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
 use radar_io::gt::{COVARIANCE_COLUMNS, GT_COLUMNS};
-use radar_io::{pose_to_xyyaw, RelativePose};
+use radar_io::RelativePose;
 use radar_odom::FrameHealth;
 
 /// The health columns, after the covariance.
@@ -79,29 +79,7 @@ impl OdometryCsv {
 
 /// One data line (with its `\n`), floats in the shortest form that reads back exactly.
 fn format_row(r: &RelativePose, health: Option<FrameHealth>) -> String {
-    let [x, y, yaw] = pose_to_xyyaw(&r.pose);
-    let mut s = format!(
-        "{},{},{x:?},{y:?},0.0,0.0,0.0,{yaw:?},{},{}",
-        r.source_timestamp,
-        r.destination_timestamp,
-        r.source_radar_timestamp,
-        r.destination_radar_timestamp
-    );
-    match r.covariance {
-        Some(c) => {
-            for v in [
-                c[(0, 0)],
-                c[(0, 1)],
-                c[(0, 2)],
-                c[(1, 1)],
-                c[(1, 2)],
-                c[(2, 2)],
-            ] {
-                let _ = write!(s, ",{v:?}");
-            }
-        }
-        None => s.push_str(",,,,,,"),
-    }
+    let mut s = radar_io::gt::format_odometry_fields(r, true);
     match health {
         Some(h) => {
             let _ = write!(s, ",{},{}", h.verdict.as_str(), h.reason.as_str());

@@ -136,10 +136,10 @@ impl DenseOdometry {
         } else {
             HealthReason::WeakPeak
         };
-        let wide = if h.wide_search && !self.dual() {
-            self.wide_match()?
-        } else {
-            None
+        let trial = (h.wide_search && !self.dual()).then(|| self.matcher.save_state());
+        let wide = match trial {
+            Some(_) => self.wide_match()?,
+            None => None,
         };
         if let Some(w) = wide {
             let better =
@@ -150,6 +150,11 @@ impl DenseOdometry {
                 self.restart_reference()?;
                 return Ok((w, FrameHealth::doubtful(HealthReason::Recovered)));
             }
+        }
+        // the wide search was a trial: the reference (keyframe) and the volume are `m`'s
+        // again, so the next match and calibration see the state the kept estimate left
+        if let Some(state) = trial {
+            self.matcher.restore_state(state);
         }
         if implausible {
             // nothing plausible: predict, and start again from this scan
