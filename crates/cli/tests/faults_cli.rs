@@ -204,13 +204,12 @@ fn metric(s: &serde_json::Value, what: &str) -> f64 {
 
 type Inject = fn(&Path, &Clean, usize);
 
-/// Ignored for now, two rows fail the whole-drive drift bound: a gap of 10 missing scans
-/// (about 20 m) is survived and tracked again afterwards (0.05 m median frame error) but its
-/// one bridging step is wrong (drift 23 % against 2.2 % clean), and the kidnap is flagged
-/// (2 frames) and tracked again (0.06 m) but its unknowable teleport step counts as drift
-/// (57 %; the bound should exempt it). Run with `--ignored --nocapture` (about 30 s).
+/// Every fault is survived, accounted for and tracked again. The whole-drive drift bound
+/// holds for every fault but the kidnap, whose teleport no odometry can measure: the drive
+/// never revisits the place, so what is asked of it is to be flagged (at least one frame not
+/// `ok`) and tracked again afterwards (re-localisation through loop closure is not built yet).
+/// About 15-30 s; `--nocapture` prints the table.
 #[test]
-#[ignore]
 fn every_injected_fault_is_survived_accounted_for_and_recovered_from() {
     let tmp = tempfile::tempdir().unwrap();
     let clean_dir = tmp.path().join("clean");
@@ -331,7 +330,7 @@ fn every_injected_fault_is_survived_accounted_for_and_recovered_from() {
             fail(format!("{} frames affected", flagged + skipped));
         }
         // the whole drive stays close to the clean one (the rotations' gt included)
-        if drift.is_nan() || drift > clean_drift + 3.0 {
+        if !name.starts_with("kidnap") && (drift.is_nan() || drift > clean_drift + 3.0) {
             fail(format!("drift {drift:.2} % (clean {clean_drift:.2} %)"));
         }
     }
