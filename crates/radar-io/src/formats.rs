@@ -278,13 +278,20 @@ fn parse_f64(field: &str, what: &str) -> std::result::Result<f64, String> {
     }
 }
 
-/// Reads a Boreas `applanix/radar_poses.csv`: one header line, then
-/// `t, x, y, z, vx, vy, vz, r, p, y, wz, wy, wx` per scan (see the module documentation).
-/// Rows must be in strictly increasing time order.
-pub fn read_boreas_poses(path: &Path) -> Result<Vec<AbsolutePose>> {
+/// A pose file's rows: skips `header` lines and blank ones; each row must have a count of
+/// comma-separated fields in `fields` (`expected` says which), an integer time (`unit`) in
+/// strictly increasing order, then `names.len()` finite numbers. Errors name the file and line.
+fn read_timed_rows(
+    path: &Path,
+    header: usize,
+    fields: impl std::ops::RangeBounds<usize>,
+    expected: &str,
+    unit: &str,
+    names: &[&str],
+) -> Result<Vec<(i64, Vec<f64>)>> {
     let text = std::fs::read_to_string(path).map_err(|e| IoError::io(path, e))?;
-    let mut out: Vec<AbsolutePose> = Vec::new();
-    for (k, line) in text.lines().enumerate().skip(1) {
+    let mut out: Vec<(i64, Vec<f64>)> = Vec::new();
+    for (k, line) in text.lines().enumerate().skip(header) {
         let err = |reason: String| IoError::Parse {
             path: path.to_path_buf(),
             line: k + 1,
@@ -295,38 +302,51 @@ pub fn read_boreas_poses(path: &Path) -> Result<Vec<AbsolutePose>> {
             continue;
         }
         let f: Vec<&str> = line.split(',').collect();
-        if f.len() < 10 {
-            return Err(err(format!(
-                "expected 13 fields `t,x,y,z,vx,vy,vz,r,p,y,wz,wy,wx`, found {}",
-                f.len()
-            )));
+        if !fields.contains(&f.len()) {
+            return Err(err(format!("expected {expected}, found {}", f.len())));
         }
-        let time_us: TimestampUs = f[0].trim().parse().map_err(|_| {
-            err(format!(
-                "time `{}` is not an integer (UNIX us)",
-                f[0].trim()
-            ))
-        })?;
-        let names = ["x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw"];
-        let mut v = [0.0; 9];
-        for (j, slot) in v.iter_mut().enumerate() {
-            *slot = parse_f64(f[j + 1], names[j]).map_err(err)?;
-        }
-        if let Some(prev) = out.last() {
-            if time_us <= prev.time_us {
+        let time: i64 = f[0]
+            .trim()
+            .parse()
+            .map_err(|_| err(format!("time `{}` is not an integer ({unit})", f[0].trim())))?;
+        let values = names
+            .iter()
+            .enumerate()
+            .map(|(j, name)| parse_f64(f[j + 1], name).map_err(err))
+            .collect::<Result<Vec<f64>>>()?;
+        if let Some((prev, _)) = out.last() {
+            if time <= *prev {
                 return Err(err(format!(
-                    "time {time_us} does not come after the previous row's {}",
-                    prev.time_us
+                    "time {time} does not come after the previous row's {prev}"
                 )));
             }
         }
-        out.push(AbsolutePose {
+        out.push((time, values));
+    }
+    Ok(out)
+}
+
+/// Reads a Boreas `applanix/radar_poses.csv`: one header line, then
+/// `t, x, y, z, vx, vy, vz, r, p, y, wz, wy, wx` per scan (see the module documentation).
+/// Rows must be in strictly increasing time order.
+pub fn read_boreas_poses(path: &Path) -> Result<Vec<AbsolutePose>> {
+    let names = ["x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw"];
+    let rows = read_timed_rows(
+        path,
+        1,
+        10..,
+        "13 fields `t,x,y,z,vx,vy,vz,r,p,y,wz,wy,wx`",
+        "UNIX us",
+        &names,
+    )?;
+    Ok(rows
+        .into_iter()
+        .map(|(time_us, v)| AbsolutePose {
             time_us,
             rotation: boreas_rotation(v[6], v[7], v[8]),
             translation: Vector3::new(v[0], v[1], v[2]),
-        });
-    }
-    Ok(out)
+        })
+        .collect())
 }
 
 /// One row of MulRan's `global_pose.csv`, projected onto the ground plane: `base_link` in the
@@ -341,50 +361,36 @@ pub struct MulranPose {
 
 /// Reads MulRan's `global_pose.csv` (no header; `t_ns` and a row-major 3x4 pose per line).
 pub fn read_mulran_poses(path: &Path) -> Result<Vec<MulranPose>> {
-    let text = std::fs::read_to_string(path).map_err(|e| IoError::io(path, e))?;
-    let mut out: Vec<MulranPose> = Vec::new();
-    for (k, line) in text.lines().enumerate() {
-        let err = |reason: String| IoError::Parse {
-            path: path.to_path_buf(),
-            line: k + 1,
-            reason,
-        };
-        let line = line.trim_end_matches('\r');
-        if line.trim().is_empty() {
-            continue;
-        }
-        let f: Vec<&str> = line.split(',').collect();
-        if f.len() != 13 {
-            return Err(err(format!(
-                "expected 13 fields (t_ns and a 3x4 pose), found {}",
-                f.len()
-            )));
-        }
-        let time_ns: i64 = f[0].trim().parse().map_err(|_| {
-            err(format!(
-                "time `{}` is not an integer (UNIX ns)",
-                f[0].trim()
-            ))
-        })?;
-        let mut m = [0.0; 12];
-        for (j, slot) in m.iter_mut().enumerate() {
-            *slot = parse_f64(f[j + 1], &format!("pose element {}", j + 1)).map_err(err)?;
-        }
-        if let Some(prev) = out.last() {
-            if time_ns <= prev.time_ns {
-                return Err(err(format!(
-                    "time {time_ns} does not come after the previous row's {}",
-                    prev.time_ns
-                )));
-            }
-        }
-        // row-major [r00 r01 r02 tx; r10 r11 r12 ty; r20 r21 r22 tz]
-        out.push(MulranPose {
+    const NAMES: [&str; 12] = [
+        "pose element 1",
+        "pose element 2",
+        "pose element 3",
+        "pose element 4",
+        "pose element 5",
+        "pose element 6",
+        "pose element 7",
+        "pose element 8",
+        "pose element 9",
+        "pose element 10",
+        "pose element 11",
+        "pose element 12",
+    ];
+    let rows = read_timed_rows(
+        path,
+        0,
+        13..=13,
+        "13 fields (t_ns and a 3x4 pose)",
+        "UNIX ns",
+        &NAMES,
+    )?;
+    // row-major [r00 r01 r02 tx; r10 r11 r12 ty; r20 r21 r22 tz]
+    Ok(rows
+        .into_iter()
+        .map(|(time_ns, m)| MulranPose {
             time_ns,
             xy_heading: [m[3], m[7], m[4].atan2(m[0])],
-        });
-    }
-    Ok(out)
+        })
+        .collect())
 }
 
 /// Wraps an angle to `(-pi, pi]`.
