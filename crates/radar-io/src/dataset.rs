@@ -9,7 +9,8 @@
 //! | situation | outcome |
 //! |---|---|
 //! | folder missing, no `radar/` folder, no scans at all | error |
-//! | `radar.timestamps` malformed or not strictly increasing | error (file:line) |
+//! | `radar.timestamps` malformed, a timestamp listed twice, or going back within the recording's span | error (file:line) |
+//! | `radar.timestamps` jumping back to before every earlier timestamp (a sensor restart: its clock reset) | warning; scans are taken in listing order, unlisted PNGs are skipped |
 //! | `gt/radar_odometry.csv` malformed (missing column, non-number, NaN...) | error (file:line) |
 //! | scan listed in `radar.timestamps` but its PNG is absent | warning; the scan is skipped |
 //! | PNG present but not listed, or listed with valid = 0 | warning; the scan is kept |
@@ -22,7 +23,8 @@
 //! Per-scan problems found while decoding (not a PNG, truncated, wrong format, encoder out
 //! of range, timestamps going backwards within the scan or from the previous scan, file
 //! name not matching row 0) are errors of that scan only: [`Dataset::stream`] yields them
-//! in place and carries on with the next scan.
+//! in place and carries on with the next scan. The first scan after a sensor restart in the
+//! listing (see [`read_radar_timestamps`]) is not checked against the scan before it.
 //!
 //! Boreas and MulRan folders: a missing scan folder, no scans, or a missing or malformed
 //! pose file (`applanix/radar_poses.csv`, `global_pose.csv`) is an error naming the file;
@@ -175,7 +177,8 @@ impl Dataset {
         let listing_path = root.join(TIMESTAMPS_FILE);
         let scans = if listing_path.is_file() {
             let listing = read_radar_timestamps(&listing_path)?;
-            reconcile(&listing, pngs, &radar, &listing_path, &mut problems)
+            let scans = reconcile(&listing, pngs, &radar, &listing_path, &mut problems);
+            in_listing_order(&listing, scans, &listing_path, &mut problems)
         } else {
             problems.push(Problem {
                 severity: Severity::Warning,
@@ -656,10 +659,18 @@ fn list_named_pngs(dir: &Path) -> Result<NamedPngs> {
     Ok((out, ignored))
 }
 
-/// Reads `radar.timestamps`: `(timestamp, valid flag)` per line, strictly increasing.
+/// Reads `radar.timestamps`: `(timestamp, valid flag)` per line, in recording order.
+///
+/// Timestamps increase, except at a sensor restart: the sensor's clock reset, so the next
+/// timestamp jumps back to before every timestamp listed so far, and increases again from
+/// there. A timestamp listed twice, or one going back inside the span already listed (a
+/// misordered listing), is an error naming the line.
 pub fn read_radar_timestamps(path: &Path) -> Result<Vec<(TimestampUs, bool)>> {
     let text = std::fs::read_to_string(path).map_err(|e| IoError::io(path, e))?;
     let mut out: Vec<(TimestampUs, bool)> = Vec::new();
+    // the earliest timestamp so far, and the earliest before the current restart segment
+    let mut earliest = TimestampUs::MAX;
+    let mut before_segment: Option<TimestampUs> = None;
     for (k, line) in text.lines().enumerate() {
         let err = |reason: String| IoError::Parse {
             path: path.to_path_buf(),
@@ -685,16 +696,89 @@ pub fn read_radar_timestamps(path: &Path) -> Result<Vec<(TimestampUs, bool)>> {
             other => return Err(err(format!("valid flag `{other}` is not 0 or 1"))),
         };
         if let Some(&(prev, _)) = out.last() {
-            if ts <= prev {
+            // a restart (a clock reset) jumps back to before everything listed so far
+            let restart = ts < earliest;
+            if ts <= prev && !restart {
                 return Err(err(format!(
                     "timestamp {ts} does not come after the previous one, {prev} \
-                     (timestamps going backwards between scans)"
+                     (timestamps going backwards between scans; a sensor restart would jump \
+                     back to before the first, {earliest})"
+                )));
+            }
+            if restart {
+                before_segment = Some(earliest);
+            } else if before_segment.is_some_and(|floor| ts >= floor) {
+                return Err(err(format!(
+                    "timestamp {ts} reaches the time span listed before the sensor restart \
+                     (from {}): names would repeat",
+                    before_segment.unwrap_or(ts)
                 )));
             }
         }
+        earliest = earliest.min(ts);
         out.push((ts, valid));
     }
     Ok(out)
+}
+
+/// The index of each scan after which the listing jumps back (a sensor restart), i.e. the
+/// scans `i` with `listing[i] < listing[i - 1]`.
+fn restarts(listing: &[(TimestampUs, bool)]) -> Vec<usize> {
+    listing
+        .windows(2)
+        .enumerate()
+        .filter(|(_, w)| w[1].0 < w[0].0)
+        .map(|(i, _)| i + 1)
+        .collect()
+}
+
+/// Puts `scans` (sorted by time) in the listing's order when the listing has a sensor
+/// restart (a warning; PNGs the listing does not name cannot be placed and are skipped with
+/// a warning); otherwise returns them as they are.
+fn in_listing_order(
+    listing: &[(TimestampUs, bool)],
+    scans: Vec<ScanEntry>,
+    listing_path: &Path,
+    problems: &mut Vec<Problem>,
+) -> Vec<ScanEntry> {
+    let jumps = restarts(listing);
+    if jumps.is_empty() {
+        return scans;
+    }
+    problems.push(Problem {
+        severity: Severity::Warning,
+        path: listing_path.to_path_buf(),
+        message: format!(
+            "timestamps jump back {} time(s) (first at line {}: {} after {}): a sensor \
+             restart; scans are taken in listing order",
+            jumps.len(),
+            jumps[0] + 1,
+            listing[jumps[0]].0,
+            listing[jumps[0] - 1].0
+        ),
+    });
+    let position: HashMap<TimestampUs, usize> = listing
+        .iter()
+        .enumerate()
+        .map(|(i, &(t, _))| (t, i))
+        .collect();
+    let (mut listed, unlisted): (Vec<ScanEntry>, Vec<ScanEntry>) = scans
+        .into_iter()
+        .partition(|s| position.contains_key(&s.radar_timestamp));
+    if let Some(first) = unlisted.first() {
+        problems.push(Problem {
+            severity: Severity::Warning,
+            path: listing_path.to_path_buf(),
+            message: format!(
+                "{} PNGs are not listed (first: {}.png) and cannot be placed in the order of a \
+                 listing with a sensor restart; they are skipped",
+                unlisted.len(),
+                first.radar_timestamp
+            ),
+        });
+    }
+    listed.sort_by_key(|s| position[&s.radar_timestamp]);
+    listed
 }
 
 /// Writes a `radar.timestamps` file (`<t> 1` per scan), atomically.
@@ -769,10 +853,9 @@ fn reconcile(
 fn check_gt(gt: &[RelativePose], scans: &[ScanEntry], gt_path: &Path, problems: &mut Vec<Problem>) {
     let present: std::collections::HashSet<TimestampUs> =
         scans.iter().map(|s| s.radar_timestamp).collect();
-    let (first, last) = (
-        scans[0].radar_timestamp,
-        scans[scans.len() - 1].radar_timestamp,
-    );
+    // (a listing with a sensor restart is not in time order: min and max, not first and last)
+    let first = scans.iter().map(|s| s.radar_timestamp).min().unwrap_or(0);
+    let last = scans.iter().map(|s| s.radar_timestamp).max().unwrap_or(0);
     let inside = |t: TimestampUs| t >= first && t <= last;
     let mut outside = 0;
     let mut missing: Vec<TimestampUs> = Vec::new();
@@ -839,6 +922,8 @@ pub struct ScanStream {
     /// Last row timestamp of the previous good scan.
     previous_last: Option<(TimestampUs, PathBuf)>,
     paths: Vec<PathBuf>,
+    /// Each scan's listed timestamp (its name), for finding sensor restarts.
+    names: Vec<TimestampUs>,
 }
 
 impl ScanStream {
@@ -882,6 +967,7 @@ impl ScanStream {
             queues.push(rx);
         }
         let paths = scans.iter().map(|s| s.path.clone()).collect();
+        let names = scans.iter().map(|s| s.radar_timestamp).collect();
         ScanStream {
             queues,
             workers,
@@ -890,6 +976,7 @@ impl ScanStream {
             start,
             previous_last: None,
             paths,
+            names,
         }
     }
 }
@@ -912,6 +999,11 @@ impl Iterator for ScanStream {
                 reason: "the decoding thread stopped before reaching this scan".into(),
             }),
         };
+        // the listing jumps back here: a sensor restart, a new clock (see `read_radar_timestamps`)
+        let restart = i > self.start && self.names[i] < self.names[i - 1];
+        if restart {
+            self.previous_last = None;
+        }
         let result = result.and_then(|scan| {
             if let Some((prev_last, prev_path)) = &self.previous_last {
                 if scan.first_timestamp() <= *prev_last {

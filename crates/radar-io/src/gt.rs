@@ -8,7 +8,9 @@
 //!
 //! Reading is strict: a missing column, a cell that is not a number, a NaN or infinity, a
 //! short row, or a row whose source scan is not later than its destination is an error that
-//! names `file:line` and the column. Columns are found by header name, so extra columns are
+//! names `file:line` and the column; except the row across a sensor restart (its clock reset):
+//! a source earlier than every scan the file named before it (the rows are in recording
+//! order, see `dataset::read_radar_timestamps`). Columns are found by header name, so extra columns are
 //! allowed anywhere. Covariance cells are all six present or all six empty (no covariance).
 
 use std::fmt::Write as _;
@@ -72,9 +74,25 @@ pub fn parse_odometry_csv(text: &str, source: &Path) -> Result<Vec<RelativePose>
         return Err(err(1, "empty file: no header line".into()));
     };
     let layout = Layout::from_header(header).map_err(|r| err(header_line, r))?;
-    let mut out = Vec::new();
+    let mut out: Vec<RelativePose> = Vec::new();
+    let mut earliest = TimestampUs::MAX;
     for (line, text) in lines {
-        out.push(layout.parse_row(text).map_err(|r| err(line, r))?);
+        let row = layout.parse_row(text).map_err(|r| err(line, r))?;
+        let (source, destination) = (row.source_radar_timestamp, row.destination_radar_timestamp);
+        // across a sensor restart the later scan is timed before everything so far
+        let restart = source < destination && source < earliest && !out.is_empty();
+        if source <= destination && !restart {
+            return Err(err(
+                line,
+                format!(
+                    "source scan {source} is not later than destination scan {destination} \
+                     (source must be the later scan; across a sensor restart it is earlier \
+                     than every scan named before it)"
+                ),
+            ));
+        }
+        earliest = earliest.min(source).min(destination);
+        out.push(row);
     }
     Ok(out)
 }
@@ -172,12 +190,6 @@ impl Layout {
         let yaw = gt_real(7)?;
         let source_radar_timestamp = int(8)?;
         let destination_radar_timestamp = int(9)?;
-        if source_radar_timestamp <= destination_radar_timestamp {
-            return Err(format!(
-                "source scan {source_radar_timestamp} is not later than destination scan \
-                 {destination_radar_timestamp} (source must be the later scan)"
-            ));
-        }
         let covariance = match self.cov {
             None => None,
             Some(idx) => {
@@ -429,6 +441,27 @@ mod tests {
             assert!(msg.starts_with("odo.csv:4:") && msg.contains(col), "{msg}");
         }
         assert!(parse("").unwrap_err().to_string().contains("empty"));
+    }
+
+    #[test]
+    fn the_row_across_a_sensor_restart_goes_back_in_time() {
+        let rows = ["2,1,0.5,0,0,0,0,0,20,10", "3,2,0.5,0,0,0,0,0,30,20"];
+        // the clock reset to before every scan so far, then counts up again
+        let text = format!(
+            "{HEADER}\n{}\n{}\n-5,3,0.5,0,0,0,0,0,5,30\n-4,-5,0.5,0,0,0,0,0,6,5\n",
+            rows[0], rows[1]
+        );
+        assert_eq!(parse(&text).unwrap().len(), 4);
+        // back into the span already named is no restart
+        let text = format!(
+            "{HEADER}\n{}\n{}\n-5,3,0.5,0,0,0,0,0,15,30\n",
+            rows[0], rows[1]
+        );
+        let msg = parse(&text).unwrap_err().to_string();
+        assert!(
+            msg.starts_with("odo.csv:4:") && msg.contains("restart"),
+            "{msg}"
+        );
     }
 
     #[test]

@@ -160,6 +160,43 @@ fn timestamps_backwards_between_scans() {
 }
 
 #[test]
+fn a_sensor_restart_in_the_listing_keeps_the_recording_order() {
+    // scans 0-2, then the clock resets to an hour earlier and counts up again (scans 3-5)
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir_all(dir.path().join("radar")).unwrap();
+    let t = scan_times(3);
+    let restarted: Vec<i64> = scan_times(3).iter().map(|t| t - 3_600_000_000).collect();
+    let order: Vec<i64> = t.iter().chain(&restarted).copied().collect();
+    for &ts in &order {
+        synthetic_scan(ts, 40, 30)
+            .write_png(dir.path().join(format!("radar/{ts}.png")))
+            .unwrap();
+    }
+    let listing: String = order.iter().map(|t| format!("{t} 1\n")).collect();
+    std::fs::write(dir.path().join("radar.timestamps"), &listing).unwrap();
+    let ds = Dataset::open(dir.path()).unwrap();
+    let names: Vec<i64> = ds.scans().iter().map(|s| s.radar_timestamp).collect();
+    assert_eq!(names, order, "listing order, not time order");
+    let warned = ds
+        .problems()
+        .iter()
+        .any(|p| p.severity == Severity::Warning && p.message.contains("sensor restart"));
+    assert!(warned, "{:?}", ds.problems());
+    // every scan decodes: the first after the restart is not "going backwards"
+    let items: Vec<_> = ds.stream(StreamOptions::default()).collect();
+    assert!(items.iter().all(|(_, r)| r.is_ok()), "{items:?}");
+
+    // after the restart the clock must not run into the span before it (names would repeat)
+    let bad = format!("{listing}{} 1\n", t[0]);
+    std::fs::write(dir.path().join("radar.timestamps"), bad).unwrap();
+    let msg = Dataset::open(dir.path()).unwrap_err().to_string();
+    assert!(
+        msg.contains("radar.timestamps:7") && msg.contains("restart"),
+        "{msg}"
+    );
+}
+
+#[test]
 fn scan_listed_but_missing_is_reported_and_skipped() {
     let dir = tempfile::tempdir().unwrap();
     let paths = write_dataset(dir.path(), 5);

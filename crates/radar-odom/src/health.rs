@@ -6,7 +6,8 @@
 //!   frozen (the same power as the previous scan under new timestamps: a stuck sensor),
 //!   too few returns after masking, many interpolated azimuth rows;
 //! - the match: a weak correlation peak, disagreement with the constant-velocity motion
-//!   prior, or a velocity no vehicle reaches.
+//!   prior, or a velocity no vehicle reaches;
+//! - the clock: a scan timed before the previous one (a sensor restart, its clock reset).
 //!
 //! What the odometry does with it (see [`crate::odometry`]): an unusable scan (`failed`
 //! with a scan reason) never becomes the reference or a keyframe; its step is the
@@ -16,7 +17,12 @@
 //! when that finds a better-supported pose the frame is `doubtful` / `recovered`. A step
 //! whose velocity is implausible is replaced by the prediction (`failed` /
 //! `implausible_motion`) and the motion prior and compensation are reset, so one bad match
-//! never poisons the frames after it.
+//! never poisons the frames after it. Such a step (and a wide-search answer that moved
+//! farther than any vehicle can in the time: a kidnap, a teleport in the data) carries the
+//! covariance of a lost track, anything within the matcher's reach, so that a back end can
+//! let a verified loop closure re-localise it. A scan timed before the previous one (a
+//! sensor restart) is matched without a time step: no motion prior, its step never feeds
+//! the motion model, `doubtful` / `clock_jump`.
 
 use nalgebra::Matrix3;
 use radar_io::PolarScan;
@@ -62,14 +68,18 @@ pub enum HealthReason {
     PriorDisagreement,
     /// (doubtful) The local search failed and the wide search (any rotation) gave the pose.
     Recovered,
-    /// (failed) Every match gave a velocity beyond the motion-compensation limits: the step
-    /// is the prediction, the prior and compensation state are reset.
+    /// (failed) Every match gave a velocity beyond the motion-compensation limits (or the
+    /// wide search a speed beyond them): the step is the prediction (or the wide search's
+    /// answer) with the covariance of a lost track, the prior and compensation state are reset.
     ImplausibleMotion,
+    /// (doubtful) The scan is timed before the previous one: the sensor's clock jumped back
+    /// (a restart). Matched without a motion prior; its step never feeds the motion model.
+    ClockJump,
 }
 
 impl HealthReason {
     /// Every reason, in column order (for counting and documentation).
-    pub const ALL: [HealthReason; 10] = [
+    pub const ALL: [HealthReason; 11] = [
         HealthReason::None,
         HealthReason::Blank,
         HealthReason::Saturated,
@@ -80,6 +90,7 @@ impl HealthReason {
         HealthReason::PriorDisagreement,
         HealthReason::Recovered,
         HealthReason::ImplausibleMotion,
+        HealthReason::ClockJump,
     ];
 
     /// The snake_case name used in CSV, JSON and MCAP (`none`, `blank`, ...).
@@ -95,6 +106,7 @@ impl HealthReason {
             HealthReason::PriorDisagreement => "prior_disagreement",
             HealthReason::Recovered => "recovered",
             HealthReason::ImplausibleMotion => "implausible_motion",
+            HealthReason::ClockJump => "clock_jump",
         }
     }
 
@@ -218,6 +230,12 @@ pub struct HealthConfig {
     pub predicted_sigma_m: f64,
     /// ... and in yaw, degrees (default 10).
     pub predicted_sigma_deg: f64,
+    /// A wide-search answer whose translation standard deviation (its larger axis) exceeds
+    /// this, metres, is no recovery but a lost track: the scan shows a place the previous
+    /// one hardly overlaps (a kidnap). The step is `failed` with the covariance of a lost
+    /// track (anything within the matcher's reach), so that a loop closure can place it
+    /// (default 1.0; a recovered pivot's is about 0.1, a normal match's 0.02-0.2).
+    pub lost_sigma_m: f64,
 }
 
 impl Default for HealthConfig {
@@ -238,6 +256,7 @@ impl Default for HealthConfig {
             wide_min_peak_gain: 1.2,
             predicted_sigma_m: 1.5,
             predicted_sigma_deg: 10.0,
+            lost_sigma_m: 1.0,
         }
     }
 }
@@ -269,6 +288,7 @@ impl HealthConfig {
             (self.yaw_edge_margin_deg, "yaw_edge_margin_deg"),
             (self.predicted_sigma_m, "predicted_sigma_m"),
             (self.predicted_sigma_deg, "predicted_sigma_deg"),
+            (self.lost_sigma_m, "lost_sigma_m"),
             (
                 self.wide_min_rotation_confidence,
                 "wide_min_rotation_confidence",
@@ -304,17 +324,17 @@ impl ScanCheck {
     /// when it is fine. The worst finding wins: blank, saturated, frozen (failed), then
     /// interpolated rows (doubtful).
     pub fn check(&mut self, config: &HealthConfig, scan: &PolarScan) -> Option<FrameHealth> {
-        let fingerprint = power_fingerprint(&scan.power);
-        let previous = self.previous.replace((fingerprint, scan.first_timestamp()));
         if !config.enabled || scan.power.is_empty() {
+            self.previous = None;
             return None;
         }
+        let stats = power_stats(&scan.power);
+        let previous = self
+            .previous
+            .replace((stats.fingerprint, scan.first_timestamp()));
+        let fingerprint = stats.fingerprint;
         let n = scan.power.len() as f64;
-        let (mut sum, mut full) = (0u64, 0usize);
-        for &p in &scan.power {
-            sum += p as u64;
-            full += (p == 255) as usize;
-        }
+        let (sum, full) = (stats.sum, stats.full);
         if (sum as f64 / 255.0 / n) < config.blank_mean_power {
             return Some(FrameHealth::failed(HealthReason::Blank));
         }
@@ -341,20 +361,61 @@ impl ScanCheck {
     }
 }
 
-/// A 64-bit fingerprint of the power bytes (FNV-1a over 8-byte words): equal for identical
-/// scans; two different scans collide with probability about 2^-64.
-fn power_fingerprint(power: &[u8]) -> u64 {
+/// What one pass over the power bytes gives the scan checks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct PowerStats {
+    /// A 64-bit fingerprint (FNV-1a over 8-byte words): equal for identical scans; two
+    /// different scans collide with probability about 2^-64.
+    fingerprint: u64,
+    /// Sum of the power bytes.
+    sum: u64,
+    /// Number of bytes at full scale (255).
+    full: usize,
+}
+
+/// Fingerprint, sum and full-scale count of the power bytes in one pass (8 bytes a step:
+/// the byte sum and the count of 0xff bytes are taken word-wise).
+fn power_stats(power: &[u8]) -> PowerStats {
+    const LO7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
+    const EVEN: u64 = 0x00ff_00ff_00ff_00ff;
     let mut h: u64 = 0xcbf2_9ce4_8422_2325 ^ power.len() as u64;
+    let (mut sum, mut full) = (0u64, 0usize);
     let mut chunks = power.chunks_exact(8);
+    // byte sums in four 16-bit lanes, flushed before they can overflow (255 * 2 * 128 < 2^16)
+    let mut lanes = 0u64;
+    let mut in_lanes = 0u32;
     for c in &mut chunks {
         let w = u64::from_le_bytes(c.try_into().expect("8 bytes"));
         h = (h ^ w).wrapping_mul(0x0000_0100_0000_01b3);
         h ^= h >> 29;
+        lanes += (w & EVEN) + ((w >> 8) & EVEN);
+        in_lanes += 1;
+        if in_lanes == 128 {
+            sum += lane_sum(lanes);
+            lanes = 0;
+            in_lanes = 0;
+        }
+        // a byte of w is 0xff exactly when that byte of !w is zero
+        let x = !w;
+        let zero_bytes = !(((x & LO7).wrapping_add(LO7)) | x | LO7);
+        full += zero_bytes.count_ones() as usize;
     }
+    sum += lane_sum(lanes);
     for &b in chunks.remainder() {
         h = (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
+        sum += b as u64;
+        full += (b == 255) as usize;
     }
-    h
+    PowerStats {
+        fingerprint: h,
+        sum,
+        full,
+    }
+}
+
+/// The sum of the four 16-bit lanes of `lanes`.
+fn lane_sum(lanes: u64) -> u64 {
+    (lanes & 0xffff) + ((lanes >> 16) & 0xffff) + ((lanes >> 32) & 0xffff) + (lanes >> 48)
 }
 
 /// Counts the non-zero pixels of a masked image (too few returns to register below
@@ -413,6 +474,37 @@ mod tests {
             ..config
         };
         assert_eq!(check.check(&off, &scan(|_, _| 255, 1_500_000)), None);
+    }
+
+    #[test]
+    fn one_pass_power_stats_match_the_plain_sums() {
+        // lengths not a multiple of 8, runs of 255 and more than 128 words per lane flush
+        for (len, seed) in [(0usize, 1u64), (7, 2), (8, 3), (1029, 4), (200_001, 5)] {
+            let mut x = seed;
+            let power: Vec<u8> = (0..len)
+                .map(|k| {
+                    x = x
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    if k % 11 < 3 {
+                        255
+                    } else {
+                        (x >> 56) as u8
+                    }
+                })
+                .collect();
+            let s = power_stats(&power);
+            assert_eq!(s.sum, power.iter().map(|&p| p as u64).sum::<u64>());
+            assert_eq!(s.full, power.iter().filter(|&&p| p == 255).count());
+            let mut other = power.clone();
+            if let Some(p) = other.last_mut() {
+                *p ^= 1;
+                assert_ne!(power_stats(&other).fingerprint, s.fingerprint);
+            }
+        }
+        let full = vec![255u8; 4096];
+        assert_eq!(power_stats(&full).sum, 255 * 4096);
+        assert_eq!(power_stats(&full).full, 4096);
     }
 
     #[test]

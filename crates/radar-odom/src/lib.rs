@@ -31,6 +31,7 @@ pub mod motion;
 pub mod odometry;
 mod shear;
 pub mod volume;
+pub mod window;
 
 pub use calibration::{
     calibrate_beta_cov, mahalanobis_squared, BetaGrid, CalibrationFrame, CalibrationReport,
@@ -43,7 +44,9 @@ pub use local_map::LocalMapConfig;
 pub use mask::{CfarConfig, ClassicalMaskConfig, ImageMask, MaskConfig};
 pub use matcher::{
     DenseMatcher, FastModeConfig, MatchMode, MatchResult, MatcherConfig, MatcherState,
+    ReferenceSpectrum,
 };
 pub use mode::ModeSelectionConfig;
 pub use odometry::{DenseOdometry, DenseOdometryConfig};
 pub use volume::{Cell, CorrelationVolume, SoftmaxMoments, VolumeWindow};
+pub use window::{FusedIncrement, WindowConfig, WindowMeasurement};

@@ -227,6 +227,12 @@ struct Workspace {
     spectrum: Vec<Complex32>,
 }
 
+/// A copy of one image's spectrum as the matcher's reference (see
+/// [`DenseMatcher::reference_spectrum`]): lets a caller match one scan against several
+/// earlier images without recomputing their spectra.
+#[derive(Clone)]
+pub struct ReferenceSpectrum(Reference);
+
 /// What a match changes in a [`DenseMatcher`]: its reference spectra and last volume.
 /// [`DenseMatcher::save_state`] before trial matches (e.g. a wide search) and
 /// [`DenseMatcher::restore_state`] after make them leave no trace.
@@ -407,6 +413,39 @@ impl DenseMatcher {
         self.next_reference = state.next_reference;
         self.volume = state.volume;
         self.selected = state.selected;
+    }
+
+    /// A copy of the current reference's spectrum (`None` before any reference is set).
+    pub fn reference_spectrum(&self) -> Option<ReferenceSpectrum> {
+        self.reference
+            .loaded
+            .then(|| ReferenceSpectrum(self.reference.clone()))
+    }
+
+    /// A copy of the spectrum of the `later` image of the last match, as a reference
+    /// (`None` when there is none, e.g. after [`Self::promote_later`]).
+    pub fn later_spectrum(&self) -> Option<ReferenceSpectrum> {
+        self.next_reference
+            .loaded
+            .then(|| ReferenceSpectrum(self.next_reference.clone()))
+    }
+
+    /// Makes `spectrum` the reference of the next [`Self::match_to_reference`] (a copy: no
+    /// FFT). Errors when it was made by a matcher of another grid.
+    pub fn use_reference(&mut self, spectrum: &ReferenceSpectrum) -> Result<(), OdomError> {
+        if spectrum.0.spectrum.len() != self.reference.spectrum.len() {
+            return Err(OdomError::InvalidInput(format!(
+                "reference spectrum of {} bins, the matcher's grid has {}",
+                spectrum.0.spectrum.len(),
+                self.reference.spectrum.len()
+            )));
+        }
+        self.reference
+            .spectrum
+            .copy_from_slice(&spectrum.0.spectrum);
+        self.reference.energy = spectrum.0.energy;
+        self.reference.loaded = spectrum.0.loaded;
+        Ok(())
     }
 
     /// Makes the `later` image of the last [`Self::match_to_reference`] the reference (its

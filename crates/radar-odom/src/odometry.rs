@@ -11,13 +11,14 @@ use serde::{Deserialize, Serialize};
 use crate::cartesian::PolarToCartesian;
 use crate::error::OdomError;
 use crate::fourier_mellin::FourierMellin;
-use crate::health::{FrameHealth, HealthConfig, ScanCheck};
+use crate::health::{FrameHealth, HealthConfig, HealthReason, ScanCheck};
 use crate::keyframe::{KeyframeConfig, KeyframeMatch, KeyframeTrack};
 use crate::learned::LearnedMask;
 use crate::local_map::{LocalMap, LocalMapConfig};
 use crate::mask::{apply_polar_mask, kept_bins, ImageMask, MaskConfig};
 use crate::matcher::{DenseMatcher, MatchResult, MatcherConfig};
 use crate::motion::{MotionCompensatedGrid, MotionCompensationConfig, Velocity};
+use crate::window::{fuse, WindowConfig, WindowMeasurement, WindowTrack};
 
 mod recovery;
 
@@ -55,6 +56,11 @@ pub struct DenseOdometryConfig {
     /// matched against the median of the last keyframes in the newest one's frame (see
     /// [`crate::local_map`]).
     pub local_map: LocalMapConfig,
+    /// Sliding-window fusion (TOML section `[window]`, default off): with keyframes on, scan
+    /// k is also matched against the previous scan and the keyframe before, and the robust
+    /// fusion of the matches is the step (see [`crate::window`]: less noise per step on the
+    /// real tiny scans, no gain in traffic on the held-out drives, twice the matching cost).
+    pub window: WindowConfig,
 }
 
 impl Default for DenseOdometryConfig {
@@ -68,6 +74,7 @@ impl Default for DenseOdometryConfig {
             keyframe: KeyframeConfig::default(),
             health: HealthConfig::default(),
             local_map: LocalMapConfig::default(),
+            window: WindowConfig::default(),
         }
     }
 }
@@ -91,6 +98,7 @@ impl DenseOdometryConfig {
         self.keyframe.validate()?;
         self.health.validate()?;
         self.local_map.validate()?;
+        self.window.validate()?;
         if !(self.min_range_m.is_finite() && self.min_range_m >= 0.0) {
             return Err(OdomError::Config(format!(
                 "min_range_m = {} must be >= 0",
@@ -155,6 +163,8 @@ pub struct DenseOdometry {
     /// Scan-to-local-map matching: the last keyframes, and the fused map.
     fused: Array2<f32>,
     local_map: Option<LocalMap>,
+    /// Sliding-window fusion: the previous scan's and the older keyframe's spectra.
+    window: Option<WindowTrack>,
 }
 
 impl DenseOdometry {
@@ -231,6 +241,7 @@ impl DenseOdometry {
                 .local_map
                 .enabled
                 .then(|| LocalMap::new(config.local_map, config.matcher.resolution_m)),
+            window: config.window.enabled.then(WindowTrack::default),
             config,
         })
     }
@@ -270,6 +281,9 @@ impl DenseOdometry {
         self.bridge = Pose2::identity();
         if let Some(m) = self.local_map.as_mut() {
             m.clear();
+        }
+        if let Some(w) = self.window.as_mut() {
+            w.clear();
         }
     }
 
@@ -397,7 +411,20 @@ impl DenseOdometry {
             return Ok(None);
         };
         let dt = stamp.mid - prev.mid;
-        let prior = self.predicted_step(dt);
+        // a scan timed before the previous one: the sensor's clock jumped back (a restart).
+        // No time step is known: no motion prior, and plausibility is judged over the last
+        // step's time
+        let clock_jump = dt <= 0;
+        let dt = if clock_jump {
+            self.last_motion.map_or(250_000, |(_, last_dt)| last_dt)
+        } else {
+            dt
+        };
+        let prior = if clock_jump {
+            None
+        } else {
+            self.predicted_step(dt)
+        };
         self.last_keyframe_match = None;
         let (pose, covariance, health) = match scan_health.filter(|h| h.reason.unusable_scan()) {
             Some(h) => {
@@ -412,14 +439,19 @@ impl DenseOdometry {
                 self.previous_image.assign(&self.image);
                 self.bridge = Pose2::identity();
                 let health = health.worst(scan_health.unwrap_or(FrameHealth::OK));
+                let health = match clock_jump {
+                    true => FrameHealth::doubtful(HealthReason::ClockJump).worst(health),
+                    false => health,
+                };
                 let (pose, covariance) = (m.pose, m.covariance);
                 self.last_match = Some(m);
                 (pose, covariance, health)
             }
         };
         self.previous = Some(stamp);
-        // the motion prior and compensation only ever carry a plausible velocity
-        self.last_motion = self.plausible(&pose, dt).then_some((pose, dt));
+        // the motion prior and compensation only ever carry a plausible velocity (and none
+        // across a clock jump, whose time step is unknown)
+        self.last_motion = (!clock_jump && self.plausible(&pose, dt)).then_some((pose, dt));
         self.health = Some(health);
         Ok(Some(RelativePose {
             source_timestamp: stamp.mid,
@@ -463,19 +495,53 @@ impl DenseOdometry {
     fn match_keyframe(&mut self, step: Option<&Pose2>) -> Result<MatchResult, OdomError> {
         let cfg = self.config.keyframe;
         let prior = self.keyframe.prior(step);
+        let previous_in_keyframe = self.keyframe.previous_in_keyframe();
+        // the window's extra matches first: the volume stays the keyframe match's
+        let extra = match self.window.as_mut() {
+            Some(w) => w.measure(
+                &self.config.window,
+                &mut self.matcher,
+                &self.image,
+                &previous_in_keyframe,
+                self.keyframe.at_previous(),
+                self.bridge == Pose2::identity(),
+                step,
+            )?,
+            None => Vec::new(),
+        };
         let m = self
             .matcher
             .match_to_reference(&self.image, prior.as_ref())?;
         let increment = self.keyframe.increment(&m.pose);
-        let previous_in_keyframe = self.keyframe.previous_in_keyframe();
         let result = if self.keyframe.passes_gate(&cfg, &increment, step) {
             self.last_keyframe_match = Some(KeyframeMatch {
                 in_keyframe: m.pose,
                 previous_in_keyframe,
             });
-            let covariance = self.keyframe.increment_covariance(&m.covariance);
-            if self.keyframe.advance(&cfg, &m.pose) {
-                self.promote_keyframe(Some(&m.pose))?;
+            let (in_keyframe, keyframe_covariance) =
+                self.fuse_window(&m.pose, &m.covariance, &extra, step);
+            let covariance = self.keyframe.increment_covariance(&keyframe_covariance);
+            let increment = self.keyframe.increment(&in_keyframe);
+            let promoted = self.keyframe.advance(&cfg, &in_keyframe);
+            // the keyframe (or map) scan k replaces becomes the window's older keyframe
+            let replaced = promoted
+                .then(|| {
+                    self.window
+                        .as_ref()
+                        .and_then(|_| self.matcher.reference_spectrum())
+                })
+                .flatten();
+            if promoted {
+                self.promote_keyframe(Some(&in_keyframe))?;
+            }
+            if let Some(w) = self.window.as_mut() {
+                w.record(
+                    &self.matcher,
+                    replaced,
+                    promoted,
+                    &in_keyframe,
+                    &keyframe_covariance,
+                );
             }
             MatchResult {
                 pose: increment,
@@ -486,6 +552,9 @@ impl DenseOdometry {
             // a failed keyframe match: the consecutive match (against the last usable
             // scan), and scan k is the keyframe
             self.keyframe.restart();
+            if let Some(w) = self.window.as_mut() {
+                w.clear();
+            }
             let bridged = self.bridged(step);
             self.matcher.set_reference(&self.previous_image)?;
             let m = self
@@ -499,6 +568,30 @@ impl DenseOdometry {
             self.unbridge(m)
         };
         Ok(result)
+    }
+
+    /// The keyframe match `T_{kf,k}` (`in_keyframe`, with its `covariance`) fused with the
+    /// window's `extra` matches and the prediction of the `step`; unchanged without the
+    /// window or extra matches.
+    fn fuse_window(
+        &self,
+        in_keyframe: &Pose2,
+        covariance: &nalgebra::Matrix3<f64>,
+        extra: &[WindowMeasurement],
+        step: Option<&Pose2>,
+    ) -> (Pose2, nalgebra::Matrix3<f64>) {
+        let unfused = (*in_keyframe, *covariance);
+        let Some(w) = self.window.as_ref().filter(|_| !extra.is_empty()) else {
+            return unfused;
+        };
+        let mut all = vec![WindowMeasurement {
+            pose: *in_keyframe,
+            covariance: *covariance,
+        }];
+        all.extend_from_slice(extra);
+        let cfg = &self.config.window;
+        let prediction = w.prediction(cfg, &self.keyframe.previous_in_keyframe(), step);
+        fuse(&all, prediction.as_ref(), cfg).map_or(unfused, |f| (f.pose, f.covariance))
     }
 
     /// Makes scan k the keyframe: the matcher's reference becomes its image, or, with the

@@ -35,6 +35,14 @@ impl DenseOdometry {
                 .is_plausible(&self.motion_limits())
     }
 
+    /// Whether `T_{k-1,k}` over `dt_us` moves no faster than a vehicle (the speed limit of
+    /// [`Self::plausible`] alone: a platform may pivot, but not jump).
+    fn plausible_speed(&self, pose: &Pose2, dt_us: i64) -> bool {
+        dt_us > 0
+            && Velocity::from_relative_pose(pose, dt_us as f64 * 1e-6).speed()
+                <= self.motion_limits().max_speed_mps
+    }
+
     /// Too few returns in the masked image to register (`None` when enough).
     pub(super) fn returns_check(&self) -> Option<FrameHealth> {
         let h = &self.config.health;
@@ -148,6 +156,19 @@ impl DenseOdometry {
             // resets the motion prior, as every implausible one does)
             if better {
                 self.restart_reference()?;
+                let sigma_m = w.covariance[(0, 0)].max(w.covariance[(1, 1)]).sqrt();
+                if !self.plausible_speed(&w.pose, dt_us)
+                    || sigma_m.is_nan()
+                    || sigma_m > h.lost_sigma_m
+                {
+                    // farther than any vehicle moves in the time, or a match the images
+                    // hardly support (a kidnap): where scan k is relative to k-1 is unknown
+                    let lost = MatchResult {
+                        covariance: self.prediction_covariance(false),
+                        ..w
+                    };
+                    return Ok((lost, FrameHealth::failed(HealthReason::ImplausibleMotion)));
+                }
                 return Ok((w, FrameHealth::doubtful(HealthReason::Recovered)));
             }
         }
@@ -157,11 +178,12 @@ impl DenseOdometry {
             self.matcher.restore_state(state);
         }
         if implausible {
-            // nothing plausible: predict, and start again from this scan
+            // nothing plausible: predict, and start again from this scan; the track is
+            // lost (a kidnap looks like this), so the covariance is anything within reach
             self.restart_reference()?;
             let predicted = MatchResult {
                 pose: prior.unwrap_or_else(Pose2::identity),
-                covariance: self.prediction_covariance(prior.is_some()),
+                covariance: self.prediction_covariance(false),
                 ..m
             };
             return Ok((predicted, FrameHealth::failed(reason)));
