@@ -23,6 +23,9 @@
 //!   (the simulator's per-bin labels), the upper bound of any moving-return rejection.
 //! - `TRAFFIC_KISS=0`: do not run KISS-ICP even when it is installed.
 //! - `TRAFFIC_KEEP=<dir>`: where KISS-ICP's dataset folders go (default a temporary folder).
+//! - `TRAFFIC_WORLD`: simulator world models, comma-separated (`v1`, `v2`, `v3`; default
+//!   the simulator's default, v3), each drive run on each (issue 18: how the world model
+//!   changes the traffic sensitivity).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -31,7 +34,7 @@ use std::time::Instant;
 use radar_eval::{evaluate, match_to_ground_truth, EvalOptions, EvaluationReport};
 use radar_io::RelativePose;
 use radar_odom::{DenseOdometry, DenseOdometryConfig};
-use radar_sim::{RouteSource, SimConfig, SimScan, Simulator, TrafficConfig};
+use radar_sim::{RouteSource, SimConfig, SimScan, Simulator, TrafficConfig, WorldModel};
 
 fn env_or(name: &str, default: &str) -> String {
     std::env::var(name).unwrap_or_else(|_| default.to_string())
@@ -202,8 +205,22 @@ fn traffic_robustness_table() {
     let keep = std::env::var_os("TRAFFIC_KEEP").map(PathBuf::from);
     let temp = tempfile::tempdir().expect("temporary folder");
 
+    let models: Vec<WorldModel> = match std::env::var("TRAFFIC_WORLD") {
+        Ok(list) => list
+            .split(',')
+            .map(|m| {
+                serde_json::from_value(serde_json::Value::String(m.trim().into()))
+                    .expect("TRAFFIC_WORLD: v1, v2 or v3")
+            })
+            .collect(),
+        Err(_) => vec![WorldModel::default()],
+    };
     let mut table: Vec<(String, String, Row)> = Vec::new();
-    for drive in env_or("TRAFFIC_DRIVES", "loop:101,oxford:202").split(',') {
+    let drives = env_or("TRAFFIC_DRIVES", "loop:101,oxford:202");
+    for (model, drive) in models
+        .iter()
+        .flat_map(|&m| drives.split(',').map(move |d| (m, d)))
+    {
         let (route, seed) = drive.split_once(':').expect("TRAFFIC_DRIVES: route:seed");
         let seed: u64 = seed.parse().expect("TRAFFIC_DRIVES seed");
         let source = match route {
@@ -226,11 +243,12 @@ fn traffic_robustness_table() {
                 ..SimConfig::default()
             };
             config.route.source = source.clone();
+            config.world.world_model = model;
             let sim = Simulator::new(config).expect("simulator");
             let scans = sim.scans_parallel(0..sim.len());
             let gt = sim.ground_truth();
             let length: f64 = gt.iter().map(|r| r.pose.translation.vector.norm()).sum();
-            let drive_name = format!("{route} seed {seed}, {traffic} vehicles");
+            let drive_name = format!("{route} seed {seed} ({}), {traffic} vehicles", model.name());
             eprintln!("{drive_name}: {} scans, {length:.0} m", scans.len());
             for (name, c) in &configs {
                 let (est, rate) = run_dense(&scans, &gt, c);

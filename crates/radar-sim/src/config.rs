@@ -15,8 +15,8 @@ use crate::error::{Result, SimError};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct SimConfig {
-    /// Master seed: world, traffic, timing jitter, speckle and artefacts all derive from it.
-    /// Default 1.
+    /// Master seed: traffic, timing jitter, speckle and artefacts derive from it, and the
+    /// world and route too unless [`TraversalConfig::world_seed`] is set. Default 1.
     pub seed: u64,
     /// How long to drive, seconds; `None` drives the whole route once. Default `None`.
     pub duration_s: Option<f64>,
@@ -36,6 +36,67 @@ pub struct SimConfig {
     pub artefacts: ArtefactConfig,
     /// Write per-scan static/moving label images under `labels/`. Default false.
     pub write_labels: bool,
+    /// How this traversal relates to other traversals of the same world (world seed,
+    /// direction, start point, parked cars). Default: the world of `seed`, driven forward
+    /// from the start. Left out of `sim.json` when default, so older datasets keep their
+    /// bytes.
+    #[serde(skip_serializing_if = "TraversalConfig::is_default")]
+    pub traversal: TraversalConfig,
+}
+
+/// The same world on another day: what stays (the static world and the route, fixed by
+/// `world_seed`) and what changes with [`SimConfig::seed`] (traffic, the parked cars that
+/// moved, noise, timing), plus which way and from where the route is driven.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TraversalConfig {
+    /// Seed of the static world and the route; `None` (default) uses [`SimConfig::seed`],
+    /// so a dataset without it is exactly what it was before traversals existed.
+    pub world_seed: Option<u64>,
+    /// Drive the route backwards (last sample first, heading turned by 180 deg). The world
+    /// is built from the forward route, so both directions see the same world. Default false.
+    pub reverse: bool,
+    /// Start this far along the (possibly reversed) route, metres of driven path. Default 0.
+    pub start_offset_m: f64,
+    /// Share of the world's parked cars absent on a day whose `seed` differs from the
+    /// world seed (each car drawn independently from `seed` and its position), in [0, 1].
+    /// Default 0.3. The day whose seed equals the world seed has all of them.
+    pub parked_car_churn: f64,
+}
+
+impl Default for TraversalConfig {
+    fn default() -> Self {
+        TraversalConfig {
+            world_seed: None,
+            reverse: false,
+            start_offset_m: 0.0,
+            parked_car_churn: 0.3,
+        }
+    }
+}
+
+impl TraversalConfig {
+    /// Whether every field has its default (then `sim.json` leaves the section out).
+    pub fn is_default(&self) -> bool {
+        *self == TraversalConfig::default()
+    }
+
+    /// Checks every field; the error names the offending one.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.start_offset_m.is_finite() && self.start_offset_m >= 0.0) {
+            return Err(SimError::Config(format!(
+                "traversal.start_offset_m = {}: must be a distance >= 0 m",
+                self.start_offset_m
+            )));
+        }
+        if !(0.0..=1.0).contains(&self.parked_car_churn) {
+            return Err(SimError::Config(format!(
+                "traversal.parked_car_churn = {}: must be in [0, 1]",
+                self.parked_car_churn
+            )));
+        }
+        Ok(())
+    }
 }
 
 impl Default for SimConfig {
@@ -50,6 +111,7 @@ impl Default for SimConfig {
             traffic: TrafficConfig::default(),
             artefacts: ArtefactConfig::default(),
             write_labels: false,
+            traversal: TraversalConfig::default(),
         }
     }
 }
@@ -69,7 +131,13 @@ impl SimConfig {
         self.route.validate()?;
         self.world.validate()?;
         self.traffic.validate()?;
+        self.traversal.validate()?;
         self.artefacts.validate()
+    }
+
+    /// The seed of the static world and the route: `traversal.world_seed`, else `seed`.
+    pub fn world_seed(&self) -> u64 {
+        self.traversal.world_seed.unwrap_or(self.seed)
     }
 }
 
@@ -388,11 +456,12 @@ pub struct WorldConfig {
     /// Side length of the ray-casting grid cells, metres. Default 4.0.
     pub grid_cell_m: f64,
     /// Which world model generates the world. Default [`WorldModel::V2`]; `v1` reproduces
-    /// the worlds (and scans) of earlier releases with the same seed. Stored in `sim.json`
-    /// so results from different world models are never mixed.
+    /// the worlds (and scans) of earlier releases with the same seed; `v3` is opt-in. Stored in
+    /// `sim.json` so results from different world models are never mixed.
     pub world_model: WorldModel,
     /// v2: fraction of background buildings whose upper storeys rise above the first row
-    /// (seen over it: the skyline layer of [`crate::World`]). Default 0.25.
+    /// (seen over it: the skyline layer of [`crate::World`]). Default 0.25. v3 uses
+    /// [`HeightConfig::tall_fraction`] instead.
     pub skyline_fraction: f64,
     /// v2: backscatter of skyline surfaces relative to the same surface at street level
     /// (the elevation beam's upper edge; upper storeys are the flat, window-studded part of a
@@ -404,11 +473,175 @@ pub struct WorldConfig {
     /// v2: side of the district cells along a route (dense centre, residential, open
     /// space), metres. Default 350.0.
     pub district_scale_m: f64,
+    /// v3: how high structures are and what that hides (skyline over the first row, far
+    /// structure down streets). Ignored by v1 and v2.
+    pub heights: HeightConfig,
+    /// v3: how facades and other surfaces return with incidence angle, and their details.
+    /// Ignored by v1 and v2.
+    pub facades: FacadeConfig,
+}
+
+/// World model v3: surface backscatter against incidence angle and the facade details that
+/// dominate it at grazing incidence (the long bright streaks along a street of the real
+/// sensor are rows of window reveals, sills, pipes and signs, not the flat wall between).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct FacadeConfig {
+    /// Exponent `n` of the diffuse backscatter `cos^n` of incidence of every static surface
+    /// (v1 / v2: `0.3 + 0.7 cos`, which keeps a third of the normal-incidence return at
+    /// grazing incidence and fills far walls seen along streets with medium power).
+    /// Default 3.0 (steeper than Lambert's `cos^2`: rendered, glazed and brick facades are
+    /// smooth enough at this wavelength to send most of a grazing beam on down the street).
+    pub diffuse_exponent: f64,
+    /// Radar cross-section gain of the facade details (window reveals, sills, ledges,
+    /// pipes: corner reflectors that return at any aspect) of buildings over v2's, linear.
+    /// Default 20.0.
+    pub detail_rcs_gain: f64,
+    /// Range up to which the elevation beam covers more of a wall's height the farther
+    /// the wall, metres: static surfaces' illuminated area grows by `min(r, this) / 10 m`
+    /// beyond the 10 m calibration range (the wall's height over the elevation beam
+    /// width; 10: no growth, the whole wall lit from 10 m, as v2). Default 20.0.
+    pub elevation_fill_range_m: f64,
+    /// Share of a point target's return (poles, signs, facade details, masts) that comes
+    /// back late, spread over a tail behind it decaying over `point_tail_m` (multipath
+    /// between the target, the ground and the facade behind it, and inside window reveals):
+    /// the short bright radial streaks behind the real sensor's point returns. Default 0.0.
+    pub point_tail_fraction: f64,
+    /// Depth over which the point targets' multipath tails decay, metres. Default 1.0.
+    pub point_tail_m: f64,
+}
+
+impl Default for FacadeConfig {
+    fn default() -> Self {
+        FacadeConfig {
+            diffuse_exponent: 3.0,
+            detail_rcs_gain: 20.0,
+            elevation_fill_range_m: 20.0,
+            point_tail_fraction: 0.0,
+            point_tail_m: 1.0,
+        }
+    }
+}
+
+/// World model v3: heights of structures and the sight line over them. A skyline surface
+/// (or an elevated point target) at range `t` with height `h` is seen over the ground-level
+/// structure in front only where it rises above the steepest sight line over that structure,
+/// `(h - sensor) / t > max_i (h_i - sensor) / t_i` over the opaque surfaces `i` the ray met
+/// first; so tall buildings are seen over a low first row nearby, and far ones mostly down
+/// streets and across open ground, as on the real sensor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct HeightConfig {
+    /// Height of the radar above the ground, metres (the Oxford RobotCar's roof mount).
+    /// Default 2.0.
+    pub sensor_height_m: f64,
+    /// Height range of first-row buildings (urban facades, houses, background blocks),
+    /// metres, drawn per surface. Default [6.0, 14.0].
+    pub building_height_m: [f64; 2],
+    /// Height range of the skyline layer's taller buildings, metres, drawn per building.
+    /// Default [14.0, 36.0].
+    pub skyline_height_m: [f64; 2],
+    /// Height of walls, fences, hedges, cars and other low opaque structure, metres.
+    /// Default 1.5 (below the sensor: they never hide the skyline).
+    pub low_height_m: f64,
+    /// Height of the part of a skyline wall that must clear the sight line for its full
+    /// return (top storey, parapet), metres; less clearance returns proportionally less.
+    /// Default 3.0.
+    pub clearance_m: f64,
+    /// One-way extinction of the sight line at sensor height per metre of ground clutter of
+    /// unit density (the patchy map of verges, lawns, shrubs, bins and rough ground behind
+    /// `ground_clutter`; roads are clear): ground-level returns across open ground fade
+    /// with what the line crosses, those down a street do not. 1/m. Default 0.05.
+    pub ground_obstruction_per_m: f64,
+    /// Half-width of the paved street (road and pavements) on which the clutter map is zero,
+    /// metres (v1 / v2: the road corridor, [`crate::worldgen::ROAD_CLEARANCE_M`]).
+    /// Default 8.0.
+    pub paved_half_width_m: f64,
+    /// Backscatter of the ground clutter map relative to `ground_clutter` (what blocks the
+    /// low sight line also returns: verges, shrubs, bins), linear. Default 4.0.
+    pub clutter_gain: f64,
+    /// Range at which the level elevation beam, from `sensor_height_m`, fully meets the
+    /// ground, metres: ground clutter rises as `r^3` up to it and falls as `r^-1.5` beyond
+    /// (v1 / v2: 25, a wide beam; the lower edge of a 1.8 deg beam meets the ground 2 m
+    /// below at about 64 m). Default 25.0 (as v1 / v2; 40 brings the mean bytes at 43-86 m
+    /// closer to the real scans but adds medium power beyond 100 m).
+    pub clutter_peak_range_m: f64,
+    /// Share of background buildings taller than the first row (the skyline layer; v2's
+    /// `skyline_fraction`, which v3 ignores): with heights, the tall ones are seen only
+    /// where they rise over what is in front. Default 0.08.
+    pub tall_fraction: f64,
+}
+
+impl HeightConfig {
+    fn validate(&self) -> Result<()> {
+        let range = |name: &str, [a, b]: [f64; 2]| -> Result<()> {
+            if a.is_finite() && b.is_finite() && 0.0 < a && a <= b {
+                Ok(())
+            } else {
+                Err(SimError::Config(format!(
+                    "world.heights.{name} = [{a}, {b}]: need 0 < min <= max"
+                )))
+            }
+        };
+        range("building_height_m", self.building_height_m)?;
+        range("skyline_height_m", self.skyline_height_m)?;
+        if !(0.0..=1.0).contains(&self.tall_fraction) {
+            return Err(SimError::Config(format!(
+                "world.heights.tall_fraction = {}: must be in [0, 1]",
+                self.tall_fraction
+            )));
+        }
+        if !(self.clutter_gain.is_finite() && self.clutter_gain >= 0.0) {
+            return Err(SimError::Config(format!(
+                "world.heights.clutter_gain = {}: must be >= 0",
+                self.clutter_gain
+            )));
+        }
+        if !(self.ground_obstruction_per_m.is_finite() && self.ground_obstruction_per_m >= 0.0) {
+            return Err(SimError::Config(format!(
+                "world.heights.ground_obstruction_per_m = {}: must be >= 0",
+                self.ground_obstruction_per_m
+            )));
+        }
+        for (name, v) in [
+            ("sensor_height_m", self.sensor_height_m),
+            ("low_height_m", self.low_height_m),
+            ("clearance_m", self.clearance_m),
+            ("paved_half_width_m", self.paved_half_width_m),
+            ("clutter_peak_range_m", self.clutter_peak_range_m),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(SimError::Config(format!(
+                    "world.heights.{name} = {v}: must be positive"
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Default for HeightConfig {
+    fn default() -> Self {
+        HeightConfig {
+            sensor_height_m: 2.0,
+            building_height_m: [6.0, 14.0],
+            skyline_height_m: [14.0, 36.0],
+            low_height_m: 1.5,
+            clearance_m: 3.0,
+            ground_obstruction_per_m: 0.05,
+            paved_half_width_m: 8.0,
+            clutter_gain: 4.0,
+            clutter_peak_range_m: 25.0,
+            tall_fraction: 0.08,
+        }
+    }
 }
 
 /// The world generator's model (stored in `sim.json` as `world.world_model` and as the
-/// top-level `world_model`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+/// top-level `world_model`). Ordered: a later model includes the earlier ones' structure.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default, Serialize, Deserialize,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum WorldModel {
     /// The first model: one mix of frontage everywhere, buildings near the road, nothing
@@ -416,17 +649,25 @@ pub enum WorldModel {
     V1,
     /// Issue 18: districts along the route (dense centre with long continuous facades,
     /// residential, open space), a skyline of taller buildings seen over the first row,
-    /// point targets (signs, lamp posts, masts) by range.
+    /// point targets (signs, lamp posts, masts) by range. The default until the test
+    /// suite's simulated figures are re-measured on v3.
     #[default]
     V2,
+    /// Issue 18 continued: v2's districts with heights ([`HeightConfig`]: the skyline and
+    /// elevated targets are seen only above the sight line over what is in front; the low
+    /// sight line is obstructed across open ground) and facades whose flat parts fade at
+    /// grazing incidence while their details return ([`FacadeConfig`]). Opt-in
+    /// (`world.world_model = "v3"`): closer to the real scans' structure, not yet the default.
+    V3,
 }
 
 impl WorldModel {
-    /// The name stored in `sim.json` (`"v1"`, `"v2"`).
+    /// The name stored in `sim.json` (`"v1"`, `"v2"`, `"v3"`).
     pub fn name(self) -> &'static str {
         match self {
             WorldModel::V1 => "v1",
             WorldModel::V2 => "v2",
+            WorldModel::V3 => "v3",
         }
     }
 }
@@ -449,6 +690,8 @@ impl Default for WorldConfig {
             skyline_gain: 0.7,
             skyline_full_range_m: 60.0,
             district_scale_m: 350.0,
+            heights: HeightConfig::default(),
+            facades: FacadeConfig::default(),
         }
     }
 }
@@ -504,7 +747,15 @@ impl WorldConfig {
         };
         nonneg("clutter_density", self.clutter_density)?;
         nonneg("background_density", self.background_density)?;
-        nonneg("ground_clutter", self.ground_clutter)
+        nonneg("ground_clutter", self.ground_clutter)?;
+        nonneg("facades.diffuse_exponent", self.facades.diffuse_exponent)?;
+        nonneg("facades.detail_rcs_gain", self.facades.detail_rcs_gain)?;
+        frac(
+            "facades.point_tail_fraction",
+            self.facades.point_tail_fraction,
+        )?;
+        pos("facades.point_tail_m", self.facades.point_tail_m)?;
+        self.heights.validate()
     }
 }
 

@@ -26,6 +26,16 @@ pub enum SimError {
         #[source]
         source: std::io::Error,
     },
+    /// A text file (e.g. `gt/world_poses.csv`) has a malformed line.
+    #[error("{path}:{line}: {reason}")]
+    Parse {
+        /// The file involved.
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        reason: String,
+    },
     /// Serialising the run description failed.
     #[error("{path}: {reason}")]
     Json {

@@ -20,38 +20,77 @@
 //!   ../shared/data/oxford/tiny` and by `cargo test -p radar-tests --test sim_realism --
 //!   --nocapture` (which guards it, see its `STRUCTURE_TOLERANCE`).
 //! - [`simulate`] / [`quick_dataset`]: write a dataset folder (`radar/<ts>.png`,
-//!   `radar.timestamps`, `gt/radar_odometry.csv`, `sim.json`).
+//!   `radar.timestamps`, `gt/radar_odometry.csv`, `gt/world_poses.csv`, `sim.json`).
+//! - [`TraversalConfig`]: the same world on another day. `world_seed` fixes the static
+//!   world and the route; [`SimConfig::seed`] varies traffic, which parked cars are there
+//!   (`parked_car_churn`), noise and timing; `reverse` and `start_offset_m` drive the route
+//!   the other way or from part-way along it. Every dataset's `gt/world_poses.csv`
+//!   ([`WorldPose`], format in [`output`]) puts its scans in the world frame, shared by all
+//!   traversals of one world seed.
 //!
 //! ## World models
 //!
 //! `world.world_model` (stored in `sim.json`, also as its top-level `world_model`) selects
-//! the generator: `v1` (one frontage mix everywhere, nothing seen beyond the first row) or
-//! `v2`, the default: districts along the route (dense centre with long continuous
-//! terraces, residential, open space), a skyline layer of taller buildings seen over the
-//! first row (returning over their roof depth), elevated point targets (chimneys, masts,
-//! rooftop plant) and heavier-tailed signs, fewer parked cars. Results of the two models
-//! must not be mixed.
+//! the generator: `v1` (one frontage mix everywhere, nothing seen beyond the first row),
+//! `v2` (districts along the route: dense centre with long continuous terraces,
+//! residential, open space; a skyline of taller buildings seen over the first row;
+//! elevated point targets; heavier-tailed signs; fewer parked cars; the default) or `v3`
+//! (opt-in, `world.world_model = "v3"`, until the suite's simulated figures are re-measured
+//! on it): v2's districts with
 //!
-//! Structure, real tiny scans (11) vs 22 simulated scans spread over 20-320 s on the tiny
-//! traversal's route (seed 1, no traffic): strong bins per scan and share of azimuths
-//! with one, per range band (`sim_realism` prints it, and the same for the default loop):
+//! - **heights** ([`HeightConfig`]): every opaque ground-level surface has a height, and a
+//!   skyline wall or elevated target is seen only where it rises above the sight line over
+//!   what is in front of it (so tall buildings show over a low first row nearby and far
+//!   ones mostly down streets); fewer of the background buildings are tall;
+//! - **the low sight line over open ground** is obstructed in proportion to the ground
+//!   clutter map it crosses (verges, shrubs, bins, rough ground; roads and pavements are
+//!   clear), so ground-level structure across open land fades while a street stays open to
+//!   160 m, and that clutter returns a little more;
+//! - **facades** ([`FacadeConfig`]): the flat parts of walls return as `cos^3` of incidence
+//!   (not v2's `0.3 + 0.7 cos`, which kept a third of the return at grazing incidence and
+//!   filled far walls with medium power), their details (window reveals, sills, pipes:
+//!   corner reflectors) 20x v2's cross-section, and a wall's lit height grows out to 20 m:
+//!   the grazing-incidence streaks are rows of details, not a grey wall.
+//!
+//! Results of different models must not be mixed; v1 and v2 give exactly their old scans.
+//!
+//! Structure, real tiny scans (11) vs 22 simulated scans without traffic spread over
+//! 20-320 s (tiny's gt route, the default loop) or over the whole 9 km full_seq_1 gt route,
+//! seed 1: strong bins per scan and share of azimuths with one, per range band, printed by
+//! `cargo run --release -p radar-sim --example structure_spread -- v2,v3 tiny:1,loop:1,full:1`
+//! (`sim_realism` prints the same for the default loop with traffic and for tiny's route):
 //!
 //! | >= 90 | 2-25 m | 25-50 m | 50-100 m | 100-163 m |
 //! |---|---|---|---|---|
 //! | real | 3451, 52 % | 1454, 19 % | 1125, 9.3 % | 159, 2.6 % |
-//! | sim v1 | 4755, 66 % | 1187, 25 % | 285, 7.6 % | 18, 0.9 % |
-//! | sim v2 | 4191, 65 % | 977, 22 % | 460, 9.0 % | 252, 5.9 % |
+//! | v1, tiny route | 4755, 66 % | 1187, 25 % | 285, 7.6 % | 18, 0.9 % |
+//! | v2, tiny route | 4191, 65 % | 977, 22 % | 460, 9.0 % | 252, 5.9 % |
+//! | v2, loop | 4231, 62 % | 1173, 25 % | 533, 10.1 % | 136, 3.5 % |
+//! | v2, full_seq_1 route | 3302, 57 % | 862, 22 % | 335, 8.9 % | 182, 3.6 % |
+//! | **v3, tiny route** | 3870, 61 % | 1487, 24 % | 676, 9.2 % | 119, 2.2 % |
+//! | **v3, loop** | 3939, 57 % | 2026, 25 % | 1108, 12.4 % | 166, 3.2 % |
+//! | **v3, full_seq_1 route** | 3172, 53 % | 1435, 24 % | 844, 11.8 % | 128, 2.3 % |
 //!
 //! | >= 60 | 2-25 m | 25-50 m | 50-100 m | 100-163 m |
 //! |---|---|---|---|---|
 //! | real | 12912, 79 % | 8886, 50 % | 7959, 32 % | 1730, 9.2 % |
-//! | sim v1 | 17635, 81 % | 11815, 52 % | 8480, 29 % | 2765, 14 % |
-//! | sim v2 | 18196, 80 % | 11837, 53 % | 8782, 34 % | 6262, 24 % |
+//! | v1, tiny route | 17635, 81 % | 11815, 52 % | 8480, 29 % | 2765, 14 % |
+//! | v2, tiny route | 18196, 80 % | 11837, 53 % | 8782, 34 % | 6262, 24 % |
+//! | v2, loop | 15840, 77 % | 12204, 52 % | 10420, 32 % | 3999, 18 % |
+//! | v2, full_seq_1 route | 14543, 77 % | 10658, 56 % | 9022, 37 % | 5030, 23 % |
+//! | **v3, tiny route** | 17041, 81 % | 11640, 53 % | 6881, 32 % | 2281, 13.5 % |
+//! | **v3, loop** | 14869, 77 % | 12203, 51 % | 8428, 30 % | 2860, 12.6 % |
+//! | **v3, full_seq_1 route** | 14173, 77 % | 12120, 56 % | 8192, 38 % | 2359, 14.6 % |
 //!
-//! v2 brings the far bright returns up (50-163 m at byte 90: 4x and 14x v1's) but is not
-//! yet within issue 18's 30 %: too many strong bins within 25 m, too few bright ones at
-//! 25-100 m, and far too much medium power beyond 100 m (the skyline's far walls).
-//!
+//! The worst band is off by +46 % (tiny route), +65 % (loop), +58 % (full_seq_1) in v3
+//! against +262 %, +131 %, +191 % in v2. v3 is within issue 18's +-30 % in most cells; still
+//! open: medium power beyond 100 m (+30 to +65 % bins, +37 to +59 % of azimuths: far
+//! facade details and poles, each drawn over more rows than the real sensor's), bright
+//! returns at 25-50 m on too many azimuths (+24 to +28 %), and on tiny's route too few
+//! bright bins at 50-100 m (-40 %). Over seeds 2 and 3 (tiny's route, the loop) and seed 2
+//! (full_seq_1) the worst band ranges +56 to +132 % (v2: +94 to +277 %), always the bins
+//! at >= 60 beyond 100 m.
+
 //! Conventions (DESIGN.md section 2): sensor frame x forward, y right; yaw positive turns x
 //! towards y (a right turn); the scan frame is the sensor pose at the scan mid-time
 //! `ceil((first_row + last_row) / 2)`; gt rows are `T_{k-1,k}`. Each azimuth row is measured
@@ -75,15 +114,18 @@ pub mod world;
 pub mod worldgen;
 
 pub use config::{
-    ArtefactConfig, DistortionTime, Kinematics, RouteConfig, RouteSource, SensorConfig, SimConfig,
-    TrafficConfig, WorldConfig, WorldModel,
+    ArtefactConfig, DistortionTime, FacadeConfig, HeightConfig, Kinematics, RouteConfig,
+    RouteSource, SensorConfig, SimConfig, TrafficConfig, TraversalConfig, WorldConfig, WorldModel,
 };
 pub use error::{Result, SimError};
-pub use output::{simulate, write_dataset, SimSummary};
+pub use output::{
+    read_world_poses, simulate, write_dataset, write_world_poses, SimSummary, WorldPose,
+    WORLD_POSES_FILE,
+};
 pub use route::{Polyline, Route, RouteKind, TrajectorySample};
 pub use simulator::{SimScan, Simulator};
 pub use traffic::{Traffic, Vehicle, VehicleKind};
-pub use world::{Material, PointReflector, Shape, Surface, World};
+pub use world::{Heights, Material, PointReflector, Shape, Surface, World};
 
 use std::path::Path;
 

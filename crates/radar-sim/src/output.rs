@@ -4,9 +4,18 @@
 //! <out>/radar/<first-row-ts>.png     polar scans (radar-io codec)
 //! <out>/radar.timestamps             "<ts> 1" per scan
 //! <out>/gt/radar_odometry.csv        T_{k-1,k} with the Oxford timestamps
+//! <out>/gt/world_poses.csv           T_world_scan of every scan (see below)
 //! <out>/sim.json                     config (seed included), absolute poses, route, counts
 //! <out>/labels/<ts>.png              optional: 0 noise / 1 static / 2 moving per bin
 //! ```
+//!
+//! `gt/world_poses.csv` relates traversals of one world (same
+//! [`crate::TraversalConfig::world_seed`]) to each other: a header line
+//! `radar_timestamp,x,y,yaw`, then one row per scan in time order with the scan's PNG name
+//! (first-row timestamp, UNIX us) and its pose `T_world_scan` at the scan mid-time in the
+//! simulator's world frame (x, y metres; yaw radians in (-pi, pi], positive = right turn,
+//! DESIGN.md section 2). Two datasets of the same world seed share that frame whatever their
+//! seed, direction or start offset; [`read_world_poses`] reads it back.
 
 use radar_io::{Pose2, TimestampUs};
 use rayon::prelude::*;
@@ -57,7 +66,8 @@ struct ScanRecord {
 #[derive(Serialize)]
 struct SimJson<'a> {
     format: &'static str,
-    /// The world model (`"v1"`, `"v2"`): results from different models must not be mixed.
+    /// The world model (`"v1"`, `"v2"`, `"v3"`): results from different models must not be
+    /// mixed.
     world_model: &'static str,
     conventions: &'static str,
     config: &'a SimConfig,
@@ -125,6 +135,14 @@ pub fn write_dataset(
         k = end;
         progress(k, n);
     }
+    let world: Vec<WorldPose> = records
+        .iter()
+        .map(|r| WorldPose {
+            radar_timestamp: r.radar_timestamp,
+            pose: Pose2::new(nalgebra::Vector2::new(r.world[0], r.world[1]), r.world[2]),
+        })
+        .collect();
+    write_world_poses(&gt_dir.join(WORLD_POSES_FILE), &world)?;
     let stamps: Vec<TimestampUs> = records.iter().map(|r| r.radar_timestamp).collect();
     radar_io::dataset::write_radar_timestamps(&out_dir.join("radar.timestamps"), &stamps)?;
     // ground truth
@@ -147,6 +165,88 @@ pub fn write_dataset(
     };
     write_sim_json(sim, out_dir, &summary, records)?;
     Ok(summary)
+}
+
+/// Name of the world-pose file inside a dataset's `gt/` folder.
+pub const WORLD_POSES_FILE: &str = "world_poses.csv";
+
+/// One row of `gt/world_poses.csv`: a scan's pose in the simulator's world frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WorldPose {
+    /// The scan's first-row timestamp (its PNG name), UNIX microseconds.
+    pub radar_timestamp: TimestampUs,
+    /// `T_world_scan` at the scan mid-time (metres, radians).
+    pub pose: Pose2,
+}
+
+/// Writes `gt/world_poses.csv` (format in the module docs) atomically.
+pub fn write_world_poses(path: &Path, poses: &[WorldPose]) -> Result<()> {
+    let mut text = String::from("radar_timestamp,x,y,yaw\n");
+    for p in poses {
+        let v = p.pose.translation.vector;
+        text.push_str(&format!(
+            "{},{:.6},{:.6},{:.9}\n",
+            p.radar_timestamp,
+            v.x,
+            v.y,
+            p.pose.rotation.angle()
+        ));
+    }
+    radar_io::polar::write_atomically(path, text.as_bytes())?;
+    Ok(())
+}
+
+/// Reads a `gt/world_poses.csv` written by [`write_world_poses`]; a malformed line gives
+/// [`SimError::Parse`] naming the file and line.
+pub fn read_world_poses(path: &Path) -> Result<Vec<WorldPose>> {
+    let text = std::fs::read_to_string(path).map_err(|e| SimError::file(path, e))?;
+    let bad = |line: usize, reason: String| SimError::Parse {
+        path: path.to_path_buf(),
+        line,
+        reason,
+    };
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if i == 0 {
+            if line != "radar_timestamp,x,y,yaw" {
+                return Err(bad(
+                    1,
+                    format!("header {line:?}: expected radar_timestamp,x,y,yaw"),
+                ));
+            }
+            continue;
+        }
+        if line.is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() != 4 {
+            return Err(bad(i + 1, format!("{} fields, expected 4", f.len())));
+        }
+        let ts: TimestampUs = f[0]
+            .parse()
+            .map_err(|_| bad(i + 1, format!("timestamp {:?} is not an integer", f[0])))?;
+        let mut v = [0.0; 3];
+        for k in 0..3 {
+            v[k] = f[k + 1]
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| bad(i + 1, format!("{:?} is not a finite number", f[k + 1])))?;
+        }
+        if out
+            .last()
+            .is_some_and(|l: &WorldPose| l.radar_timestamp >= ts)
+        {
+            return Err(bad(i + 1, format!("timestamp {ts} does not increase")));
+        }
+        out.push(WorldPose {
+            radar_timestamp: ts,
+            pose: Pose2::new(nalgebra::Vector2::new(v[0], v[1]), v[2]),
+        });
+    }
+    Ok(out)
 }
 
 fn write_scan(

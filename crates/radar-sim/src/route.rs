@@ -408,6 +408,49 @@ impl Route {
         Ok(route)
     }
 
+    /// This route as driven on one traversal: backwards when `reverse` (the last sample
+    /// first, heading turned by 180 deg, the stops where they were), then from
+    /// `start_offset_m` metres along the driven path (the first trajectory sample at or
+    /// beyond it becomes `t = 0`). The roads, junctions and path (what the world and the
+    /// traffic are built along) stay those of this route. `(false, 0.0)` gives an exact copy.
+    pub fn driven(&self, reverse: bool, start_offset_m: f64) -> Result<Route> {
+        let mut out = self.clone();
+        if reverse {
+            let (t_end, s_end) = (self.duration_s(), self.samples.last().map_or(0.0, |l| l.s));
+            out.samples = self
+                .samples
+                .iter()
+                .rev()
+                .map(|q| TrajectorySample {
+                    t: t_end - q.t,
+                    x: q.x,
+                    y: q.y,
+                    yaw: q.yaw + std::f64::consts::PI,
+                    s: s_end - q.s,
+                })
+                .collect();
+        }
+        if start_offset_m > 0.0 {
+            let total = out.samples.last().map_or(0.0, |l| l.s);
+            let i = out.samples.partition_point(|q| q.s < start_offset_m);
+            if start_offset_m >= total || i + 2 > out.samples.len() {
+                return Err(SimError::Route(format!(
+                    "start offset {start_offset_m:.1} m is beyond the route's {total:.1} m"
+                )));
+            }
+            let (t0, s0) = (out.samples[i].t, out.samples[i].s);
+            out.samples = out.samples[i..]
+                .iter()
+                .map(|q| TrajectorySample {
+                    t: q.t - t0,
+                    s: q.s - s0,
+                    ..*q
+                })
+                .collect();
+        }
+        Ok(out)
+    }
+
     /// Route duration, seconds.
     pub fn duration_s(&self) -> f64 {
         self.samples.last().map(|s| s.t).unwrap_or(0.0)

@@ -19,7 +19,7 @@ use rand::Rng;
 use rand_distr::StandardNormal;
 use rayon::prelude::*;
 
-use crate::config::{ArtefactConfig, SensorConfig, WorldConfig};
+use crate::config::{ArtefactConfig, HeightConfig, SensorConfig, WorldConfig, WorldModel};
 use crate::noise::{NoiseBank, Quantiser, SpeckleBank};
 use crate::rng;
 use crate::route::Route;
@@ -100,6 +100,18 @@ pub(crate) struct SensorModel {
     skyline_gain: f64,
     /// Range from which skyline surfaces are fully in the elevation beam, metres.
     skyline_full_range: f64,
+    /// World model v3: the sight line over the first row hides what is below it.
+    heights: Option<HeightConfig>,
+    /// Range at which the elevation beam fully meets the ground, metres (v1 / v2: 25).
+    clutter_peak_range: f64,
+    /// World model v3: Lambert exponent of the static surfaces' diffuse backscatter.
+    diffuse_exponent: Option<f64>,
+    /// World model v3: range up to which static surfaces' lit height grows, metres (10:
+    /// none).
+    elevation_fill_range: f64,
+    /// World model v3: share of point returns in the multipath tail behind them, and the
+    /// tail's per-bin decay factor (share 0: none).
+    point_tail: (f32, f32),
     /// Exponent of the beam-width growth of the illuminated area with range (1: the beam
     /// covers `r dtheta` of a wall, so surfaces fade as `r^(1 - range_exponent)`).
     surface_area_exponent: f64,
@@ -187,9 +199,34 @@ impl SensorModel {
             .map(|k| ((k as f64 + 0.5) / k_min).min(1.0).powi(4) as f32)
             .collect();
         SensorModel {
+            heights: (world.world_model >= WorldModel::V3).then(|| world.heights.clone()),
+            diffuse_exponent: (world.world_model >= WorldModel::V3)
+                .then_some(world.facades.diffuse_exponent),
+            point_tail: if world.world_model >= WorldModel::V3 {
+                (
+                    world.facades.point_tail_fraction as f32,
+                    (-sensor.range_resolution_m / world.facades.point_tail_m).exp() as f32,
+                )
+            } else {
+                (0.0, 0.0)
+            },
+            elevation_fill_range: if world.world_model >= WorldModel::V3 {
+                world.facades.elevation_fill_range_m
+            } else {
+                SURFACE_REFERENCE_RANGE_M
+            },
             skyline_gain: world.skyline_gain,
             skyline_full_range: world.skyline_full_range_m,
-            ground_clutter: world.ground_clutter,
+            clutter_peak_range: if world.world_model >= WorldModel::V3 {
+                world.heights.clutter_peak_range_m
+            } else {
+                25.0
+            },
+            ground_clutter: if world.world_model >= WorldModel::V3 {
+                world.ground_clutter * world.heights.clutter_gain
+            } else {
+                world.ground_clutter
+            },
             near_gain,
             area_gain_max: 16.0,
             surface_area_exponent: 1.0,
@@ -214,6 +251,25 @@ impl SensorModel {
             range_side,
             ghost_gain,
         }
+    }
+
+    /// Backscatter gain of a static surface of material `m` at incidence cosine `cos`: the
+    /// world model's law ([`Material::incidence_gain`], v3
+    /// [`Material::incidence_gain_lambert`]).
+    fn incidence_gain(&self, m: Material, cos: f64) -> f64 {
+        match self.diffuse_exponent {
+            Some(n) => m.incidence_gain_lambert(cos, n),
+            None => m.incidence_gain(cos),
+        }
+    }
+
+    /// Growth of a static surface's lit height with range beyond the calibration range
+    /// (v3 [`crate::config::FacadeConfig::elevation_fill_range_m`]; 1 without).
+    fn elevation_fill(&self, r: f64) -> f64 {
+        r.clamp(
+            SURFACE_REFERENCE_RANGE_M,
+            self.elevation_fill_range.max(SURFACE_REFERENCE_RANGE_M),
+        ) / SURFACE_REFERENCE_RANGE_M
     }
 
     /// Azimuth (sensor frame, radians) of row `i` (any integer: margins extend the pattern).
@@ -386,30 +442,105 @@ impl SensorModel {
                 }
             }
         }
+        if let Some(depth) = self.ground_optical_depth(f, o, d, end) {
+            // v3: what stands on the ground fades with the open ground the sight line
+            // crosses (roads are clear); the skyline is above it
+            for h in &mut hits {
+                h.energy *= ground_transmission(&depth, h.range as f64) as f32;
+            }
+        }
         self.skyline_hits(f, o, d, &mut hits);
         (hits, end as f32)
     }
 
-    /// Returns of the skyline layer (upper storeys seen over the first row): the first
-    /// skyline surface along the ray, from a third of the full-beam range on, its power
-    /// scaled by the skyline gain and, inside the full-beam range, by `(r / full)^2`.
+    /// World model v3: cumulative one-way optical depth of the sight line at sensor height
+    /// over the ground clutter map along the ray from `o` (direction `d`), per metre of
+    /// range up to `t_max` ([`HeightConfig::ground_obstruction_per_m`] times the map's
+    /// density); `None` without it.
+    fn ground_optical_depth(
+        &self,
+        f: &ScanFrame<'_>,
+        o: [f64; 2],
+        d: [f64; 2],
+        t_max: f64,
+    ) -> Option<Vec<f32>> {
+        let k = self.heights.as_ref()?.ground_obstruction_per_m as f32;
+        let map = f.world.clutter()?;
+        if k <= 0.0 {
+            return None;
+        }
+        let n = t_max.max(1.0).ceil() as usize + 1;
+        let mut depth = Vec::with_capacity(n);
+        let mut acc = 0f32;
+        depth.push(0.0);
+        for i in 1..n {
+            let r = i as f64 - 0.5;
+            acc += k * map.at([o[0] + r * d[0], o[1] + r * d[1]]);
+            depth.push(acc);
+        }
+        Some(depth)
+    }
+
+    /// Returns of the skyline layer (upper storeys seen over the first row), from a third
+    /// of the full-beam range on, their power scaled by the skyline gain and, inside the
+    /// full-beam range, by `(r / full)^2`. v2: the first skyline surface along the ray.
+    /// v3 (heights): every skyline surface that rises above the sight line over the ground
+    /// structure and the nearer skyline in front of it, by the part of its clearance it
+    /// shows ([`HeightConfig::clearance_m`]).
     fn skyline_hits(&self, f: &ScanFrame<'_>, o: [f64; 2], d: [f64; 2], hits: &mut Vec<Hit>) {
         if self.skyline_gain <= 0.0 || f.world.skyline().is_empty() {
             return;
         }
         let s = &self.sensor;
         let start = s.min_range_m.max(self.skyline_full_range / 3.0);
+        let heights = self.heights.as_ref().zip(f.world.heights());
+        let mut line = Vec::new();
+        if let Some((hc, _)) = heights {
+            let top = hc.skyline_height_m[1] - hc.sensor_height_m;
+            // the ground structure only: stop where nothing taller could rise above it
+            f.world.sight_line(
+                o,
+                d,
+                s.min_range_m,
+                s.max_range_m(),
+                hc.sensor_height_m,
+                top,
+                &mut line,
+            );
+        }
+        let mut next = 0usize;
+        let mut horizon = f64::NEG_INFINITY;
         f.world
             .cast_skyline(o, d, start, s.max_range_m(), |h, surf| {
                 let props = surf.material.props();
+                let mut shown = 1.0;
+                if let Some((hc, wh)) = heights {
+                    while next < line.len() && line[next].0 < h.t - 0.5 {
+                        horizon = horizon.max(line[next].1);
+                        next += 1;
+                    }
+                    let rise = wh.skyline[h.surface as usize] as f64 - hc.sensor_height_m;
+                    let clear = rise - horizon * h.t;
+                    // a hidden building still hides what is behind it
+                    let opaque = props.transmission <= 0.5;
+                    if opaque {
+                        horizon = horizon.max(rise / h.t);
+                    }
+                    if clear <= 0.0 {
+                        return horizon * h.t < hc.skyline_height_m[1] - hc.sensor_height_m;
+                    }
+                    shown = (clear / hc.clearance_m).min(1.0);
+                }
                 let (extent, area) = self.footprint(h.t, h.cos_incidence, h.remaining_m);
                 let lift = (h.t / self.skyline_full_range).min(1.0).powi(2);
-                let peak = self.skyline_gain
+                let peak = shown
+                    * self.skyline_gain
                     * lift
                     * area
+                    * self.elevation_fill(h.t)
                     * self.range_power(
                         h.t,
-                        props.reflectivity * surf.material.incidence_gain(h.cos_incidence),
+                        props.reflectivity * self.incidence_gain(surf.material, h.cos_incidence),
                     );
                 // seen from above the first row, a building returns from its wall top,
                 // parapet and roof over SKYLINE_DEPTH_M of range, each bin at about the
@@ -424,7 +555,12 @@ impl SensorModel {
                     tail: props.volume as f32,
                     moving: false,
                 });
-                props.transmission > 0.5
+                if let Some((hc, _)) = heights {
+                    // v3: on, while something taller could still show over the sight line
+                    horizon * h.t < hc.skyline_height_m[1] - hc.sensor_height_m
+                } else {
+                    props.transmission > 0.5
+                }
             });
     }
 
@@ -472,9 +608,10 @@ impl SensorModel {
             let (extent, area) = self.footprint(h.t, h.cos_incidence, h.remaining_m);
             let e = tr
                 * area
+                * self.elevation_fill(h.t)
                 * self.range_power(
                     h.t,
-                    props.reflectivity * surf.material.incidence_gain(h.cos_incidence),
+                    props.reflectivity * self.incidence_gain(surf.material, h.cos_incidence),
                 );
             hits.push(Hit {
                 range: h.t as f32,
@@ -503,7 +640,7 @@ impl SensorModel {
                     let eg = e
                         * self.ghost_gain
                         * m2.props().reflectivity
-                        * m2.incidence_gain(c2)
+                        * self.incidence_gain(m2, c2)
                         * (h.t / r).powf(s.range_exponent);
                     if r < max_range && eg > 0.3 * noise {
                         hits.push(Hit {
@@ -544,7 +681,8 @@ impl SensorModel {
             .world
             .points()
             .par_iter()
-            .flat_map_iter(|pt| {
+            .enumerate()
+            .flat_map_iter(|(pi, pt)| {
                 let mut out = Vec::new();
                 let dx = pt.position[0] - mid[0];
                 let dy = pt.position[1] - mid[1];
@@ -559,9 +697,29 @@ impl SensorModel {
                 let dir = [dx / dist, dy / dist];
                 let o = [mid[0], mid[1]];
                 let tr = if pt.elevated {
-                    (dist / self.skyline_full_range).min(1.0).powi(2)
+                    let lift = (dist / self.skyline_full_range).min(1.0).powi(2);
+                    match (&self.heights, f.world.heights()) {
+                        (Some(hc), Some(wh)) => {
+                            // v3: seen only above the sight line over the ground structure
+                            let rise = wh.points[pi] as f64 - hc.sensor_height_m;
+                            let horizon = f.world.horizon_slope(
+                                o,
+                                dir,
+                                s.min_range_m,
+                                dist - 0.3,
+                                hc.sensor_height_m,
+                            );
+                            let clear = rise - horizon * dist;
+                            lift * (clear / hc.clearance_m).clamp(0.0, 1.0)
+                        }
+                        _ => lift,
+                    }
                 } else {
-                    f.world.transmission(o, dir, s.min_range_m, dist - 0.3)
+                    let through = f.world.transmission(o, dir, s.min_range_m, dist - 0.3);
+                    match self.ground_optical_depth(f, o, dir, dist) {
+                        Some(depth) if through > 0.0 => through * ground_transmission(&depth, dist),
+                        _ => through,
+                    }
                 };
                 let blocked = !pt.elevated
                     && vehicles.iter().any(|&vi| {
@@ -687,12 +845,25 @@ impl SensorModel {
                 }
             }
         }
+        let (pt_share, pt_decay) = self.point_tail;
+        let mut pt_tail = vec![0f32; if pt_share > 0.0 { bins } else { 0 }];
         for &(r, e) in points {
             let pos = r / res - 0.5;
+            if pt_share > 0.0 {
+                // the tail starts behind the target's range response
+                let k = (pos + self.psf_half as f32).round().max(0.0) as usize;
+                if k < bins {
+                    pt_tail[k] += e * pt_share * self.psf_area * (1.0 - pt_decay);
+                }
+            }
             self.deposit(&mut pt, pos, e);
             if e > strong_level {
                 strong.push((pos, e, false));
             }
+        }
+        if !pt_tail.is_empty() {
+            let floor = 1e-4 * a.noise_power.max(1e-3) as f32;
+            add_decaying(&mut ext, &pt_tail, pt_decay, floor);
         }
         integrate_boxes(&boxes, &mut ext);
         if let (Some(map), true) = (f.world.clutter(), self.ground_clutter > 0.0) {
@@ -708,7 +879,7 @@ impl SensorModel {
                 let rm = r + 0.5 * step;
                 let c = map.at([p[0] + rm * dir[0], p[1] + rm * dir[1]]) as f64;
                 if c > 0.0 {
-                    let pw = (scale * c * ground_range_gain(rm)) as f32;
+                    let pw = (scale * c * ground_range_gain(rm, self.clutter_peak_range)) as f32;
                     let k0 = ((r / s.range_resolution_m) as usize).min(bins);
                     let k1 = (((r + step).min(end) / s.range_resolution_m) as usize).min(bins);
                     for v in &mut ext[k0..k1] {
@@ -837,11 +1008,19 @@ impl SensorModel {
     }
 }
 
+/// Two-way transmission at range `t` metres through the cumulative one-way optical depth
+/// `depth` (per metre, from [`SensorModel::ground_optical_depth`]).
+fn ground_transmission(depth: &[f32], t: f64) -> f64 {
+    let i = (t.max(0.0) as usize).min(depth.len() - 1);
+    (-2.0 * depth[i] as f64).exp()
+}
+
 /// Range dependence of ground clutter: the narrow, horizontal elevation beam of the
-/// roof-mounted sensor only grazes the ground from about 10 m and fully from 25 m (rising
-/// as `r^3`), beyond which the return falls as `r^-1.5`; 1 at 25 m.
-fn ground_range_gain(r: f64) -> f64 {
-    let x = r / 25.0;
+/// roof-mounted sensor only grazes the ground from about 0.4 `peak` and fully from `peak`
+/// metres (v1 / v2: 25; rising as `r^3`), beyond which the return falls as `r^-1.5`; 1 at
+/// `peak`.
+fn ground_range_gain(r: f64, peak: f64) -> f64 {
+    let x = r / peak;
     if x < 1.0 {
         x * x * x
     } else {

@@ -45,16 +45,19 @@ impl Simulator {
     /// Builds the route, world and traffic described by `config`.
     pub fn new(config: SimConfig) -> Result<Self> {
         config.validate()?;
+        // the static world and the route come from the world seed, what changes from day
+        // to day (traffic, parked cars, noise, timing) from the seed
+        let world_seed = config.world_seed();
         let route = match &config.route.source {
             RouteSource::Loop => {
                 let one =
-                    Route::procedural_loop(&config.route, config.seed, config.start_time_us, 1)?;
+                    Route::procedural_loop(&config.route, world_seed, config.start_time_us, 1)?;
                 match config.duration_s {
                     Some(d) if d > one.duration_s() => {
                         let laps = (d / one.duration_s()).ceil() as usize;
                         Route::procedural_loop(
                             &config.route,
-                            config.seed,
+                            world_seed,
                             config.start_time_us,
                             laps,
                         )?
@@ -67,16 +70,24 @@ impl Simulator {
                 route.add_crossing_streets(
                     config.route.side_street_spacing_m,
                     config.route.crossing_street_length_m,
-                    config.seed,
+                    world_seed,
                 );
                 route
             }
         };
+        let world = worldgen::generate_for_day(
+            &config.world,
+            &route,
+            world_seed,
+            config.seed,
+            config.traversal.parked_car_churn,
+        );
+        let t = &config.traversal;
+        let route = route.driven(t.reverse, t.start_offset_m)?;
         let duration = config
             .duration_s
             .unwrap_or(f64::INFINITY)
             .min(route.duration_s());
-        let world = worldgen::generate(&config.world, &route, config.seed);
         let traffic = Traffic::generate(&config.traffic, &route, duration, config.seed);
         Self::from_parts(config, route, world, traffic)
     }

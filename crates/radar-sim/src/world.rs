@@ -78,6 +78,16 @@ impl Material {
         let c = cos_inc.clamp(0.0, 1.0);
         (1.0 - p.specular) * (0.3 + 0.7 * c) + p.specular * c.powi(12)
     }
+
+    /// Backscatter gain of world model v3 at incidence cosine `cos_inc`: the rough part of
+    /// the surface as Lambert's law `cos^diffuse_exponent` (2: a wall's flat parts return
+    /// little at grazing incidence; what returns there are its discrete details, window
+    /// reveals, sills, pipes, modelled as point reflectors) plus the specular `cos^12` term.
+    pub fn incidence_gain_lambert(self, cos_inc: f64, diffuse_exponent: f64) -> f64 {
+        let p = self.props();
+        let c = cos_inc.clamp(0.0, 1.0);
+        (1.0 - p.specular) * c.powf(diffuse_exponent) + p.specular * c.powi(12)
+    }
 }
 
 /// A surface shape in world metres.
@@ -138,6 +148,19 @@ pub struct World {
     clutter: Option<ClutterMap>,
     skyline: Vec<Surface>,
     skyline_grid: Option<SegmentGrid>,
+    heights: Option<Heights>,
+}
+
+/// Heights of a world's structures (world model v3), metres above the ground: one per
+/// ground-level surface, skyline surface and point reflector, in their orders.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Heights {
+    /// Per [`World::surfaces`] entry.
+    pub surfaces: Vec<f32>,
+    /// Per [`World::skyline`] entry.
+    pub skyline: Vec<f32>,
+    /// Per [`World::points`] entry.
+    pub points: Vec<f32>,
 }
 
 /// A ray intersection with a surface.
@@ -168,7 +191,88 @@ impl World {
             clutter: None,
             skyline: Vec::new(),
             skyline_grid: None,
+            heights: None,
         }
+    }
+
+    /// The same world with heights (world model v3: what the sight line over the first
+    /// row hides, see [`World::horizon_slope`]). Each list must match its layer's length.
+    pub fn with_heights(mut self, heights: Heights) -> Self {
+        assert_eq!(
+            heights.surfaces.len(),
+            self.surfaces.len(),
+            "surface heights"
+        );
+        assert_eq!(heights.skyline.len(), self.skyline.len(), "skyline heights");
+        assert_eq!(heights.points.len(), self.points.len(), "point heights");
+        self.heights = Some(heights);
+        self
+    }
+
+    /// The structures' heights, if the world has them (world model v3).
+    pub fn heights(&self) -> Option<&Heights> {
+        self.heights.as_ref()
+    }
+
+    /// The sight line over the opaque ground-level surfaces (two-way transmission below
+    /// 0.5) along the ray for `t` in `[t_min, t_max]`, seen from a sensor `sensor_height_m`
+    /// above the ground: appends `(t, slope)` to `out` each time the steepest slope (rise
+    /// over range) so far grows, so a structure of height `h` at range `t` is seen over them
+    /// only if `(h - sensor_height_m) / t` exceeds the slope of the last entry before `t`.
+    /// Stops once a structure rising `stop_rise` above the sensor beyond the current hit
+    /// could no longer clear the line.
+    /// Nothing is appended without heights.
+    #[allow(clippy::too_many_arguments)]
+    pub fn sight_line(
+        &self,
+        origin: [f64; 2],
+        dir: [f64; 2],
+        t_min: f64,
+        t_max: f64,
+        sensor_height_m: f64,
+        stop_rise: f64,
+        out: &mut Vec<(f64, f64)>,
+    ) {
+        let Some(h) = &self.heights else {
+            return;
+        };
+        let mut slope = f64::NEG_INFINITY;
+        self.cast(origin, dir, t_min, t_max, |hit, s| {
+            let one_way = s.material.props().transmission;
+            if one_way * one_way < 0.5 {
+                let rise = h.surfaces[hit.surface as usize] as f64 - sensor_height_m;
+                let sl = rise / hit.t.max(1e-3);
+                if sl > slope {
+                    slope = sl;
+                    out.push((hit.t, sl));
+                }
+            }
+            slope * hit.t < stop_rise
+        });
+    }
+
+    /// Slope of the steepest sight line over the opaque ground-level surfaces along the ray
+    /// for `t` in `[t_min, t_max]` (see [`World::sight_line`]); `f64::NEG_INFINITY` without
+    /// heights or with nothing opaque in the way.
+    pub fn horizon_slope(
+        &self,
+        origin: [f64; 2],
+        dir: [f64; 2],
+        t_min: f64,
+        t_max: f64,
+        sensor_height_m: f64,
+    ) -> f64 {
+        let mut line = Vec::new();
+        self.sight_line(
+            origin,
+            dir,
+            t_min,
+            t_max,
+            sensor_height_m,
+            f64::INFINITY,
+            &mut line,
+        );
+        line.last().map_or(f64::NEG_INFINITY, |&(_, s)| s)
     }
 
     /// The same world with a skyline layer (see [`World`]); `cell_m` as in
@@ -389,6 +493,52 @@ mod tests {
             true
         });
         assert_eq!(n, 0);
+    }
+
+    #[test]
+    fn sight_line_rises_over_opaque_structure_only() {
+        let hedge = Surface {
+            shape: Shape::Segment {
+                a: [5.0, -5.0],
+                b: [5.0, 5.0],
+            },
+            material: Material::Vegetation,
+        };
+        let w = World::from_parts(
+            vec![
+                hedge,
+                wall([10.0, -5.0], [10.0, 5.0]),
+                wall([40.0, -5.0], [40.0, 5.0]),
+            ],
+            vec![],
+            4.0,
+        );
+        // no heights: nothing hides anything
+        let mut line = Vec::new();
+        w.sight_line([0.0, 0.0], [1.0, 0.0], 0.0, 100.0, 2.0, 1e9, &mut line);
+        assert!(line.is_empty());
+        let w = w.with_heights(Heights {
+            surfaces: vec![3.0, 7.0, 20.0],
+            skyline: vec![],
+            points: vec![],
+        });
+        w.sight_line([0.0, 0.0], [1.0, 0.0], 0.0, 100.0, 2.0, 1e9, &mut line);
+        // the hedge is transparent; the 7 m wall at 10 m gives slope 0.5, the 20 m one at
+        // 40 m only 0.45: the line stays at 0.5
+        assert_eq!(line, vec![(10.0, 0.5)]);
+        let h = w.horizon_slope([0.0, 0.0], [1.0, 0.0], 0.0, 100.0, 2.0);
+        assert_eq!(h, 0.5);
+        // stops once nothing rising 4 m could clear it
+        line.clear();
+        w.sight_line([0.0, 0.0], [1.0, 0.0], 0.0, 100.0, 2.0, 4.0, &mut line);
+        assert_eq!(line, vec![(10.0, 0.5)]);
+    }
+
+    #[test]
+    fn lambert_gain_fades_faster_at_grazing_incidence() {
+        let m = Material::Concrete;
+        assert!((m.incidence_gain_lambert(1.0, 3.0) - 1.0).abs() < 1e-12);
+        assert!(m.incidence_gain_lambert(0.1, 3.0) < 0.01 * m.incidence_gain(0.1));
     }
 
     #[test]

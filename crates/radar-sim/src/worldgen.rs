@@ -13,10 +13,10 @@ use rand::Rng;
 use std::collections::HashMap;
 
 use crate::clutter::ClutterMap;
-use crate::config::{WorldConfig, WorldModel};
+use crate::config::{HeightConfig, WorldConfig, WorldModel};
 use crate::rng;
 use crate::route::{Polyline, Route};
-use crate::world::{Material, PointReflector, Shape, Surface, World};
+use crate::world::{Heights, Material, PointReflector, Shape, Surface, World};
 
 /// Half-width of the road corridor kept free of static structure, metres (room for the
 /// oncoming lane at +3.5 m and the cars parked at 5.4 m outside it).
@@ -24,6 +24,22 @@ pub const ROAD_CLEARANCE_M: f64 = 4.4;
 
 /// Generates the world for `route` (deterministic in `seed`).
 pub fn generate(config: &WorldConfig, route: &Route, seed: u64) -> World {
+    generate_for_day(config, route, seed, seed, 0.0)
+}
+
+/// The world of `world_seed` on the day `day_seed`: everything as [`generate`] makes it,
+/// except that when the two seeds differ each parked car is absent with probability
+/// `parked_car_churn` (drawn from `day_seed` and the car's position, so independent of the
+/// order of generation). Removing cars after generation keeps the rest of the world
+/// (which never overlaps them) exactly the same on every day.
+pub fn generate_for_day(
+    config: &WorldConfig,
+    route: &Route,
+    world_seed: u64,
+    day_seed: u64,
+    parked_car_churn: f64,
+) -> World {
+    let seed = world_seed;
     let mut g = Generator {
         cfg: config,
         roads: RoadIndex::new(route),
@@ -31,8 +47,11 @@ pub fn generate(config: &WorldConfig, route: &Route, seed: u64) -> World {
         next_group: 0,
         surfaces: Vec::new(),
         points: Vec::new(),
+        point_heights: Vec::new(),
         skyline: Vec::new(),
+        skyline_heights: Vec::new(),
         seed,
+        parked: Vec::new(),
     };
     for (ri, road) in route.roads.iter().enumerate() {
         for (si, side) in [1.0f64, -1.0].into_iter().enumerate() {
@@ -42,8 +61,23 @@ pub fn generate(config: &WorldConfig, route: &Route, seed: u64) -> World {
     }
     let mut rng = rng::stream(seed, rng::tag::WORLD, 1_000_000);
     g.background(route, &mut rng);
-    let world = World::from_parts(g.surfaces, g.points, config.grid_cell_m)
+    if day_seed != world_seed && parked_car_churn > 0.0 {
+        g.remove_moved_cars(day_seed, parked_car_churn);
+    }
+    let heights = (config.world_model >= WorldModel::V3).then(|| Heights {
+        surfaces: g
+            .surfaces
+            .iter()
+            .map(|s| surface_height(&config.heights, s, seed))
+            .collect(),
+        skyline: g.skyline_heights.clone(),
+        points: g.point_heights.clone(),
+    });
+    let mut world = World::from_parts(g.surfaces, g.points, config.grid_cell_m)
         .with_skyline(g.skyline, config.grid_cell_m);
+    if let Some(h) = heights {
+        world = world.with_heights(h);
+    }
     if config.ground_clutter <= 0.0 {
         return world;
     }
@@ -62,10 +96,39 @@ pub fn generate(config: &WorldConfig, route: &Route, seed: u64) -> World {
         [lo[0] - margin, lo[1] - margin],
         [hi[0] + margin, hi[1] + margin],
         &road_points,
-        ROAD_CLEARANCE_M,
+        if config.world_model >= WorldModel::V3 {
+            config.heights.paved_half_width_m
+        } else {
+            ROAD_CLEARANCE_M
+        },
         seed,
     );
     world.with_clutter(map)
+}
+
+/// Height of a ground-level surface (world model v3), metres: opaque structure
+/// (facades, houses, blocks) gets a height in `building_height_m` drawn from `seed` and
+/// its geometry (so a building's height is the same on every day, whichever parked cars
+/// are there), everything else `low_height_m`.
+fn surface_height(cfg: &HeightConfig, s: &Surface, seed: u64) -> f32 {
+    let t = s.material.props().transmission;
+    if t * t >= 0.5 {
+        return cfg.low_height_m as f32;
+    }
+    let key = match s.shape {
+        Shape::Segment { a, b } => {
+            // both ends rounded to 2 m: the pieces of one facade mostly share a height
+            let q = |v: f64| ((v / 2.0).round() as i64) as u64;
+            q(a[0]) ^ q(a[1]).rotate_left(16) ^ q(b[0]).rotate_left(32) ^ q(b[1]).rotate_left(48)
+        }
+        Shape::Circle { centre, .. } => {
+            ((centre[0] * 10.0).round() as i64 as u64)
+                ^ ((centre[1] * 10.0).round() as i64 as u64).rotate_left(32)
+        }
+    };
+    let u = (rng::mix(seed ^ rng::mix(key ^ 0x6865_6967)) >> 11) as f64 / (1u64 << 53) as f64;
+    let [lo, hi] = cfg.building_height_m;
+    (lo + u * (hi - lo)) as f32
 }
 
 /// Road centre-line points in a hash of 10 m cells, for clearance queries.
@@ -125,7 +188,20 @@ struct Generator<'a> {
     points: Vec<PointReflector>,
     /// Skyline surfaces (v2: upper storeys seen over the first row).
     skyline: Vec<Surface>,
+    /// Height of each skyline surface's building, metres (v3).
+    skyline_heights: Vec<f32>,
+    /// Height of each point reflector, metres (v3: elevated ones; 0 at street level).
+    point_heights: Vec<f32>,
     seed: u64,
+    /// Parked cars placed: their surface and point index ranges and their centre.
+    parked: Vec<ParkedCar>,
+}
+
+/// Where one parked car's geometry lies in the generator's lists.
+struct ParkedCar {
+    surfaces: std::ops::Range<usize>,
+    points: std::ops::Range<usize>,
+    centre: [f64; 2],
 }
 
 /// A district of the v2 world model: what kind of frontage a street has there.
@@ -335,6 +411,8 @@ struct FacadeSpec {
     depth: f64,
     front: Material,
     pieces: usize,
+    /// RCS gain of the facade details (v3 [`crate::config::FacadeConfig`]; 1 before).
+    detail_gain: f64,
 }
 
 /// An urban building from arc length `s` to `s + w` along `road` on `side`: a front facade
@@ -352,6 +430,7 @@ fn facade_building(
         depth,
         front,
         pieces,
+        detail_gain,
     } = spec;
     let sides = if front == Material::Glass {
         Material::Concrete
@@ -377,7 +456,7 @@ fn facade_building(
         let spec = Details {
             out: 0.25,
             spacing: (0.6, 2.0),
-            rcs: (0.1, 3.0),
+            rcs: (0.1 * detail_gain, 3.0 * detail_gain),
         };
         p.details(a, b, road_side, spec, rng);
         prev = Some(b);
@@ -405,6 +484,15 @@ enum Zone {
 }
 
 impl Generator<'_> {
+    /// RCS gain of buildings' facade details: v3's [`crate::config::FacadeConfig`], else 1.
+    fn detail_gain(&self) -> f64 {
+        if self.cfg.world_model >= WorldModel::V3 {
+            self.cfg.facades.detail_rcs_gain
+        } else {
+            1.0
+        }
+    }
+
     /// Places `p` if its footprint is clear of roads and of everything placed before by
     /// other groups (structures of one group, e.g. a terrace of buildings, may touch).
     fn place(&mut self, p: Proposal, clearance: f64, exclusive: bool) -> bool {
@@ -433,6 +521,8 @@ impl Generator<'_> {
             }
         }
         self.surfaces.extend(p.surfaces);
+        self.point_heights
+            .resize(self.points.len() + p.points.len(), 0.0);
         self.points.extend(p.points);
         true
     }
@@ -441,7 +531,7 @@ impl Generator<'_> {
         let len = road.length();
         let cfg = self.cfg;
         let mut s = 0.0;
-        let v2 = cfg.world_model == WorldModel::V2;
+        let v2 = cfg.world_model >= WorldModel::V2;
         while s < len {
             let district =
                 v2.then(|| district_at(local(road, s, 0.0, side), cfg.district_scale_m, self.seed));
@@ -483,7 +573,7 @@ impl Generator<'_> {
             let off = rng.gen_range(5.0..6.5);
             let pos = local(road, s, off, side);
             let sign = rng.gen::<f64>() < 0.25;
-            let rcs = if cfg.world_model == WorldModel::V2 {
+            let rcs = if cfg.world_model >= WorldModel::V2 {
                 // v2: signs, lamp posts, bollards, railings' corners: log-uniform,
                 // a heavy tail of large metal signs
                 let (lo, hi): (f64, f64) = if sign { (1.5, 15.0) } else { (0.4, 4.0) };
@@ -525,6 +615,7 @@ impl Generator<'_> {
                 depth,
                 front,
                 pieces: rng.gen_range(1..=3usize),
+                detail_gain: self.detail_gain(),
             };
             // near junctions and other plots the full building may not fit: a shallower
             // one, then half-width ones (corner buildings), keep the frontage continuous
@@ -550,7 +641,7 @@ impl Generator<'_> {
             }
             s += w;
             // driveway or alley gap (v2: terraces are more continuous)
-            let gap = if self.cfg.world_model == WorldModel::V2 {
+            let gap = if self.cfg.world_model >= WorldModel::V2 {
                 0.1
             } else {
                 0.25
@@ -615,7 +706,8 @@ impl Generator<'_> {
             let mut p = Proposal::default();
             let corners = box_corners(c, h, w, depth);
             p.closed_box(corners, m, m);
-            p.box_details(corners, (1.0, 3.0), (0.05, 1.0), rng);
+            let g = self.detail_gain();
+            p.box_details(corners, (1.0, 3.0), (0.05 * g, 1.0 * g), rng);
             self.place(p, ROAD_CLEARANCE_M + 1.0, true);
             s += w + rng.gen_range(2.0..7.0);
         }
@@ -691,10 +783,50 @@ impl Generator<'_> {
                 p.closed_box(corners, Material::Car, Material::Car);
                 // wheels, wheel arches, mirrors, number plates: strong at any aspect
                 p.box_details(corners, (0.8, 1.8), (0.3, 4.0), rng);
-                self.place(p, ROAD_CLEARANCE_M, true);
+                let (s0, p0) = (self.surfaces.len(), self.points.len());
+                if self.place(p, ROAD_CLEARANCE_M, true) {
+                    self.parked.push(ParkedCar {
+                        surfaces: s0..self.surfaces.len(),
+                        points: p0..self.points.len(),
+                        centre: c,
+                    });
+                }
             }
             s += 4.4 + rng.gen_range(0.8..3.0);
         }
+    }
+
+    /// Drops each parked car with probability `churn`, drawn from `day_seed` and the car's
+    /// centre (centimetres).
+    fn remove_moved_cars(&mut self, day_seed: u64, churn: f64) {
+        let mut drop_surface = vec![false; self.surfaces.len()];
+        let mut drop_point = vec![false; self.points.len()];
+        for car in &self.parked {
+            let key = ((car.centre[0] * 100.0).round() as i64 as u64)
+                ^ ((car.centre[1] * 100.0).round() as i64 as u64).rotate_left(32);
+            let u = (rng::mix(day_seed ^ rng::mix(key ^ 0x7061_726b)) >> 11) as f64
+                / (1u64 << 53) as f64;
+            if u < churn {
+                drop_surface[car.surfaces.clone()].fill(true);
+                drop_point[car.points.clone()].fill(true);
+            }
+        }
+        let mut i = 0;
+        self.surfaces.retain(|_| {
+            i += 1;
+            !drop_surface[i - 1]
+        });
+        let mut i = 0;
+        self.points.retain(|_| {
+            i += 1;
+            !drop_point[i - 1]
+        });
+        let mut i = 0;
+        self.point_heights.retain(|_| {
+            i += 1;
+            !drop_point[i - 1]
+        });
+        self.parked.clear();
     }
 
     fn clutter(&mut self, road: &Polyline, side: f64, s0: f64, s1: f64, rng: &mut impl Rng) {
@@ -742,13 +874,27 @@ impl Generator<'_> {
             let mut p = Proposal::default();
             let corners = box_corners(c, h, len, wid);
             p.closed_box(corners, m, m);
-            p.box_details(corners, (1.0, 3.0), (0.1, 2.0), rng);
-            let v2 = self.cfg.world_model == WorldModel::V2;
-            let tall = v2 && rng.gen::<f64>() < self.cfg.skyline_fraction;
+            let g = self.detail_gain();
+            p.box_details(corners, (1.0, 3.0), (0.1 * g, 2.0 * g), rng);
+            let v2 = self.cfg.world_model >= WorldModel::V2;
+            let tall_share = if self.cfg.world_model >= WorldModel::V3 {
+                self.cfg.heights.tall_fraction
+            } else {
+                self.cfg.skyline_fraction
+            };
+            let tall = v2 && rng.gen::<f64>() < tall_share;
             let fixtures = if tall { rng.gen_range(2..9usize) } else { 0 };
             if self.place(p, 10.0, true) && tall {
                 // upper storeys above the first row, with chimneys, rooftop plant, masts
+                // (v3: with the building's height, drawn only there so v2 keeps its worlds)
+                let height = if self.cfg.world_model >= WorldModel::V3 {
+                    let [lo, hi] = self.cfg.heights.skyline_height_m;
+                    rng.gen_range(lo..=hi)
+                } else {
+                    0.0
+                };
                 for k in 0..4 {
+                    self.skyline_heights.push(height as f32);
                     self.skyline.push(Surface {
                         shape: Shape::Segment {
                             a: corners[k],
@@ -768,6 +914,12 @@ impl Generator<'_> {
                         rcs: rng.gen_range(1.0f64.ln()..20.0f64.ln()).exp(),
                         elevated: true,
                     });
+                    let above = if self.cfg.world_model >= WorldModel::V3 {
+                        rng.gen_range(1.0..6.0)
+                    } else {
+                        0.0
+                    };
+                    self.point_heights.push((height + above) as f32);
                 }
             }
         }

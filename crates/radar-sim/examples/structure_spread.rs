@@ -1,0 +1,178 @@
+//! Structure statistics (issue 18) of the real tiny scans against simulated samples on
+//! several routes and seeds, as one compact table per world model: per threshold and range
+//! band the strong bins per scan and the share of azimuths with a strong return, and the
+//! worst raw-byte difference. For checking a world model against more than one drive.
+//!
+//! `cargo run --release -p radar-sim --example structure_spread -- [models] [drives]`
+//!
+//! `models`: comma-separated world models (default `v2,v3`); `drives`: comma-separated
+//! `tiny:<seed>` (the tiny traversal's gt route, 300 s), `loop:<seed>` (the default
+//! procedural loop, 300 s) or `full:<seed>` (the full_seq_1 gt route, 22 scans spread over
+//! the whole 9 km), default `tiny:1,loop:1,full:1`. Each sample is 22 scans without traffic
+//! (as `sim_realism`'s tiny-route sample). `SIM_SET=path=value,...` overrides config fields (`;`-separated when a value has commas); `SIM_PNG=<path>` also writes a side-by-side
+//! Cartesian PNG (real, then two scans of each sample, 0.4 m/px, +-163 m).
+
+use radar_io::PolarScan;
+use radar_sim::realism::{
+    ScanStatistics, StructureStatistics, STRUCTURE_BANDS_M, STRUCTURE_THRESHOLDS,
+};
+use radar_sim::{RouteSource, SimConfig, Simulator, WorldModel};
+use std::path::PathBuf;
+
+fn model(name: &str) -> WorldModel {
+    match name {
+        "v1" => WorldModel::V1,
+        "v2" => WorldModel::V2,
+        _ => WorldModel::V3,
+    }
+}
+
+fn sample(oxford: &std::path::Path, m: WorldModel, drive: &str) -> Vec<PolarScan> {
+    let (kind, seed) = drive.split_once(':').unwrap_or((drive, "1"));
+    let seed: u64 = seed.parse().unwrap_or(1);
+    let mut config = SimConfig::quick(320.0, seed, 0.0);
+    config.world.world_model = m;
+    match kind {
+        "tiny" => {
+            config.route.source =
+                RouteSource::GroundTruth(oxford.join("tiny/gt/radar_odometry.csv"))
+        }
+        "full" => {
+            config.route.source =
+                RouteSource::GroundTruth(oxford.join("full_seq_1/gt/radar_odometry.csv"));
+            config.duration_s = None;
+        }
+        _ => {}
+    }
+    let config = patched(config);
+    let sim = Simulator::new(config).unwrap();
+    let picks: Vec<usize> = if kind == "full" {
+        let step = (sim.len() - 80) / 22;
+        (80..sim.len()).step_by(step).take(22).collect()
+    } else {
+        (80..sim.len()).step_by(55).take(22).collect()
+    };
+    sim.scans_parallel_at(&picks)
+        .into_iter()
+        .map(|s| s.scan)
+        .collect()
+}
+
+/// `config` with the `SIM_SET=path.to.field=json,...` overrides applied (e.g.
+/// `world.skyline_fraction=0.1,artefacts.ghost_loss_db=10`).
+fn patched(config: SimConfig) -> SimConfig {
+    let Ok(set) = std::env::var("SIM_SET") else {
+        return config;
+    };
+    let mut v = serde_json::to_value(&config).unwrap();
+    let sep = if set.contains(';') { ';' } else { ',' };
+    for item in set.split(sep).filter(|x| !x.is_empty()) {
+        let (path, value) = item.split_once('=').expect("path=value");
+        let mut node = &mut v;
+        for key in path.split('.') {
+            node = node
+                .get_mut(key)
+                .unwrap_or_else(|| panic!("no field {path}"));
+        }
+        *node = serde_json::from_str(value).unwrap_or_else(|_| value.into());
+    }
+    serde_json::from_value(v).unwrap()
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let models = args.get(1).cloned().unwrap_or_else(|| "v2,v3".into());
+    let drives = args
+        .get(2)
+        .cloned()
+        .unwrap_or_else(|| "tiny:1,loop:1,full:1".into());
+    let oxford = radar_io::test_data::oxford_root().ok_or("no Oxford data")?;
+    let tiny = oxford.join("tiny/radar");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&tiny)?
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "png"))
+        .collect();
+    files.sort();
+    let real: Vec<PolarScan> = files
+        .iter()
+        .map(|p| PolarScan::read_png(p).unwrap())
+        .collect();
+    let rs = StructureStatistics::compute(&real);
+    let rb = ScanStatistics::compute(&real);
+    let cell = |s: &StructureStatistics, t: usize, b: usize| {
+        format!(
+            "{:>6.0} {:>4.1}%",
+            s.strong_bins[t][b],
+            100.0 * s.azimuth_share[t][b]
+        )
+    };
+    let mut header = format!("{:<14}", "");
+    for thr in STRUCTURE_THRESHOLDS {
+        for (lo, hi) in STRUCTURE_BANDS_M {
+            header.push_str(&format!(" {:>12}", format!(">={thr} {lo:.0}-{hi:.0}")));
+        }
+    }
+    println!("{header}  worst(%) bytes(%)");
+    let mut line = format!("{:<14}", "real");
+    for t in 0..2 {
+        for b in 0..4 {
+            line.push_str(&format!(" {:>12}", cell(&rs, t, b)));
+        }
+    }
+    println!("{line}");
+    let mut png_scans: Vec<PolarScan> = vec![real[0].clone()];
+    for m in models.split(',') {
+        for drive in drives.split(',') {
+            let started = std::time::Instant::now();
+            let s = sample(&oxford, model(m), drive);
+            let secs = started.elapsed().as_secs_f64();
+            let ss = StructureStatistics::compute(&s);
+            let sb = ScanStatistics::compute(&s);
+            let mut line = format!("{:<14}", format!("{m} {drive}"));
+            let mut worst = 0f64;
+            for t in 0..2 {
+                for b in 0..4 {
+                    line.push_str(&format!(" {:>12}", cell(&ss, t, b)));
+                    for (r, x) in [
+                        (rs.strong_bins[t][b], ss.strong_bins[t][b]),
+                        (rs.azimuth_share[t][b], ss.azimuth_share[t][b]),
+                    ] {
+                        let rel = (x - r) / r;
+                        if rel.abs() > worst.abs() {
+                            worst = rel;
+                        }
+                    }
+                }
+            }
+            let mut wb = 0f64;
+            let named_r = rb.named();
+            for ((name, r), (_, x)) in named_r.iter().zip(sb.named()) {
+                if name == "max" || name.starts_with("bright") || r.abs() < 1e-9 {
+                    continue;
+                }
+                let rel = (x - r) / r;
+                if rel.abs() > wb.abs() {
+                    wb = rel;
+                }
+            }
+            line.push_str(&format!(
+                "  {:>+6.0} {:>+6.0}  ({secs:.1} s)",
+                100.0 * worst,
+                100.0 * wb
+            ));
+            println!("{line}");
+            if std::env::var("SIM_VERBOSE").is_ok() {
+                println!("{}", radar_sim::realism::comparison_table(&rb, &sb));
+                println!("{}", radar_sim::realism::structure_table(&rs, &ss));
+            }
+            png_scans.push(s[3].clone());
+            png_scans.push(s[12].clone());
+        }
+    }
+    if let Ok(p) = std::env::var("SIM_PNG") {
+        let refs: Vec<&PolarScan> = png_scans.iter().collect();
+        radar_sim::realism::side_by_side_png(&refs, 0.4, 817, 2.0, std::path::Path::new(&p))?;
+        println!("wrote {p}");
+    }
+    Ok(())
+}
