@@ -176,6 +176,12 @@ impl GraphBackend for Graph {
             .map_err(|e| SlamError::PoseGraph(e.to_string()))
     }
 
+    fn set_pose(&mut self, node: usize, pose: Pose2) -> Result<()> {
+        self.graph
+            .set_pose(NodeId(node), pose)
+            .map_err(|e| SlamError::PoseGraph(e.to_string()))
+    }
+
     fn optimise(&mut self) -> Result<()> {
         self.graph
             .optimise(&self.optimizer)

@@ -30,6 +30,8 @@ pub(crate) trait GraphBackend: Send + 'static {
     ) -> crate::Result<Self::Edge>;
     /// Removes an edge.
     fn remove_edge(&mut self, edge: Self::Edge) -> crate::Result<()>;
+    /// Replaces a node's current estimate (the optimiser's next starting point).
+    fn set_pose(&mut self, node: usize, pose: Pose2) -> crate::Result<()>;
     /// Optimises all nodes (node 0 held fixed).
     fn optimise(&mut self) -> crate::Result<()>;
     /// The current estimate of a node.
@@ -43,6 +45,18 @@ pub(crate) struct GraphSettings {
     pub covariance_floor: f64,
     /// Drain and batch queued keyframes before optimising (real-time mode).
     pub coalesce: bool,
+}
+
+/// An odometry edge whose translation standard deviation exceeds this, metres, says the
+/// track was lost across it (radar-odom gives a failed match the matcher's whole reach, about
+/// 50 m): the keyframes after it are placed by the first loop closure that spans it.
+pub(crate) const LOST_EDGE_SIGMA_M: f64 = 10.0;
+
+/// Keyframes whose incoming odometry edge is lost (see [`LOST_EDGE_SIGMA_M`]) and not yet
+/// re-localised by a loop closure.
+#[derive(Debug, Default)]
+pub(crate) struct LostEdges {
+    nodes: Vec<usize>,
 }
 
 /// The chi-square error of a between-edge for the current node estimates.
@@ -69,12 +83,13 @@ pub(crate) fn run<G: GraphBackend>(
     results: Sender<GraphResult>,
 ) {
     let mut estimates: Vec<Pose2> = Vec::new();
+    let mut lost = LostEdges::default();
     while let Ok(first) = jobs.recv() {
         let mut batch = vec![first];
         if settings.coalesce {
             batch.extend(jobs.try_iter());
         }
-        let result = step(&settings, &mut graph, &mut estimates, batch);
+        let result = step(&settings, &mut graph, &mut estimates, &mut lost, batch);
         let failed = result.error.is_some();
         if results.send(result).is_err() || failed {
             return;
@@ -86,6 +101,7 @@ fn step<G: GraphBackend>(
     settings: &GraphSettings,
     graph: &mut G,
     estimates: &mut Vec<Pose2>,
+    lost: &mut LostEdges,
     batch: Vec<GraphJob>,
 ) -> GraphResult {
     let mut out = GraphResult {
@@ -119,6 +135,10 @@ fn step<G: GraphBackend>(
         debug_assert_eq!(node, job.keyframe);
         estimates.push(initial);
         if let Some(edge) = &job.edge {
+            let c = &edge.covariance;
+            if c[(0, 0)].max(c[(1, 1)]) > LOST_EDGE_SIGMA_M * LOST_EDGE_SIGMA_M {
+                lost.nodes.push(node);
+            }
             let info = information_from_covariance(&edge.covariance, settings.covariance_floor);
             if let Err(e) = graph.add_edge(node - 1, node, edge.measurement, info, false) {
                 out.error = Some(e);
@@ -131,6 +151,34 @@ fn step<G: GraphBackend>(
         return out;
     }
     let started = Instant::now();
+    // Re-localisation: a closure spanning a lost edge moves every keyframe after that edge
+    // rigidly onto the closure (the optimiser cannot find a teleport of tens of metres and
+    // degrees from the dead-reckoned start); undone if the check below rejects the closure.
+    let mut moved: Vec<(usize, usize, Vec<Pose2>)> = Vec::new();
+    for (i, c) in new_closures.iter().enumerate() {
+        let spanned = lost
+            .nodes
+            .iter()
+            .rposition(|&l| c.match_keyframe < l && l <= c.query_keyframe);
+        let Some(at) = spanned else { continue };
+        let first = lost.nodes.remove(at);
+        let (Some(m), Some(q)) = (
+            estimates.get(c.match_keyframe),
+            estimates.get(c.query_keyframe),
+        ) else {
+            continue;
+        };
+        let correction = m * c.pose * q.inverse();
+        let before: Vec<Pose2> = estimates[first..].to_vec();
+        for (k, e) in estimates.iter_mut().enumerate().skip(first) {
+            *e = correction * *e;
+            if let Err(err) = graph.set_pose(k, *e) {
+                out.error = Some(err);
+                return out;
+            }
+        }
+        moved.push((i, first, before));
+    }
     let mut edges = Vec::new();
     for c in &new_closures {
         let info = information_from_covariance(&c.covariance, settings.covariance_floor);
@@ -168,6 +216,26 @@ fn step<G: GraphBackend>(
             out.error = Some(e);
             return out;
         }
+    }
+    // a re-localising closure that was rejected: put its keyframes back and optimise again
+    let undone: Vec<&(usize, usize, Vec<Pose2>)> =
+        moved.iter().filter(|(i, _, _)| !keep[*i]).collect();
+    for (_, first, before) in &undone {
+        for (k, p) in before.iter().enumerate() {
+            if let Err(e) = graph.set_pose(first + k, *p) {
+                out.error = Some(e);
+                return out;
+            }
+        }
+        lost.nodes.push(*first);
+    }
+    lost.nodes.sort_unstable();
+    if !undone.is_empty() {
+        if let Err(e) = graph.optimise() {
+            out.error = Some(e);
+            return out;
+        }
+        out.optimisations += 1;
     }
     for (c, k) in new_closures.into_iter().zip(keep) {
         if k {

@@ -84,12 +84,15 @@ impl KeyframeSelector {
 
     /// Adds the next relative pose `T_{k-1,k}`; returns the edge when scan k is a keyframe.
     /// An unusable scan (`usable` false: blank, saturated, frozen...) only accumulates: it is
-    /// never a keyframe, the next usable scan is.
+    /// never a keyframe, the next usable scan is. A usable scan whose step is `lost` (the
+    /// odometry lost track: a kidnap) is always a keyframe, so that a loop closure can place
+    /// it and the scans after it.
     pub(crate) fn push(
         &mut self,
         relative: &Pose2,
         covariance: &Matrix3<f64>,
         usable: bool,
+        lost: bool,
     ) -> Option<KeyframeEdge> {
         let (pose, cov) =
             compose_with_covariance(&self.since_keyframe, &self.covariance, relative, covariance);
@@ -100,7 +103,8 @@ impl KeyframeSelector {
         let rotation_deg = pose.rotation.angle().abs().to_degrees();
         let due = self.path_m >= self.config.min_distance_m
             || rotation_deg >= self.config.min_rotation_deg
-            || (self.config.max_scans_between > 0 && self.scans >= self.config.max_scans_between);
+            || (self.config.max_scans_between > 0 && self.scans >= self.config.max_scans_between)
+            || lost;
         if !due || !usable {
             return None;
         }
@@ -127,14 +131,14 @@ mod tests {
         let step = pose_from_xyyaw(0.5, 0.0, 0.0);
         let cov = Matrix3::from_diagonal_element(1e-4);
         let kfs: Vec<usize> = (1..=12)
-            .filter(|_| s.push(&step, &cov, true).is_some())
+            .filter(|_| s.push(&step, &cov, true, false).is_some())
             .collect();
         assert_eq!(kfs.len(), 3);
         let mut s = KeyframeSelector::new(KeyframeConfig::default());
         for _ in 0..3 {
-            assert!(s.push(&step, &cov, true).is_none());
+            assert!(s.push(&step, &cov, true, false).is_none());
         }
-        let e = s.push(&step, &cov, true).unwrap();
+        let e = s.push(&step, &cov, true, false).unwrap();
         assert!((e.measurement.translation.vector.x - 2.0).abs() < 1e-12);
         assert!((e.covariance[(0, 0)] - 4e-4).abs() < 1e-12);
     }
@@ -143,12 +147,12 @@ mod tests {
     fn rotation_in_place_and_standing_still_make_keyframes() {
         let mut s = KeyframeSelector::new(KeyframeConfig::default());
         let turn = pose_from_xyyaw(0.0, 0.0, 6f64.to_radians());
-        assert!(s.push(&turn, &Matrix3::zeros(), true).is_none());
-        assert!(s.push(&turn, &Matrix3::zeros(), true).is_some());
+        assert!(s.push(&turn, &Matrix3::zeros(), true, false).is_none());
+        assert!(s.push(&turn, &Matrix3::zeros(), true, false).is_some());
         let mut s = KeyframeSelector::new(KeyframeConfig::default());
         let still = Pose2::identity();
         let n = (0..80)
-            .filter(|_| s.push(&still, &Matrix3::zeros(), true).is_some())
+            .filter(|_| s.push(&still, &Matrix3::zeros(), true, false).is_some())
             .count();
         assert_eq!(n, 2);
     }

@@ -73,6 +73,9 @@ pub struct Slam {
     loop_thread: Option<JoinHandle<Result<()>>>,
     graph_thread: Option<JoinHandle<()>>,
     failure: Option<String>,
+    /// Added to scan times for loop detection's recency after sensor restarts (clock
+    /// resets), so that time there never goes back, microseconds.
+    clock_offset_us: i64,
 }
 
 impl Slam {
@@ -155,6 +158,7 @@ impl Slam {
             loop_thread: Some(loop_thread),
             graph_thread: Some(graph_thread),
             failure: None,
+            clock_offset_us: 0,
         })
     }
 
@@ -167,7 +171,10 @@ impl Slam {
     /// and the loop closures applied at this scan.
     ///
     /// A scan whose first-row timestamp is not after the previous scan's is rejected with
-    /// [`SlamError::BadScan`]; an odometry failure returns [`SlamError::Odometry`]. In both
+    /// [`SlamError::BadScan`], unless it is before every scan so far: a sensor restart (its
+    /// clock reset), which is processed (the odometry flags it `clock_jump`; loop detection
+    /// keeps its own time going forward). An odometry failure returns
+    /// [`SlamError::Odometry`]. In both
     /// cases the scan is not part of the trajectory and the pipeline stays usable: the next
     /// scan is registered against the last accepted one.
     pub fn process(&mut self, scan: PolarScan) -> Result<Update> {
@@ -184,10 +191,21 @@ impl Slam {
         let timestamp = scan.mid_timestamp();
         if let Some(last) = self.frames.last() {
             if radar_timestamp <= last.radar_timestamp {
-                return Err(SlamError::BadScan(format!(
-                    "scan {radar_timestamp} is not after the previous scan {}",
-                    last.radar_timestamp
-                )));
+                let earliest = self.frames.iter().map(|f| f.radar_timestamp).min();
+                if earliest.is_some_and(|e| radar_timestamp >= e) {
+                    return Err(SlamError::BadScan(format!(
+                        "scan {radar_timestamp} is not after the previous scan {} \
+                         (nor, as after a sensor restart, before the first)",
+                        last.radar_timestamp
+                    )));
+                }
+                // a sensor restart: continue loop detection's clock one scan period on
+                let n = self.frames.len();
+                let period = match n {
+                    2.. => (last.timestamp - self.frames[n - 2].timestamp).max(1),
+                    _ => 250_000,
+                };
+                self.clock_offset_us += last.timestamp + period - timestamp;
             }
         }
         let started = Instant::now();
@@ -215,7 +233,12 @@ impl Slam {
                     .covariance
                     .filter(|c| c.iter().all(|v| v.is_finite()))
                     .unwrap_or_else(|| self.config.pose_graph.default_odometry_covariance());
-                keyframe_edge = self.selector.push(&r.pose, &cov, usable);
+                // a lost track (a failed match of a usable scan: a kidnap) makes the scan a
+                // keyframe, for a loop closure to place
+                let scan_ok = health.is_none_or(|h| !h.reason.unusable_scan());
+                let lost =
+                    scan_ok && cov[(0, 0)].max(cov[(1, 1)]) > graph::LOST_EDGE_SIGMA_M.powi(2);
+                keyframe_edge = self.selector.push(&r.pose, &cov, usable || lost, lost);
                 keyframe_edge.is_some()
             }
         };
@@ -240,7 +263,8 @@ impl Slam {
         });
         self.stats.scans += 1;
         if let Some(k) = keyframe {
-            self.submit(k, frame, radar_timestamp, timestamp, keyframe_edge, scan)?;
+            let monotonic = timestamp + self.clock_offset_us;
+            self.submit(k, frame, radar_timestamp, monotonic, keyframe_edge, scan)?;
         }
         let (loop_closures, trajectory_updated) = self.apply_results(frame)?;
         Ok(Update {

@@ -64,8 +64,9 @@ pub struct Update {
     /// Dead-reckoned pose `T_0_k` (odometry chained from the first scan).
     pub odometry_pose: Pose2,
     /// How far the odometry estimate can be trusted, and why (`None` when the odometry
-    /// does not judge its estimates). A `failed` scan (unusable, or no plausible match) is
-    /// never a keyframe.
+    /// does not judge its estimates). An unusable scan (blank, saturated, frozen, too few
+    /// returns) is never a keyframe; a usable scan whose match failed with the covariance of
+    /// a lost track (a kidnap) always is, so that a loop closure can re-localise it.
     pub health: Option<radar_odom::FrameHealth>,
     /// The current best (optimised) pose `T_map_k`, map frame = the first scan's frame.
     pub pose: Pose2,
