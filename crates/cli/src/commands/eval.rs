@@ -6,17 +6,14 @@
 //! optional covariance columns). Rows are matched to the ground truth by the scans' radar
 //! timestamps (radar_eval::sequences). Several pairs may be given: each unbroken run is a
 //! sequence, drift is reported pooled over all segments (KITTI devkit) and as the mean of
-//! per-sequence averages (pyboreas).
+//! per-sequence averages (pyboreas). The evaluation itself is
+//! [`radar_session::evaluation`] (shared with the Python package).
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use anyhow::Context as _;
-use radar_eval::{
-    evaluate, match_to_ground_truth, DriftAverage, DriftOptions, EvalOptions, EvaluationReport,
-    Summary,
-};
-use serde::Serialize;
+use radar_eval::{DriftAverage, DriftOptions, EvalOptions, Summary};
+use radar_session::evaluation::{evaluate_estimates, EvalInput, EvalOutput};
 
 /// Arguments of `radar-slam eval`.
 #[derive(clap::Args, Debug)]
@@ -40,29 +37,6 @@ pub struct Args {
     pub json: bool,
 }
 
-/// What was read for one `<dataset> <poses.csv>` pair.
-#[derive(Debug, Serialize)]
-struct InputSummary {
-    /// The ground-truth CSV used.
-    ground_truth: PathBuf,
-    /// The evaluated odometry CSV.
-    poses: PathBuf,
-    /// Rows of the odometry CSV.
-    estimate_rows: usize,
-    /// Rows whose two scans the ground truth does not span.
-    unmatched_estimates: usize,
-    /// Matched sequences (unbroken runs) from this pair.
-    sequences: usize,
-}
-
-/// The whole output of the command (the `--json` object).
-#[derive(Debug, Serialize)]
-struct EvalOutput {
-    inputs: Vec<InputSummary>,
-    options: EvalOptions,
-    report: EvaluationReport,
-}
-
 /// Runs `radar-slam eval`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let output = evaluate_inputs(&args)?;
@@ -72,44 +46,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         crate::say_args(format_args!("{}", render_text(&output)));
     }
     Ok(())
-}
-
-/// The ground-truth CSV of a dataset argument.
-fn ground_truth_path(dataset: &Path) -> PathBuf {
-    if dataset.is_file() {
-        dataset.to_path_buf()
-    } else {
-        dataset.join("gt").join("radar_odometry.csv")
-    }
-}
-
-/// The ground truth of a dataset argument and the file it came from: a CSV file itself, an
-/// Oxford folder's `gt/radar_odometry.csv`, or a Boreas / MulRan folder's absolute poses
-/// converted to relative ones by radar-io.
-fn read_ground_truth(dataset: &Path) -> anyhow::Result<(PathBuf, Vec<radar_io::RelativePose>)> {
-    let format = radar_io::DatasetFormat::detect(dataset);
-    if dataset.is_dir() && format != radar_io::DatasetFormat::Oxford {
-        let path = dataset.join(format.ground_truth_file());
-        let opened = radar_io::Dataset::open_as(dataset, format)?;
-        let Some(gt) = opened.ground_truth() else {
-            anyhow::bail!(
-                "{}: no ground truth (expected {})",
-                dataset.display(),
-                path.display()
-            );
-        };
-        return Ok((path, gt.to_vec()));
-    }
-    let gt_path = ground_truth_path(dataset);
-    if !gt_path.is_file() {
-        anyhow::bail!(
-            "{}: no ground truth (expected {})",
-            dataset.display(),
-            gt_path.display()
-        );
-    }
-    let gt = radar_io::gt::read_odometry_csv(&gt_path)?;
-    Ok((gt_path, gt))
 }
 
 fn evaluate_inputs(args: &Args) -> anyhow::Result<EvalOutput> {
@@ -125,34 +61,16 @@ fn evaluate_inputs(args: &Args) -> anyhow::Result<EvalOutput> {
             lengths_m: args.lengths.clone(),
         },
     };
-    let mut inputs = Vec::new();
-    let mut sequences = Vec::new();
-    for pair in args.inputs.chunks(2) {
-        let (dataset, poses) = (&pair[0], &pair[1]);
-        let (gt_path, gt) = read_ground_truth(dataset)?;
-        let est = radar_io::gt::read_odometry_csv(poses)?;
-        let matching = match_to_ground_truth(&gt, &est);
-        inputs.push(InputSummary {
-            ground_truth: gt_path,
-            poses: poses.clone(),
-            estimate_rows: est.len(),
-            unmatched_estimates: matching.unmatched_estimates,
-            sequences: matching.sequences.len(),
-        });
-        sequences.extend(matching.sequences);
-    }
-    if sequences.is_empty() {
-        anyhow::bail!(
-            "no estimated relative pose matches the ground truth by radar timestamps \
-             (are the poses from this dataset?)"
-        );
-    }
-    let report = evaluate(&sequences, &options).context("evaluating the poses")?;
-    Ok(EvalOutput {
-        inputs,
-        options,
-        report,
-    })
+    let inputs: Vec<EvalInput> = args
+        .inputs
+        .chunks(2)
+        .map(|pair| EvalInput {
+            dataset: pair[0].clone(),
+            poses: pair[1].clone(),
+            estimate: None,
+        })
+        .collect();
+    evaluate_estimates(&inputs, options)
 }
 
 fn drift_line(a: &Option<DriftAverage>) -> String {

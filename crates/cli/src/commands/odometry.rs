@@ -1,19 +1,13 @@
 //! `radar-slam odometry`: radar odometry over a dataset, written as a gt-format CSV with covariances.
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 use anyhow::Context as _;
-use radar_io::dataset::{Dataset, StreamOptions};
-use radar_io::{PolarScan, RelativePose};
-use radar_keypoints::{KeypointOdometry, KeypointOdometryConfig};
-use radar_odom::{DenseOdometry, DenseOdometryConfig, MaskConfig, MatchMode};
+use radar_keypoints::KeypointOdometryConfig;
+use radar_odom::{DenseOdometryConfig, MaskConfig, MatchMode};
+use radar_session::{run_odometry, FrontEnd};
 
-use crate::output::odometry_csv::{HealthCounts, OdometryCsv};
-use crate::output::progress::Progress;
-use radar_odom::{FrameHealth, HealthReason};
-
-/// Which odometry front end to run.
+/// Which odometry front end to run (radar-session's `OdometryMethod` as a CLI value).
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Method {
     /// Masking-by-Moving dense FFT correlation (radar-odom).
@@ -47,7 +41,10 @@ pub struct Args {
     /// Exact mode: the whole correlation volume (the reference; slower).
     #[arg(long)]
     pub exact: bool,
-    /// Dense odometry configuration TOML (e.g. written by `radar-slam calibrate`).
+    /// Configuration TOML. `--method dense`: a dense odometry configuration (e.g. written by
+    /// `radar-slam calibrate`). `--method keypoints`: a run configuration (`radar-slam config
+    /// --print-default`), of which `[odometry.keypoints]` is used, e.g. `model =
+    /// "models/keypoints_utr_small.onnx"` for the learned front end.
     #[arg(short, long)]
     pub config: Option<PathBuf>,
     /// No progress output.
@@ -93,103 +90,36 @@ fn dense_config(args: &Args) -> anyhow::Result<DenseOdometryConfig> {
     Ok(c)
 }
 
-/// One of the odometry front ends, scans in, relative poses out.
-enum FrontEnd {
-    Dense(Box<DenseOdometry>),
-    Keypoints(Box<KeypointOdometry>),
-}
-
-impl FrontEnd {
-    /// The relative pose of `scan` and its health.
-    fn process(
-        &mut self,
-        scan: &PolarScan,
-    ) -> anyhow::Result<(Option<RelativePose>, Option<FrameHealth>)> {
-        Ok(match self {
-            FrontEnd::Dense(o) => (o.process(scan)?, o.last_health()),
-            FrontEnd::Keypoints(o) => {
-                let before = o.stats();
-                let r = o.process(scan)?;
-                let after = o.stats();
-                let health = if after.failures > before.failures {
-                    FrameHealth::failed(HealthReason::WeakPeak)
-                } else if after.recoveries > before.recoveries {
-                    FrameHealth::doubtful(HealthReason::Recovered)
-                } else {
-                    FrameHealth::OK
-                };
-                (r, Some(health))
-            }
-        })
+/// The keypoint odometry configuration: `[odometry.keypoints]` of a run configuration file,
+/// or the defaults.
+pub fn keypoint_config(path: Option<&Path>) -> anyhow::Result<KeypointOdometryConfig> {
+    match path {
+        None => Ok(KeypointOdometryConfig::default()),
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
+            let config = radar_slam::SlamConfig::from_toml(&text)
+                .with_context(|| format!("{} (a run configuration)", p.display()))?;
+            Ok(config.odometry.keypoints)
+        }
     }
 }
 
 /// Runs `radar-slam odometry`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let dataset = Dataset::open(&args.dataset)?;
-    let mut front = match args.method {
-        Method::Dense => FrontEnd::Dense(Box::new(DenseOdometry::new(dense_config(&args)?)?)),
+    let front = match args.method {
+        Method::Dense => FrontEnd::dense(dense_config(&args)?)?,
         Method::Keypoints => {
-            if args.mask.is_some()
-                || args.resolution.is_some()
-                || args.exact
-                || args.config.is_some()
-            {
-                anyhow::bail!(
-                    "--mask, --resolution, --exact and --config apply to --method dense only"
-                );
+            if args.mask.is_some() || args.resolution.is_some() || args.exact {
+                anyhow::bail!("--mask, --resolution and --exact apply to --method dense only");
             }
-            FrontEnd::Keypoints(Box::new(KeypointOdometry::new(
-                KeypointOdometryConfig::default(),
-            )?))
+            FrontEnd::keypoints(keypoint_config(args.config.as_deref())?)?
         }
     };
-    let mut writer = OdometryCsv::create(&args.output)?;
-    let mut health = HealthCounts::default();
-    let total = dataset.len();
-    let mut progress = Progress::new(total, args.quiet);
-    let started = Instant::now();
-    let (mut poses, mut decode_errors, mut odom_errors) = (0usize, 0usize, 0usize);
-    for (done, (i, scan)) in dataset.stream(StreamOptions::default()).enumerate() {
-        match scan {
-            Err(e) => {
-                decode_errors += 1;
-                progress.println(&format!("scan {i}: skipped: {e}"));
-            }
-            Ok(scan) => match front.process(&scan) {
-                Ok((Some(rel), h)) => {
-                    writer.write(&rel, h)?;
-                    if let Some(h) = h {
-                        health.add(rel.source_radar_timestamp, h);
-                    }
-                    poses += 1;
-                }
-                Ok((None, _)) => {}
-                Err(e) => {
-                    odom_errors += 1;
-                    progress.println(&format!("scan {i}: odometry failed: {e:#}"));
-                }
-            },
-        }
-        progress.update(done + 1, || format!("{poses} poses"));
-    }
-    progress.finish();
-    writer.finish()?;
-    let secs = started.elapsed().as_secs_f64();
+    let report = run_odometry(&args.dataset, &args.output, front, args.quiet, None)?;
     if !args.quiet {
-        eprintln!(
-            "{} scans, {poses} relative poses written to {}, {decode_errors} unreadable, \
-             {odom_errors} failed, {secs:.1} s ({:.1} scans/s)",
-            total,
-            args.output.display(),
-            total as f64 / secs.max(1e-9)
-        );
-        let counts: Vec<String> = health
-            .reasons
-            .iter()
-            .map(|(r, n)| format!("{r} {n}"))
-            .collect();
-        eprintln!("health: {}", counts.join(", "));
+        for line in report.result_lines() {
+            eprintln!("{line}");
+        }
     }
     Ok(())
 }

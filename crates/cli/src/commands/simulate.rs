@@ -10,7 +10,8 @@ use std::path::PathBuf;
 /// Arguments of `radar-slam simulate`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Output dataset folder (created): radar/<ts>.png, radar.timestamps, gt/, sim.json.
+    /// Output dataset folder (created): radar/<ts>.png, radar.timestamps,
+    /// gt/radar_odometry.csv, gt/world_poses.csv, sim.json.
     #[arg(short, long)]
     pub output: PathBuf,
     /// `loop` (procedural urban loop, default) or a ground-truth odometry CSV to follow.
@@ -19,9 +20,22 @@ pub struct Args {
     /// Seconds to drive (default: the whole route once).
     #[arg(long)]
     pub duration: Option<f64>,
-    /// Master seed: same seed and parameters give a byte-identical dataset.
+    /// Master seed: same seed and parameters give a byte-identical dataset. It varies the
+    /// traffic, the parked cars that moved, noise and timing, and also the static world and
+    /// the route unless `--world-seed` is given.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Seed of the static world and the route (default: `--seed`): two datasets with the
+    /// same world seed are the same streets on different days, related by their
+    /// `gt/world_poses.csv`.
+    #[arg(long)]
+    pub world_seed: Option<u64>,
+    /// Drive the route the other way.
+    #[arg(long)]
+    pub reverse: bool,
+    /// Start this many metres along the (possibly reversed) route.
+    #[arg(long, default_value_t = 0.0)]
+    pub start_offset: f64,
     /// Mean number of moving vehicles within sensor range.
     #[arg(long, default_value_t = 4.0)]
     pub traffic: f64,
@@ -60,6 +74,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None => SimConfig::default(),
     };
     config.seed = args.seed;
+    if args.world_seed.is_some() {
+        config.traversal.world_seed = args.world_seed;
+    }
+    config.traversal.reverse |= args.reverse;
+    if args.start_offset != 0.0 {
+        config.traversal.start_offset_m = args.start_offset;
+    }
     config.traffic.vehicles_in_range = args.traffic;
     if args.duration.is_some() {
         config.duration_s = args.duration;

@@ -3,10 +3,10 @@
 //!
 //! - `health`: `ok`, `doubtful` (weaker evidence, or recovered by the wide search; the
 //!   covariance still holds) or `failed` (no usable match: the step is the constant-velocity
-//!   prediction with a large covariance);
+//!   prediction with a large covariance; after an implausible match, that of a lost track);
 //! - `health_reason`: `none`, `blank`, `saturated`, `frozen`, `too_few_returns`,
-//!   `interpolated_rows`, `weak_peak`, `prior_disagreement`, `recovered` or
-//!   `implausible_motion` (radar-odom's `HealthReason`).
+//!   `interpolated_rows`, `weak_peak`, `prior_disagreement`, `recovered`,
+//!   `implausible_motion` or `clock_jump` (radar-odom's `HealthReason`).
 //!
 //! Both are empty when the odometry does not judge its estimates. Readers find columns by
 //! header name (`radar_io::gt::read_odometry_csv` ignores the extra ones), so files of the

@@ -6,6 +6,7 @@
 use std::path::Path;
 
 use anyhow::Context as _;
+use radar_map::LocalisationConfig;
 use radar_slam::SlamConfig;
 use serde::{Deserialize, Serialize};
 
@@ -104,6 +105,8 @@ pub struct RunConfig {
     pub slam: SlamConfig,
     /// The outputs.
     pub output: OutputConfig,
+    /// Localisation against a prior map (`run --map`, `map localise`).
+    pub localisation: LocalisationConfig,
 }
 
 impl RunConfig {
@@ -115,9 +118,18 @@ impl RunConfig {
             None => OutputConfig::default(),
         };
         output.validate()?;
+        let localisation = match table.remove("localisation") {
+            Some(v) => LocalisationConfig::deserialize(v).context("in [localisation]")?,
+            None => LocalisationConfig::default(),
+        };
+        localisation.validate()?;
         let rest = toml::to_string(&table)?;
         let slam = SlamConfig::from_toml(&rest)?;
-        Ok(RunConfig { slam, output })
+        Ok(RunConfig {
+            slam,
+            output,
+            localisation,
+        })
     }
 
     /// Reads and parses a configuration file.
@@ -133,6 +145,11 @@ impl RunConfig {
             "output",
             &toml::Value::try_from(OutputConfig::default())?,
             OUTPUT_DOCS,
+        ));
+        text.push_str(&radar_slam::config_doc::document_section(
+            "localisation",
+            &toml::Value::try_from(LocalisationConfig::default())?,
+            LOCALISATION_DOCS,
         ));
         Ok(text)
     }
@@ -189,5 +206,62 @@ const OUTPUT_DOCS: &[(&str, &str)] = &[
     (
         "output.decode_threads",
         "Threads decoding scans ahead of the pipeline.",
+    ),
+];
+
+/// One line of documentation per `[localisation]` key (the rustdoc of [`LocalisationConfig`]).
+const LOCALISATION_DOCS: &[(&str, &str)] = &[
+    (
+        "localisation",
+        "Localisation against a prior map (run --map, map localise).",
+    ),
+    (
+        "localisation.candidates",
+        "Map keyframes (most similar embeddings) registered per search.",
+    ),
+    (
+        "localisation.confirmations",
+        "Agreeing hypotheses from successive searches needed for a fix.",
+    ),
+    (
+        "localisation.confirm_gate_m",
+        "Two hypotheses agree when within this distance, metres ...",
+    ),
+    ("localisation.confirm_gate_deg", "... and this yaw, degrees."),
+    (
+        "localisation.ambiguity_distance_m",
+        "A hypothesis is ambiguous when another accepted one at least this far away, metres ...",
+    ),
+    (
+        "localisation.ambiguity_ratio",
+        "... has at least this share of its support (inlier count).",
+    ),
+    (
+        "localisation.closure_every_scans",
+        "Scans between map-closure attempts while tracking (1 = every scan).",
+    ),
+    (
+        "localisation.closure_radius_m",
+        "Map keyframes within this distance of the predicted position are closure candidates, metres.",
+    ),
+    (
+        "localisation.closure_gate_m",
+        "A closure is used when within this distance of the prediction (or 3 sigma), metres ...",
+    ),
+    (
+        "localisation.closure_gate_deg",
+        "... and this yaw (or 3 sigma), degrees.",
+    ),
+    (
+        "localisation.map_keyframe_sigma_m",
+        "Uncertainty of a map keyframe's pose added to each closure, metres (and degrees for yaw).",
+    ),
+    (
+        "localisation.lost_after_m",
+        "Travel without a closure after which a scan is no longer localised, metres.",
+    ),
+    (
+        "localisation.default_odometry_sigma_m",
+        "Odometry sigma per scan when odometry gives none, metres (a tenth of it in radians).",
     ),
 ];

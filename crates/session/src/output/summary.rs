@@ -66,3 +66,31 @@ pub fn write(path: &Path, summary: &Summary) -> anyhow::Result<()> {
     radar_io::polar::write_atomically(path, text.as_bytes())?;
     Ok(())
 }
+
+/// The result lines `radar-slam run` prints on stdout: counts and timing, then the metrics
+/// (or that there is no ground truth).
+pub fn result_lines(s: &Summary) -> Vec<String> {
+    let mut lines = vec![format!(
+        "{} of {} scans processed in {:.1} s ({:.1} scans/s), {} skipped, {} keyframes, {} loop closures{}",
+        s.scans_processed,
+        s.scans_in_dataset,
+        s.wall_s,
+        s.scans_per_s,
+        s.scans_skipped.len(),
+        s.slam.keyframes,
+        s.loop_closures,
+        if s.interrupted { " (stopped early)" } else { "" }
+    )];
+    for (name, m) in [
+        ("odometry ", &s.odometry_metrics),
+        ("optimised", &s.optimised_metrics),
+    ] {
+        if let Some(m) = m {
+            lines.push(super::metrics::line(name, m));
+        }
+    }
+    if s.odometry_metrics.is_none() {
+        lines.push("no ground truth: metrics not computed".into());
+    }
+    lines
+}

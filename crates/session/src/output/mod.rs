@@ -1,4 +1,4 @@
-//! What `radar-slam run` writes, one writer per file, and how it reports progress.
+//! The writers behind the sinks, one per file, the run configuration, and the progress report.
 
 pub mod foxglove;
 pub mod loops;
