@@ -14,7 +14,7 @@ macro_rules! say {
 }
 
 mod commands;
-mod output;
+use radar_session::output;
 
 use clap::{Parser, Subcommand};
 
@@ -63,6 +63,8 @@ enum Command {
     Config(commands::config::Args),
     /// Print poses published over shared memory by `radar-slam run --publish`.
     Listen(commands::listen::Args),
+    /// Radar maps: build one from a drive, localise a drive against one, info, export.
+    Map(commands::map::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -79,6 +81,7 @@ fn main() -> std::process::ExitCode {
         Command::Demo(a) => commands::demo::run(a),
         Command::Config(a) => commands::config::run(a),
         Command::Listen(a) => commands::listen::run(a),
+        Command::Map(a) => commands::map::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

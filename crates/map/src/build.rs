@@ -1,0 +1,386 @@
+//! Turning a SLAM session into map keyframes and edges.
+//!
+//! A [`SessionRecorder`] watches a [`radar_slam::Slam`] run: for every scan that became a
+//! keyframe it keeps the keyframe's place embedding and compact scan (the same description
+//! the pipeline's loop detection uses, [`radar_slam::KeypointPlaces`]), so the full scans need
+//! not be kept. [`SessionRecorder::finish`] takes the run's [`SlamResult`] (optimised keyframe
+//! poses, odometry, loop closures) and gives a [`SessionData`]: keyframes in the session's
+//! frame (its first scan), odometry edges between consecutive keyframes (odometry chained
+//! with first-order covariance propagation) and loop-closure edges, ready for
+//! [`Map::add_session`].
+
+use nalgebra::Matrix3;
+use radar_io::{PolarScan, Pose2, TimestampUs};
+use radar_slam::uncertainty::{compose_with_covariance, information_from_covariance};
+use radar_slam::{KeypointPlaces, PlaceRecognition, PlaceRecognitionConfig, SlamResult, Update};
+
+use serde::Serialize;
+
+use crate::error::{MapError, Result};
+use crate::store::{EdgeKind, Keyframe, Map, MapEdge, Session};
+
+/// Smallest covariance eigenvalue when edge covariances become information (m^2, rad^2).
+const COVARIANCE_FLOOR: f64 = 1e-6;
+
+/// One keyframe's description taken while the session ran.
+#[derive(Debug, Clone)]
+struct Described {
+    frame: usize,
+    radar_timestamp: TimestampUs,
+    timestamp: TimestampUs,
+    embedding: Vec<f32>,
+    scan: PolarScan,
+}
+
+/// Records the keyframes of a running session (see the module documentation).
+pub struct SessionRecorder {
+    places: KeypointPlaces,
+    config: PlaceRecognitionConfig,
+    described: Vec<Described>,
+    scans: usize,
+    first_radar_timestamp: Option<TimestampUs>,
+    last_radar_timestamp: TimestampUs,
+}
+
+/// A finished session: keyframes in the session's frame and the edges between them.
+#[derive(Debug, Clone)]
+pub struct SessionData {
+    /// Session name and source (its id is set when added to a map).
+    pub session: Session,
+    /// Keyframes with `pose` = `T_session_keyframe`; ids are 0.. within the session.
+    pub keyframes: Vec<Keyframe>,
+    /// Edges between the session's keyframes (ids within the session).
+    pub edges: Vec<MapEdge>,
+    /// Scan index of each keyframe within the session.
+    pub keyframe_frames: Vec<usize>,
+}
+
+impl SessionRecorder {
+    /// A recorder describing keyframes with `place_recognition` (a map's keyframes must all
+    /// be described alike: use the map's [`Map::place_recognition`] when adding to one).
+    pub fn new(place_recognition: &PlaceRecognitionConfig) -> Result<Self> {
+        Ok(SessionRecorder {
+            places: KeypointPlaces::new(place_recognition)?,
+            config: place_recognition.clone(),
+            described: Vec::new(),
+            scans: 0,
+            first_radar_timestamp: None,
+            last_radar_timestamp: 0,
+        })
+    }
+
+    /// Takes note of one processed scan and the pipeline's update for it; describes it when it
+    /// became a keyframe.
+    pub fn observe(&mut self, scan: &PolarScan, update: &Update) -> Result<()> {
+        self.scans += 1;
+        self.first_radar_timestamp
+            .get_or_insert(update.radar_timestamp);
+        self.last_radar_timestamp = update.radar_timestamp;
+        if let Some(k) = update.keyframe {
+            if k != self.described.len() {
+                return Err(MapError::Invalid(format!(
+                    "keyframe {k} observed after {} keyframes: feed every update in order",
+                    self.described.len()
+                )));
+            }
+            let d = self.places.describe(scan)?;
+            self.described.push(Described {
+                frame: update.frame,
+                radar_timestamp: update.radar_timestamp,
+                timestamp: update.timestamp,
+                embedding: d.embedding,
+                scan: d.place,
+            });
+        }
+        Ok(())
+    }
+
+    /// The place recognition settings the keyframes were described with.
+    pub fn place_recognition(&self) -> &PlaceRecognitionConfig {
+        &self.config
+    }
+
+    /// The session's keyframes and edges from the finished run (`name`, `source`: how the
+    /// session is listed in the map).
+    pub fn finish(self, result: &SlamResult, name: &str, source: &str) -> Result<SessionData> {
+        if result.keyframes.len() != self.described.len() {
+            return Err(MapError::Invalid(format!(
+                "the run has {} keyframes but {} were observed",
+                result.keyframes.len(),
+                self.described.len()
+            )));
+        }
+        let mut keyframes = Vec::with_capacity(self.described.len());
+        let mut frames = Vec::with_capacity(self.described.len());
+        for (i, (d, (frame, pose))) in self
+            .described
+            .into_iter()
+            .zip(&result.keyframes)
+            .enumerate()
+        {
+            if d.frame != *frame {
+                return Err(MapError::Invalid(format!(
+                    "keyframe {i}: observed at scan {}, the run says scan {frame}",
+                    d.frame
+                )));
+            }
+            frames.push(*frame);
+            keyframes.push(Keyframe {
+                id: i as u32,
+                session: 0,
+                radar_timestamp: d.radar_timestamp,
+                timestamp: d.timestamp,
+                pose: *pose,
+                embedding: d.embedding,
+                scan: d.scan,
+            });
+        }
+        // odometry between consecutive keyframes: the relative poses of the scans between
+        // them chained (odometry[k - 1] is T_{k-1,k})
+        let mut edges = Vec::new();
+        for w in 0..keyframes.len().saturating_sub(1) {
+            let (a, b) = (frames[w], frames[w + 1]);
+            let mut pose = Pose2::identity();
+            let mut cov = Matrix3::zeros();
+            for k in (a + 1)..=b {
+                let Some(r) = result.odometry.get(k - 1) else {
+                    break;
+                };
+                let c = r
+                    .covariance
+                    .unwrap_or_else(|| Matrix3::from_diagonal_element(1e-2));
+                (pose, cov) = compose_with_covariance(&pose, &cov, &r.pose, &c);
+            }
+            edges.push(MapEdge {
+                kind: EdgeKind::Odometry,
+                source: w as u32,
+                target: w as u32 + 1,
+                measurement: pose,
+                information: information_from_covariance(&cov, COVARIANCE_FLOOR),
+            });
+        }
+        for c in &result.loop_closures {
+            edges.push(MapEdge {
+                kind: EdgeKind::LoopClosure,
+                source: c.match_keyframe as u32,
+                target: c.query_keyframe as u32,
+                measurement: c.pose,
+                information: information_from_covariance(&c.covariance, COVARIANCE_FLOOR),
+            });
+        }
+        Ok(SessionData {
+            session: Session {
+                id: 0,
+                name: name.to_string(),
+                source: source.to_string(),
+                scans: self.scans,
+                first_radar_timestamp: self.first_radar_timestamp.unwrap_or(0),
+                last_radar_timestamp: self.last_radar_timestamp,
+            },
+            keyframes,
+            edges,
+            keyframe_frames: frames,
+        })
+    }
+}
+
+impl Map {
+    /// Adds a session whose frame is at `t_map_session` in the map frame (identity for the
+    /// first session, which defines the map frame): its keyframes get new ids after the
+    /// map's, map-frame poses, and the session's id. Returns the new session's id.
+    pub fn add_session(&mut self, data: SessionData, t_map_session: &Pose2) -> Result<u32> {
+        let sid = self.sessions.len() as u32;
+        let base = self.keyframes.len() as u32;
+        if let (Some(a), Some(b)) = (self.keyframes.first(), data.keyframes.first()) {
+            if a.embedding.len() != b.embedding.len() {
+                return Err(MapError::Invalid(format!(
+                    "session embeddings have {} values, the map's {}: describe the session with the map's place_recognition",
+                    b.embedding.len(),
+                    a.embedding.len()
+                )));
+            }
+        }
+        self.sessions.push(Session {
+            id: sid,
+            ..data.session
+        });
+        for k in data.keyframes {
+            self.keyframes.push(Keyframe {
+                id: base + k.id,
+                session: sid,
+                pose: t_map_session * k.pose,
+                ..k
+            });
+        }
+        for e in data.edges {
+            self.edges.push(MapEdge {
+                source: base + e.source,
+                target: base + e.target,
+                ..e
+            });
+        }
+        Ok(sid)
+    }
+}
+
+/// What [`Map::merge_session`] did.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct MergeReport {
+    /// The new session's id.
+    pub session: u32,
+    /// Its keyframes added to the map.
+    pub added: usize,
+    /// Its keyframes left out because the map already had one there.
+    pub thinned: usize,
+    /// Inter-session edges added.
+    pub inter_session_edges: usize,
+}
+
+/// A verified registration of a new session's keyframe against a map keyframe.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InterSessionClosure {
+    /// The keyframe's index within the new session.
+    pub session_keyframe: usize,
+    /// The map keyframe's id.
+    pub map_keyframe: u32,
+    /// `T_mapkeyframe_sessionkeyframe`, metres and radians.
+    pub pose: Pose2,
+    /// Covariance of `pose`'s (x, y, yaw).
+    pub covariance: Matrix3<f64>,
+}
+
+impl Map {
+    /// Adds a session localised against this map: each keyframe at its localised map pose
+    /// (`map_poses[i]`; `None` = carried from the nearest localised one by the session's own
+    /// poses), inter-session edges from `closures`, and thinning: a new keyframe within
+    /// `thin_radius_m` and `thin_yaw_deg` of a keyframe of an earlier session adds nothing
+    /// and is left out (its neighbours are joined by their chained odometry), so the map grows
+    /// with the area covered, not with the number of drives. The graph is not re-optimised
+    /// here.
+    pub fn merge_session(
+        &mut self,
+        data: SessionData,
+        map_poses: &[Option<Pose2>],
+        closures: &[InterSessionClosure],
+        thin_radius_m: f64,
+        thin_yaw_deg: f64,
+    ) -> Result<MergeReport> {
+        let n = data.keyframes.len();
+        if map_poses.len() != n {
+            return Err(MapError::Invalid(format!(
+                "{} map poses for {n} keyframes",
+                map_poses.len()
+            )));
+        }
+        let Some(anchor) = (0..n).find(|&i| map_poses[i].is_some()) else {
+            return Err(MapError::Invalid(
+                "the session was never localised against the map: nothing to merge".into(),
+            ));
+        };
+        // map poses for all: localised ones as they are, the others carried by the
+        // session's own trajectory from the last localised keyframe before (or the first)
+        let mut poses = Vec::with_capacity(n);
+        let mut last = anchor;
+        for i in 0..n {
+            if map_poses[i].is_some() {
+                last = i;
+            }
+            let t = map_poses[last].expect("localised")
+                * data.keyframes[last].pose.inverse()
+                * data.keyframes[i].pose;
+            poses.push(map_poses[i].unwrap_or(t));
+        }
+        let old = self.keyframes.len();
+        let redundant = |p: &Pose2| {
+            self.keyframes[..old].iter().any(|k| {
+                let d = k.pose.inverse() * p;
+                d.translation.vector.norm() <= thin_radius_m
+                    && d.rotation.angle().abs() <= thin_yaw_deg.to_radians()
+            })
+        };
+        let keep: Vec<bool> = poses.iter().map(|p| !redundant(p)).collect();
+        let sid = self.sessions.len() as u32;
+        self.sessions.push(Session {
+            id: sid,
+            ..data.session
+        });
+        let mut new_id = vec![None; n];
+        for (i, k) in data.keyframes.into_iter().enumerate() {
+            if keep[i] {
+                let id = self.keyframes.len() as u32;
+                new_id[i] = Some(id);
+                self.keyframes.push(Keyframe {
+                    id,
+                    session: sid,
+                    pose: poses[i],
+                    ..k
+                });
+            }
+        }
+        // odometry edges between consecutive kept keyframes, chained over the left-out ones
+        let odometry: Vec<&MapEdge> = data
+            .edges
+            .iter()
+            .filter(|e| e.kind == EdgeKind::Odometry)
+            .collect();
+        let mut from: Option<(u32, Pose2, Matrix3<f64>)> = None;
+        for (i, kept) in new_id.iter().enumerate() {
+            if let Some((src, pose, cov)) = from.as_mut() {
+                if let Some(e) = odometry.iter().find(|e| e.target as usize == i) {
+                    let c = e
+                        .information
+                        .try_inverse()
+                        .unwrap_or_else(|| Matrix3::from_diagonal_element(1.0));
+                    (*pose, *cov) = compose_with_covariance(pose, cov, &e.measurement, &c);
+                }
+                if let Some(id) = *kept {
+                    self.edges.push(MapEdge {
+                        kind: EdgeKind::Odometry,
+                        source: *src,
+                        target: id,
+                        measurement: *pose,
+                        information: information_from_covariance(cov, COVARIANCE_FLOOR),
+                    });
+                }
+            }
+            if let Some(id) = *kept {
+                from = Some((id, Pose2::identity(), Matrix3::zeros()));
+            }
+        }
+        for e in data
+            .edges
+            .iter()
+            .filter(|e| e.kind == EdgeKind::LoopClosure)
+        {
+            if let (Some(a), Some(b)) = (new_id[e.source as usize], new_id[e.target as usize]) {
+                self.edges.push(MapEdge {
+                    source: a,
+                    target: b,
+                    ..e.clone()
+                });
+            }
+        }
+        let mut inter = 0;
+        for c in closures {
+            if let Some(Some(b)) = new_id.get(c.session_keyframe) {
+                if (c.map_keyframe as usize) < old {
+                    self.edges.push(MapEdge {
+                        kind: EdgeKind::InterSession,
+                        source: c.map_keyframe,
+                        target: *b,
+                        measurement: c.pose,
+                        information: information_from_covariance(&c.covariance, COVARIANCE_FLOOR),
+                    });
+                    inter += 1;
+                }
+            }
+        }
+        let added = new_id.iter().filter(|x| x.is_some()).count();
+        Ok(MergeReport {
+            session: sid,
+            added,
+            thinned: n - added,
+            inter_session_edges: inter,
+        })
+    }
+}

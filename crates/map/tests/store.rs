@@ -1,0 +1,207 @@
+//! The map store on real simulated keyframes: round trip, crash safety (an interrupted save
+//! and a killed saving process leave the previous map intact), typed errors naming the file.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use nalgebra::Matrix3;
+use radar_io::Pose2;
+use radar_map::{EdgeKind, Keyframe, Map, MapEdge, MapError, Session};
+use radar_sim::{SimConfig, Simulator};
+use radar_slam::{KeypointPlaces, PlaceRecognition, PlaceRecognitionConfig};
+
+/// A map of `n` keyframes from a short simulated drive (every 4th scan), session `name`.
+fn simulated_map(n: usize, name: &str) -> Map {
+    let config = PlaceRecognitionConfig::default();
+    let sim = Simulator::new(SimConfig::quick(n as f64 + 1.0, 5, 2.0)).unwrap();
+    let mut places = KeypointPlaces::new(&config).unwrap();
+    let mut map = Map::new(config);
+    map.sessions.push(Session {
+        id: 0,
+        name: name.into(),
+        source: "simulated".into(),
+        scans: sim.len(),
+        first_radar_timestamp: sim.scan_times(0).0,
+        last_radar_timestamp: sim.scan_times(sim.len() - 1).0,
+    });
+    let p0 = sim.scan_pose(0);
+    for (i, k) in (0..sim.len()).step_by(4).take(n).enumerate() {
+        let s = sim.scan(k);
+        let d = places.describe(&s.scan).unwrap();
+        map.keyframes.push(Keyframe {
+            id: i as u32,
+            session: 0,
+            radar_timestamp: s.scan.first_timestamp(),
+            timestamp: s.scan.mid_timestamp(),
+            pose: p0.inverse() * s.pose,
+            embedding: d.embedding,
+            scan: d.place,
+        });
+    }
+    for i in 1..map.keyframes.len() {
+        let (a, b) = (map.keyframes[i - 1].pose, map.keyframes[i].pose);
+        map.edges.push(MapEdge {
+            kind: EdgeKind::Odometry,
+            source: i as u32 - 1,
+            target: i as u32,
+            measurement: a.inverse() * b,
+            information: Matrix3::new(400.0, 1.0, 0.5, 1.0, 300.0, 0.25, 0.5, 0.25, 9000.0),
+        });
+    }
+    map
+}
+
+fn assert_same(a: &Map, b: &Map) {
+    assert_eq!(a.sessions, b.sessions);
+    assert_eq!(a.place_recognition, b.place_recognition);
+    assert_eq!(a.keyframes.len(), b.keyframes.len());
+    for (x, y) in a.keyframes.iter().zip(&b.keyframes) {
+        assert_eq!(
+            (x.id, x.session, x.radar_timestamp, x.timestamp),
+            (y.id, y.session, y.radar_timestamp, y.timestamp)
+        );
+        assert_eq!(x.embedding, y.embedding);
+        assert!(x.scan == y.scan, "keyframe {}: the scans differ", x.id);
+        assert_eq!(x.pose, y.pose);
+    }
+    assert_eq!(a.edges, b.edges);
+}
+
+#[test]
+fn a_saved_map_loads_back_exactly_and_summarises() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("street.map");
+    let map = simulated_map(6, "street");
+    map.save(&path).unwrap();
+    let back = Map::load(&path).unwrap();
+    assert_same(&map, &back);
+    let s = back.summary(Some(&path)).unwrap();
+    assert_eq!(s.keyframes, 6);
+    assert_eq!(s.edges, [5, 0, 0]);
+    assert!(s.file_bytes > s.scan_bytes as u64 && s.scan_bytes > 6 * 5_000);
+    assert!(s.sessions[0].path_m > 1.0, "{:?}", s.sessions[0]);
+    assert!(s.extent_m[2] > s.extent_m[0]);
+    // a standard SQLite reader sees the tables
+    let conn = rusqlite::Connection::open(&path).unwrap();
+    let n: i64 = conn
+        .query_row("SELECT count(*) FROM keyframes", [], |r| r.get(0))
+        .unwrap();
+    assert_eq!(n, 6);
+}
+
+#[test]
+fn an_interrupted_save_leaves_the_previous_map_intact() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("street.map");
+    let old = simulated_map(4, "old");
+    old.save(&path).unwrap();
+    let new = simulated_map(8, "new");
+    let err = new
+        .save_with_progress(&path, &mut |written| written < 5)
+        .unwrap_err();
+    assert!(
+        matches!(err, MapError::Interrupted { keyframes: 5, .. }),
+        "{err}"
+    );
+    assert!(err.to_string().contains("street.map"), "{err}");
+    assert_same(&old, &Map::load(&path).unwrap());
+    // no temporary file is left behind
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert_eq!(left.len(), 1, "{left:?}");
+    new.save(&path).unwrap();
+    assert_same(&new, &Map::load(&path).unwrap());
+}
+
+/// Not a test on its own: the child process of the test below, which saves maps in a loop
+/// until it is killed.
+#[test]
+fn crash_child_saves_until_killed() {
+    let Ok(path) = std::env::var("RADAR_MAP_CRASH_CHILD") else {
+        return;
+    };
+    let map = simulated_map(12, "new");
+    loop {
+        map.save_with_progress(Path::new(&path), &mut |_| {
+            std::thread::sleep(Duration::from_millis(20));
+            true
+        })
+        .unwrap();
+    }
+}
+
+#[test]
+fn a_saving_process_killed_mid_save_leaves_a_loadable_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("street.map");
+    let old = simulated_map(4, "old");
+    old.save(&path).unwrap();
+    let mut child = std::process::Command::new(std::env::current_exe().unwrap())
+        .args(["--exact", "crash_child_saves_until_killed", "--nocapture"])
+        .env("RADAR_MAP_CRASH_CHILD", &path)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // wait until the child is writing its temporary file, then kill it mid-save
+    let started = Instant::now();
+    let writing = || {
+        std::fs::read_dir(dir.path())
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .any(|e| e.file_name().to_string_lossy().contains(".tmp-"))
+    };
+    while !writing() {
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "child never saved"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::thread::sleep(Duration::from_millis(60));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let back = Map::load(&path).unwrap();
+    // either the old map or a complete new one, never a mix
+    match back.sessions[0].name.as_str() {
+        "old" => assert_same(&old, &back),
+        "new" => assert_eq!(back.keyframes.len(), 12),
+        other => panic!("unexpected session {other}"),
+    }
+}
+
+#[test]
+fn bad_files_give_errors_naming_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("missing.map");
+    let e = Map::load(&missing).unwrap_err().to_string();
+    assert!(e.contains("missing.map"), "{e}");
+    let garbage = dir.path().join("garbage.map");
+    std::fs::write(&garbage, vec![7u8; 4096]).unwrap();
+    let e = Map::load(&garbage).unwrap_err().to_string();
+    assert!(
+        e.contains("garbage.map") && e.contains("not a radar map"),
+        "{e}"
+    );
+    // a newer schema is refused with both versions
+    let newer = dir.path().join("newer.map");
+    simulated_map(2, "x").save(&newer).unwrap();
+    let conn = rusqlite::Connection::open(&newer).unwrap();
+    conn.execute(
+        "UPDATE meta SET value = '99' WHERE key = 'schema_version'",
+        [],
+    )
+    .unwrap();
+    drop(conn);
+    let e = Map::load(&newer).unwrap_err();
+    assert!(matches!(e, MapError::Version { found: 99, .. }), "{e}");
+    // a dangling edge is found on save, before anything is written
+    let mut bad = simulated_map(2, "x");
+    bad.edges[0].target = 9;
+    let e = bad
+        .save(&dir.path().join("bad.map"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("bad.map") && e.contains("edge 0"), "{e}");
+    assert!(!dir.path().join("bad.map").exists());
+    let _ = Pose2::identity();
+}
