@@ -1,4 +1,4 @@
-"""Command line: `python -m radar_slam_train mask --data <dataset>... --out model.onnx`."""
+"""Command line: `python -m radar_slam_train mask|keypoints --data <dataset>... --out model.onnx`."""
 
 from __future__ import annotations
 
@@ -17,29 +17,36 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m radar_slam_train", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     m = sub.add_parser("mask", help="train a mask network and export it to ONNX")
-    m.add_argument("--data", nargs="+", required=True, help="Oxford-layout dataset folders to train on")
-    m.add_argument("--val", nargs="*", default=[], help="held-out datasets (default: the last 10%% of each --data)")
-    m.add_argument("--out", required=True, help="ONNX file to write (checkpoints go to <out>.ckpt.npz)")
-    m.add_argument("--checkpoint", help="checkpoint file (default <out>.ckpt.npz)")
-    m.add_argument("--no-resume", action="store_true", help="start afresh even if a checkpoint exists")
+    k = sub.add_parser("keypoints", help="train a keypoint network (Under the Radar) and export it to ONNX")
+    for p, d in ((m, {"max_gap": 4, "res": 0.4, "width": 251}), (k, {"max_gap": 2, "res": 0.75, "width": 128})):
+        p.add_argument("--data", nargs="+", required=True, help="Oxford-layout dataset folders to train on")
+        p.add_argument("--val", nargs="*", default=[], help="held-out datasets (default: the last 10%% of each --data)")
+        p.add_argument("--out", required=True, help="ONNX file to write (checkpoints go to <out>.ckpt.npz)")
+        p.add_argument("--checkpoint", help="checkpoint file (default <out>.ckpt.npz)")
+        p.add_argument("--no-resume", action="store_true", help="start afresh even if a checkpoint exists")
+        p.add_argument("--channels", default="8,16,32", help="U-Net widths per level (thesis: 8,16,32,64,128,256)")
+        p.add_argument("--resolution", type=float, default=d["res"], help="m/px of the model's Cartesian grid")
+        p.add_argument("--width", type=int, default=d["width"], help="grid width px")
+        p.add_argument("--steps", type=int, default=300)
+        p.add_argument("--batch", type=int, default=4)
+        p.add_argument("--lr", type=float, default=1e-3)
+        p.add_argument("--seed", type=int, default=0)
+        p.add_argument("--max-gap", type=int, default=d["max_gap"], help="pairs (k-s, k) for s = 1..max-gap")
+        p.add_argument("--checkpoint-every", type=int, default=25)
+        p.add_argument("--val-every", type=int, default=50)
+        p.add_argument("--val-pairs", type=int, default=16)
+        p.add_argument("--trained-on", default="", help="the model's trained_on line (default: pairs and dataset names)")
+    k.add_argument("--cell", type=int, default=8, help="cell_px: one keypoint per cell x cell pixels")
+    k.add_argument("--descriptor-dim", type=int, default=16, help="D, the descriptor length")
+    k.add_argument("--alpha", type=float, default=10.0, help="loss |t - t_gt| + alpha |R R_gt^T - I|")
+    k.add_argument("--temperature", type=float, default=0.01, help="descriptor softmax temperature")
+    k.add_argument("--rotate-deg", type=float, default=180.0, help="rotation augmentation of the later scan, +-deg (0: none)")
     m.add_argument("--dual", action="store_true", help="dual input: the pair (earlier, later) together")
     m.add_argument("--supervision", choices=["pose", "labels"], default="pose",
                    help="pose: through the differentiable pose estimator (default); labels: BCE on the simulator's static labels")
-    m.add_argument("--channels", default="8,16,32", help="U-Net widths per level (thesis: 8,16,32,64,128,256)")
-    m.add_argument("--resolution", type=float, default=0.4, help="m/px (the odometry's resolution_m)")
-    m.add_argument("--width", type=int, default=251, help="grid width px (the odometry's: 2 round(half_extent/res) + 1)")
-    m.add_argument("--steps", type=int, default=300)
-    m.add_argument("--batch", type=int, default=4)
-    m.add_argument("--lr", type=float, default=1e-3)
-    m.add_argument("--seed", type=int, default=0)
-    m.add_argument("--max-gap", type=int, default=4, help="pairs (k-s, k) for s = 1..max-gap")
-    m.add_argument("--checkpoint-every", type=int, default=25)
-    m.add_argument("--val-every", type=int, default=50)
-    m.add_argument("--val-pairs", type=int, default=16)
-    m.add_argument("--trained-on", default="", help="the model's trained_on line (default: pairs and dataset names)")
     m.add_argument("--cache-dir", default="", help="keep converted images here as float16 .npy (faster epochs)")
-    r = sub.add_parser("reference", help="write a mask model's reference output on real scans (for the Rust load test)")
-    r.add_argument("model", help="the .onnx mask model")
+    r = sub.add_parser("reference", help="write a mask or keypoint model's reference output on real scans (for the Rust load test)")
+    r.add_argument("model", help="the .onnx mask or keypoint model")
     r.add_argument("--scan", nargs="+", required=True, help="polar PNG(s): one per input channel")
     r.add_argument("--out", required=True, help="JSON file to write")
     r.add_argument("--stride", type=int, default=10)
@@ -47,6 +54,8 @@ def main(argv=None) -> int:
     ev.add_argument("--bin", default="target/debug/radar-slam", help="the radar-slam binary")
     ev.add_argument("--data", nargs="+", required=True, help="held-out datasets")
     ev.add_argument("--mask", nargs="+", default=["raw", "classical"], help="raw, classical or .onnx models")
+    ev.add_argument("--method", choices=["dense", "keypoints"], default="dense",
+                    help="keypoints: --mask is then the front end: classical, or .onnx keypoint models")
     ev.add_argument("--json", help="also write the rows as JSON here")
     args = parser.parse_args(argv)
     _threads()
@@ -57,7 +66,7 @@ def main(argv=None) -> int:
         from .evaluate import evaluate
 
         try:
-            print(evaluate(args.bin, args.data, args.mask, args.json))
+            print(evaluate(args.bin, args.data, args.mask, args.json, method=args.method))
         except RuntimeError as e:
             print(f"error: {e}", file=sys.stderr)
             return 1
@@ -66,8 +75,38 @@ def main(argv=None) -> int:
         from .reference import write_reference
 
         ref = write_reference(args.model, args.scan, args.out, args.stride)
-        print(f"wrote {args.out}: mean mask {ref['mean']}", file=sys.stderr)
+        what = f"mean mask {ref['mean']}" if "mean" in ref else f"{len(ref['keypoints'])} keypoints"
+        print(f"wrote {args.out}: {what}", file=sys.stderr)
         return 0
+    if args.command == "keypoints":
+        from .keypoints import KeypointTrainConfig, train_keypoints
+
+        cfg = KeypointTrainConfig(
+            data=list(args.data),
+            val=list(args.val),
+            resolution_m=args.resolution,
+            width_px=args.width,
+            cell_px=args.cell,
+            descriptor_dim=args.descriptor_dim,
+            channels=tuple(int(c) for c in args.channels.split(",")),
+            steps=args.steps,
+            batch=args.batch,
+            lr=args.lr,
+            seed=args.seed,
+            max_gap=args.max_gap,
+            alpha=args.alpha,
+            temperature=args.temperature,
+            rotate_deg=args.rotate_deg,
+            checkpoint_every=args.checkpoint_every,
+            val_every=args.val_every,
+            val_pairs=args.val_pairs,
+            trained_on=args.trained_on,
+        )
+        try:
+            train_keypoints(cfg, args.out, args.checkpoint, resume=not args.no_resume)
+        except (DataError, ValueError, OSError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 1
     if args.command == "mask":
         cfg = MaskTrainConfig(
             data=list(args.data),

@@ -364,6 +364,48 @@ class ScanCache:
         return e, l_, poses
 
 
+class PolarCache:
+    """Bounded LRU of decoded polar scans (power truncated to the bins a Cartesian grid of
+    `width` px at `resolution` m/px can reach), and their SDK Cartesian images
+    (:func:`cartesian_sdk`, what radar-io's `CartesianGrid` and so the Rust keypoint front end
+    feeds a keypoint model), optionally rotated about the sensor by a whole number of
+    azimuth rows (exact: the rows' power is rolled, the encoders kept, so content at azimuth
+    a appears at a + rows * step)."""
+
+    def __init__(self, datasets: Sequence[Dataset], resolution: float, width: int, capacity: int = 256):
+        self.datasets = list(datasets)
+        self.resolution = resolution
+        self.width = width
+        self.capacity = capacity
+        self._cache: OrderedDict = OrderedDict()
+
+    def scan(self, d: int, k: int) -> PolarScan:
+        key = (d, k)
+        if key in self._cache:
+            self._cache.move_to_end(key)
+            return self._cache[key]
+        s = self.datasets[d].read(k)
+        reach = math.sqrt(2.0) * (self.width / 2 + 1) * self.resolution
+        bins = min(s.power.shape[1], int(math.ceil(reach / s.range_resolution)) + 3)
+        s = PolarScan(s.timestamps, s.encoders, s.valid, np.ascontiguousarray(s.power[:, :bins]), s.range_resolution)
+        self._cache[key] = s
+        if len(self._cache) > self.capacity:
+            self._cache.popitem(last=False)
+        return s
+
+    def row_step(self, d: int, k: int) -> float:
+        """Azimuth step between rows (radians), from the first two encoders."""
+        s = self.scan(d, k)
+        return float((int(s.encoders[1]) - int(s.encoders[0])) / ENCODER_SIZE * 2 * np.pi)
+
+    def image(self, d: int, k: int, roll: int = 0) -> np.ndarray:
+        """float32 [w, w]: the SDK Cartesian image, rotated by `roll` azimuth rows."""
+        s = self.scan(d, k)
+        if roll:
+            s = PolarScan(s.timestamps, s.encoders, s.valid, np.roll(s.power, roll, axis=0), s.range_resolution)
+        return cartesian_sdk(s, self.resolution, self.width)
+
+
 def iterate_pairs(pairs: Sequence[Pair], seed: int, start_step: int, batch: int) -> Iterator[tuple[int, list[Pair]]]:
     """Batches of pairs, a deterministic function of (seed, step): resuming at `start_step`
     gives exactly the batches an uninterrupted run would have drawn."""

@@ -1,6 +1,8 @@
-"""ONNX export of the mask U-Net with `onnx`'s helper API (DESIGN.md section 5).
+"""ONNX export of the mask and keypoint U-Nets with `onnx`'s helper API (DESIGN.md section 5).
 
-Input `scan` f32 [N, C, W, W], output `mask` f32 [N, C, W, W]; ops Pad, Conv, Relu,
+Mask: input `scan` f32 [N, C, W, W], output `mask` f32 [N, C, W, W]. Keypoints: input `scan`
+f32 [N, 1, W, W], outputs `locations`, `scores` [N, 1, W, W] and `descriptors` [N, D, W, W]
+(`radar_slam.kind=keypoints`, plus `cell_px` and `descriptor_dim`). Ops Pad, Conv, Relu,
 MaxPool, Resize (nearest, x2), Concat, Sigmoid, Slice; opset 17; metadata
 `radar_slam.kind=mask`, `resolution_m`, `width_px`, `representation=cartesian`,
 `trained_on`, plus `seed`, `training_steps`, `channels`, `val_loss` and `supervision`.
@@ -18,7 +20,9 @@ OPSET = 17
 IR_VERSION = 9
 
 
-def mask_model(params, in_channels: int, channels, width: int, metadata: dict) -> onnx.ModelProto:
+def _unet_nodes(params, in_channels: int, channels, width: int):
+    """The U-Net's nodes and initialisers from input `scan` to the cropped pre-activation
+    head output `z_crop` [N, C_out, W, W] (shared by the mask and keypoint models)."""
     levels = len(channels)
     p = unet.padded_size(width, levels)
     nodes, inits = [], []
@@ -79,15 +83,11 @@ def mask_model(params, in_channels: int, channels, width: int, metadata: dict) -
     const("ends", np.array([width, width], np.int64))
     const("axes", np.array([2, 3], np.int64))
     nodes.append(helper.make_node("Slice", [z, "starts", "ends", "axes"], ["z_crop"]))
-    nodes.append(helper.make_node("Sigmoid", ["z_crop"], ["mask"]))
-    shape = ["N", in_channels, width, width]
-    graph = helper.make_graph(
-        nodes,
-        "radar_slam_mask_unet",
-        [helper.make_tensor_value_info("scan", TensorProto.FLOAT, shape)],
-        [helper.make_tensor_value_info("mask", TensorProto.FLOAT, shape)],
-        inits,
-    )
+    return nodes, inits
+
+
+def _model(nodes, inits, name, inputs, outputs, metadata: dict) -> onnx.ModelProto:
+    graph = helper.make_graph(nodes, name, inputs, outputs, inits)
     model = helper.make_model(
         graph, opset_imports=[helper.make_opsetid("", OPSET)], producer_name="radar_slam_train"
     )
@@ -95,6 +95,46 @@ def mask_model(params, in_channels: int, channels, width: int, metadata: dict) -
     helper.set_model_props(model, {k: str(v) for k, v in metadata.items()})
     onnx.checker.check_model(model)
     return model
+
+
+def mask_model(params, in_channels: int, channels, width: int, metadata: dict) -> onnx.ModelProto:
+    nodes, inits = _unet_nodes(params, in_channels, channels, width)
+    nodes.append(helper.make_node("Sigmoid", ["z_crop"], ["mask"]))
+    shape = ["N", in_channels, width, width]
+    return _model(
+        nodes,
+        inits,
+        "radar_slam_mask_unet",
+        [helper.make_tensor_value_info("scan", TensorProto.FLOAT, shape)],
+        [helper.make_tensor_value_info("mask", TensorProto.FLOAT, shape)],
+        metadata,
+    )
+
+
+def keypoint_model(params, channels, width: int, descriptor_dim: int, metadata: dict) -> onnx.ModelProto:
+    """The keypoint U-Net (Under the Radar): one head of 2 + D channels split into
+    `locations` (channel 0, logits), `scores` (channel 1, logits) and `descriptors`
+    (channels 2.., raw); the cell softmax, sigmoid, sampling and normalisation are the
+    caller's (radar-keypoints `postprocess`; :mod:`.keypoints` in training)."""
+    nodes, inits = _unet_nodes(params, 1, channels, width)
+    for name, lo, hi in (("locations", 0, 1), ("scores", 1, 2), ("descriptors", 2, 2 + descriptor_dim)):
+        s = f"{name}_starts"
+        inits.append(numpy_helper.from_array(np.array([lo], np.int64), s))
+        inits.append(numpy_helper.from_array(np.array([hi], np.int64), f"{name}_ends"))
+        inits.append(numpy_helper.from_array(np.array([1], np.int64), f"{name}_axes"))
+        nodes.append(helper.make_node("Slice", ["z_crop", s, f"{name}_ends", f"{name}_axes"], [name]))
+    return _model(
+        nodes,
+        inits,
+        "radar_slam_keypoint_unet",
+        [helper.make_tensor_value_info("scan", TensorProto.FLOAT, ["N", 1, width, width])],
+        [
+            helper.make_tensor_value_info("locations", TensorProto.FLOAT, ["N", 1, width, width]),
+            helper.make_tensor_value_info("scores", TensorProto.FLOAT, ["N", 1, width, width]),
+            helper.make_tensor_value_info("descriptors", TensorProto.FLOAT, ["N", descriptor_dim, width, width]),
+        ],
+        metadata,
+    )
 
 
 def save(model: onnx.ModelProto, path: str) -> None:
@@ -107,6 +147,11 @@ def save(model: onnx.ModelProto, path: str) -> None:
 
 def run_onnx(path_or_model, scan: np.ndarray) -> np.ndarray:
     """The mask ONNX Runtime computes (1 thread)."""
+    return run_onnx_outputs(path_or_model, scan, ["mask"])[0]
+
+
+def run_onnx_outputs(path_or_model, scan: np.ndarray, names) -> list:
+    """The named outputs ONNX Runtime computes (1 thread)."""
     import onnxruntime as ort
 
     opts = ort.SessionOptions()
@@ -114,4 +159,4 @@ def run_onnx(path_or_model, scan: np.ndarray) -> np.ndarray:
     opts.inter_op_num_threads = 1
     src = path_or_model if isinstance(path_or_model, str) else path_or_model.SerializeToString()
     sess = ort.InferenceSession(src, opts, providers=["CPUExecutionProvider"])
-    return sess.run(["mask"], {"scan": scan.astype(np.float32)})[0]
+    return sess.run(list(names), {"scan": scan.astype(np.float32)})

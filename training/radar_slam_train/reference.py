@@ -1,7 +1,10 @@
-"""A small reference output of a shipped mask model on real scans, for the Rust load test
+"""A small reference output of a shipped model on real scans, for the Rust load test
 (tests/tests/nn_trained_models.rs): the input is the SDK Cartesian image of each scan on the
-model's grid (what radar-io's CartesianGrid computes to 1e-5), the output the mask ONNX
-Runtime gives, sampled every `stride` pixels."""
+model's grid (what radar-io's CartesianGrid computes to 1e-5). For a mask model, the mask
+ONNX Runtime gives, sampled every `stride` pixels; for a keypoint model, every cell's
+keypoint (row, column, score, in radar-keypoints' row-major cell order, all cells) and the
+max-pooled place embedding, post-processed from ONNX Runtime's outputs as radar-keypoints
+does it (:func:`.keypoints.postprocess_numpy`)."""
 
 from __future__ import annotations
 
@@ -22,7 +25,28 @@ def model_input(model_path: str, scans: list[str]) -> np.ndarray:
     return np.stack(chans)[None].astype(np.float32)
 
 
+def make_keypoint_reference(model_path: str, scans: list[str]) -> dict:
+    from .export import run_onnx_outputs
+    from .keypoints import postprocess_numpy
+
+    meta = {p.key: p.value for p in onnx.load(model_path).metadata_props}
+    x = model_input(model_path, scans)
+    loc, sc, desc = run_onnx_outputs(model_path, x, ["locations", "scores", "descriptors"])
+    pix, scores, _, emb = postprocess_numpy(loc[0, 0], sc[0, 0], desc[0], int(meta["cell_px"]))
+    return {
+        "model": os.path.basename(model_path),
+        "kind": "keypoints",
+        "scans": [os.path.basename(s) for s in scans],
+        "input": "radar-io CartesianGrid (SDK conventions, crossover) of the scan on the model's grid",
+        "keypoints": [[round(float(u), 6), round(float(v), 6), round(float(s), 7)] for (u, v), s in zip(pix, scores)],
+        "embedding": [round(float(e), 7) for e in emb],
+    }
+
+
 def make_reference(model_path: str, scans: list[str], stride: int = 10) -> dict:
+    kind = {p.key: p.value for p in onnx.load(model_path).metadata_props}.get("radar_slam.kind")
+    if kind == "keypoints":
+        return make_keypoint_reference(model_path, scans)
     x = model_input(model_path, scans)
     mask = run_onnx(model_path, x)
     return {

@@ -62,7 +62,7 @@ def estimator(cfg: MaskTrainConfig) -> EstimatorConfig:
     )
 
 
-def split_pairs(cfg: MaskTrainConfig):
+def split_pairs(cfg):
     """(train datasets + val datasets, train pairs, val pairs)."""
     train_ds = [Dataset(p) for p in cfg.data]
     val_ds = [Dataset(p) for p in cfg.val]
@@ -82,7 +82,7 @@ def split_pairs(cfg: MaskTrainConfig):
         val += d.pairs(1, len(train_ds) + j)
     if not train:
         raise DataError("no training pairs")
-    if cfg.supervision == "labels":
+    if getattr(cfg, "supervision", "pose") == "labels":
         for d in datasets:
             if not d.has_labels:
                 raise DataError(f"{d.root}: --supervision labels needs labels/ (radar-slam simulate --labels)")
@@ -168,8 +168,7 @@ def _comparable(d):
     d.pop("steps", None)
     d.pop("cache_dir", None)
     d.pop("trained_on", None)
-    d["channels"] = list(d["channels"])
-    return d
+    return json.loads(json.dumps(d))  # tuples and lists alike
 
 
 class Progress:
@@ -196,17 +195,29 @@ class Progress:
         print(("\n" if self.tty else "") + msg, file=sys.stderr, flush=True)
 
 
-def train_mask(cfg: MaskTrainConfig, out: str, checkpoint: str | None = None, resume: bool = True):
-    """Trains, checkpointing to `checkpoint` (default `<out>.ckpt.npz`), resuming from it when
-    present, and exports `out` (ONNX). Returns the history dict."""
+@dataclass
+class Task:
+    """What one kind of training run (mask or keypoints) plugs into :func:`fit`, the shared
+    loop (progress, validation, checkpoints, exact resume, export)."""
+
+    describe: str  # the first log line, after "training "
+    params: object  # initial parameters (a pytree)
+    objective: object  # (params, *batch) -> scalar loss, traceable by jax
+    batch: object  # (pairs, step) -> tuple of arrays for `objective`
+    val_batch: object  # (pairs, chunk index) -> tuple of arrays for `val_loss`
+    val_loss: object  # (params, *val batch) -> scalar, traceable
+    export: object  # (params, history, final val loss) -> onnx.ModelProto
+    baseline: object = None  # (*val batch) -> scalar: the reference validation loss, or None
+    baseline_name: str = "raw power"
+
+
+def fit(task: Task, cfg, train_pairs, val_pairs, out: str, checkpoint: str | None = None, resume: bool = True):
+    """Trains `task` with `cfg`'s seed, steps, batch, lr, val_every and checkpoint_every;
+    checkpoints to `checkpoint` (default `<out>.ckpt.npz`), resumes from it when present
+    (same settings required: the same batches follow, so the result equals an uninterrupted
+    run's), and exports `out` (ONNX). Returns (history, params)."""
     checkpoint = checkpoint or out + ".ckpt.npz"
-    datasets, train_pairs, val_pairs = split_pairs(cfg)
-    labels = cfg.supervision == "labels"
-    if cfg.supervision not in ("pose", "labels"):
-        raise ValueError(f"supervision {cfg.supervision!r}: expected pose or labels")
-    cache = ScanCache(datasets, cfg.resolution_m, cfg.width_px, capacity=max(64, 4 * cfg.batch), min_range_m=cfg.min_range_m, disk_dir=cfg.cache_dir or None)
-    c_in = 2 if cfg.dual else 1
-    params = unet.init_params(jax.random.PRNGKey(cfg.seed), c_in, cfg.channels)
+    params = task.params
     opt = optax.adam(cfg.lr)
     opt_state = opt.init(params)
     start = 0
@@ -220,25 +231,15 @@ def train_mask(cfg: MaskTrainConfig, out: str, checkpoint: str | None = None, re
         opt_state = _unflatten(opt_state, ck, "o")
         start = int(ck["step"])
         history = json.loads(str(ck["history"]))
-    pose_obj, label_obj = make_loss(cfg)
-    objective = label_obj if labels else pose_obj
 
     @jax.jit
     def step_fn(params, opt_state, *batch):
-        loss, grads = jax.value_and_grad(objective)(params, *batch)
+        loss, grads = jax.value_and_grad(task.objective)(params, *batch)
         updates, opt_state = opt.update(grads, opt_state, params)
         return optax.apply_updates(params, updates), opt_state, loss
 
-    est = estimator(cfg)
-
-    @jax.jit
-    def val_pose(params, e, l_, poses, priors):
-        em, lm, _ = masked_pair(params, e, l_, cfg)
-        return pose_loss(estimate_poses(em, lm, priors, est), poses, cfg.yaw_weight)
-
-    @jax.jit
-    def raw_pose(e, l_, poses, priors):
-        return pose_loss(estimate_poses(e, l_, priors, est), poses, cfg.yaw_weight)
+    val_jit = jax.jit(task.val_loss)
+    base_jit = jax.jit(task.baseline) if task.baseline is not None else None
 
     def validate(fn):
         if not val_pairs:
@@ -246,61 +247,96 @@ def train_mask(cfg: MaskTrainConfig, out: str, checkpoint: str | None = None, re
         total = 0.0
         for i in range(0, len(val_pairs), cfg.batch):
             chunk = val_pairs[i : i + cfg.batch]
-            e, l_, poses = cache.batch(chunk)
-            pri = priors_for(poses, cfg, [cfg.seed, 10**9 + i])
-            total += float(fn(e, l_, poses, pri)) * len(chunk)
+            total += float(fn(*task.val_batch(chunk, i))) * len(chunk)
         return total / len(val_pairs)
 
     prog = Progress(cfg.steps, start)
     prog.log(
-        f"training a {'dual' if cfg.dual else 'single'}-input mask ({cfg.supervision} supervision, "
-        f"channels {list(cfg.channels)}, {unet.count(params)} parameters) on {len(train_pairs)} pairs, "
+        f"training {task.describe} ({unet.count(params)} parameters) on {len(train_pairs)} pairs, "
         f"{len(val_pairs)} held out; steps {start}..{cfg.steps}, checkpoint {checkpoint}"
     )
-    if history["val_raw"] is None and val_pairs:
-        history["val_raw"] = validate(raw_pose)
-        prog.log(f"validation pose loss with the raw power (no mask): {history['val_raw']:.4f}")
+    if history["val_raw"] is None and val_pairs and base_jit is not None:
+        history["val_raw"] = validate(base_jit)
+        prog.log(f"validation pose loss with the {task.baseline_name}: {history['val_raw']:.4f}")
+    base = "" if history["val_raw"] is None else f" ({task.baseline_name} {history['val_raw']:.4f})"
     t0 = time.time()
     seconds0 = history["seconds"]
     for step, pairs in iterate_pairs(train_pairs, cfg.seed, start, cfg.batch):
         if step >= cfg.steps:
             break
-        if labels:
-            e, l_, poses, le, ll = cache.batch(pairs, labels=True)
-            batch = (e, l_, le, ll)
-        else:
-            e, l_, poses = cache.batch(pairs)
-            batch = (e, l_, poses, priors_for(poses, cfg, [cfg.seed, step]))
-        params, opt_state, loss = step_fn(params, opt_state, *batch)
+        params, opt_state, loss = step_fn(params, opt_state, *task.batch(pairs, step))
         history["train"].append([step + 1, float(loss)])
         prog.update(step, float(loss))
         done = step + 1
         if done % cfg.val_every == 0 or done == cfg.steps:
-            v = validate(lambda *b: val_pose(params, *b))
+            v = validate(lambda *b: val_jit(params, *b))
             if v is not None:
                 history["val"].append([done, v])
-                prog.log(f"step {done}: validation pose loss {v:.4f} (raw power {history['val_raw']:.4f})")
+                prog.log(f"step {done}: validation pose loss {v:.4f}{base}")
         if done % cfg.checkpoint_every == 0 or done == cfg.steps:
             history["seconds"] = seconds0 + time.time() - t0
             save_checkpoint(checkpoint, params, opt_state, done, cfg, history)
     history["seconds"] = seconds0 + time.time() - t0
     final_val = history["val"][-1][1] if history["val"] else None
-    names = ", ".join(os.path.basename(os.path.normpath(p)) for p in cfg.data)
-    meta = {
-        "radar_slam.kind": "mask",
-        "resolution_m": repr(float(cfg.resolution_m)),
-        "width_px": str(cfg.width_px),
-        "representation": "cartesian",
-        "trained_on": cfg.trained_on or f"{len(train_pairs)} scan pairs of {names} ({cfg.supervision} supervision)",
-        "seed": str(cfg.seed),
-        "supervision": cfg.supervision,
-        "inputs": "dual" if cfg.dual else "single",
-        "channels": ",".join(str(c) for c in cfg.channels),
-        "training_steps": str(cfg.steps),
-        "val_loss": "" if final_val is None else f"{final_val:.6g}",
-        "val_loss_raw": "" if history["val_raw"] is None else f"{history['val_raw']:.6g}",
-    }
-    model = export.mask_model(jax.device_get(params), c_in, cfg.channels, cfg.width_px, meta)
+    model = task.export(jax.device_get(params), history, final_val)
     export.save(model, out)
     prog.log(f"wrote {out} ({os.path.getsize(out)} bytes) after {history['seconds']:.0f} s of training")
     return history, params
+
+
+def train_mask(cfg: MaskTrainConfig, out: str, checkpoint: str | None = None, resume: bool = True):
+    """Trains, checkpointing to `checkpoint` (default `<out>.ckpt.npz`), resuming from it when
+    present, and exports `out` (ONNX). Returns (history, params)."""
+    datasets, train_pairs, val_pairs = split_pairs(cfg)
+    labels = cfg.supervision == "labels"
+    if cfg.supervision not in ("pose", "labels"):
+        raise ValueError(f"supervision {cfg.supervision!r}: expected pose or labels")
+    cache = ScanCache(datasets, cfg.resolution_m, cfg.width_px, capacity=max(64, 4 * cfg.batch), min_range_m=cfg.min_range_m, disk_dir=cfg.cache_dir or None)
+    c_in = 2 if cfg.dual else 1
+    pose_obj, label_obj = make_loss(cfg)
+    est = estimator(cfg)
+
+    def batch(pairs, step):
+        if labels:
+            e, l_, _, le, ll = cache.batch(pairs, labels=True)
+            return e, l_, le, ll
+        e, l_, poses = cache.batch(pairs)
+        return e, l_, poses, priors_for(poses, cfg, [cfg.seed, step])
+
+    def val_batch(chunk, i):
+        e, l_, poses = cache.batch(chunk)
+        return e, l_, poses, priors_for(poses, cfg, [cfg.seed, 10**9 + i])
+
+    def raw_pose(e, l_, poses, priors):
+        return pose_loss(estimate_poses(e, l_, priors, est), poses, cfg.yaw_weight)
+
+    def export_fn(params, history, final_val):
+        names = ", ".join(os.path.basename(os.path.normpath(p)) for p in cfg.data)
+        meta = {
+            "radar_slam.kind": "mask",
+            "resolution_m": repr(float(cfg.resolution_m)),
+            "width_px": str(cfg.width_px),
+            "representation": "cartesian",
+            "trained_on": cfg.trained_on or f"{len(train_pairs)} scan pairs of {names} ({cfg.supervision} supervision)",
+            "seed": str(cfg.seed),
+            "supervision": cfg.supervision,
+            "inputs": "dual" if cfg.dual else "single",
+            "channels": ",".join(str(c) for c in cfg.channels),
+            "training_steps": str(cfg.steps),
+            "val_loss": "" if final_val is None else f"{final_val:.6g}",
+            "val_loss_raw": "" if history["val_raw"] is None else f"{history['val_raw']:.6g}",
+        }
+        return export.mask_model(params, c_in, cfg.channels, cfg.width_px, meta)
+
+    task = Task(
+        describe=f"a {'dual' if cfg.dual else 'single'}-input mask ({cfg.supervision} supervision, channels {list(cfg.channels)})",
+        params=unet.init_params(jax.random.PRNGKey(cfg.seed), c_in, cfg.channels),
+        objective=label_obj if labels else pose_obj,
+        batch=batch,
+        val_batch=val_batch,
+        val_loss=pose_obj,
+        export=export_fn,
+        baseline=raw_pose,
+        baseline_name="raw power (no mask)",
+    )
+    return fit(task, cfg, train_pairs, val_pairs, out, checkpoint, resume)

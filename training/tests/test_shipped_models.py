@@ -1,6 +1,7 @@
 """The models shipped in models/ are what the training code computes: rebuilt from the ONNX
-file's weights, the JAX U-Net reproduces the committed reference (which the Rust test
-tests/tests/nn_trained_models.rs checks radar-nn against) on a real scan."""
+file's weights, the JAX U-Net (and for keypoint models the training code's post-processing)
+reproduces the committed reference (which the Rust test tests/tests/nn_trained_models.rs
+checks radar-nn and the Rust keypoint front end against) on a real scan."""
 
 import glob
 import json
@@ -10,9 +11,10 @@ import numpy as np
 import onnx
 from onnx import numpy_helper
 
+from radar_slam_train import keypoints as K
 from radar_slam_train import unet
 from radar_slam_train.export import run_onnx
-from radar_slam_train.reference import model_input
+from radar_slam_train.reference import make_keypoint_reference, model_input
 
 MODELS = os.path.join(os.path.dirname(__file__), "..", "..", "models")
 
@@ -35,6 +37,9 @@ def test_shipped_models_match_their_reference(tiny):
         path = os.path.join(MODELS, ref["model"])
         model = onnx.load(path)
         meta = {p.key: p.value for p in model.metadata_props}
+        if ref.get("kind") == "keypoints":
+            check_keypoint_model(tiny, path, model, meta, ref)
+            continue
         assert meta["radar_slam.kind"] == "mask" and meta["representation"] == "cartesian"
         assert "seed" in meta and meta["trained_on"]
         channels = tuple(int(c) for c in meta["channels"].split(","))
@@ -46,3 +51,22 @@ def test_shipped_models_match_their_reference(tiny):
         assert np.abs(ours - want).max() <= 1e-5, ref_path
         assert np.abs(ort - want).max() <= 1e-6, ref_path
         assert want.max() - want.min() > 0.2  # the mask keeps some returns and drops others
+
+
+def check_keypoint_model(tiny, path, model, meta, ref):
+    assert meta["radar_slam.kind"] == "keypoints" and meta["representation"] == "cartesian"
+    assert "seed" in meta and meta["trained_on"]
+    channels = tuple(int(c) for c in meta["channels"].split(","))
+    scans = [os.path.join(tiny, "radar", s) for s in ref["scans"]]
+    want = np.array(ref["keypoints"])
+    # ONNX Runtime + the numpy post-processing: the reference itself
+    again = make_keypoint_reference(path, scans)
+    assert np.abs(np.array(again["keypoints"]) - want).max() <= 1e-5
+    # the JAX network and post-processing of training
+    x = model_input(path, scans)
+    loc, sc, desc = K.heads(params_from_onnx(model), x, len(channels))
+    dense, _, u, v, s, _ = K.frame(loc[0], sc[0], desc[0], int(meta["cell_px"]))
+    assert np.abs(np.asarray(u) - want[:, 0]).max() <= 1e-3
+    assert np.abs(np.asarray(v) - want[:, 1]).max() <= 1e-3
+    assert np.abs(np.asarray(s) - want[:, 2]).max() <= 1e-4
+    assert np.abs(np.asarray(K.embedding(dense)) - np.array(ref["embedding"])).max() <= 1e-4

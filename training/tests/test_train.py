@@ -4,10 +4,6 @@ real Oxford tiny pairs, so each test takes seconds."""
 
 import dataclasses
 import os
-import signal
-import subprocess
-import sys
-import time
 
 import jax
 import numpy as np
@@ -18,6 +14,8 @@ import pytest
 from radar_slam_train import export, unet
 from radar_slam_train.data import Dataset, ScanCache
 from radar_slam_train.train import MaskTrainConfig, _unflatten, make_loss, priors_for, train_mask
+
+from conftest import kill_and_resume
 
 SMALL = dict(resolution_m=1.6, width_px=63, channels=(4, 8), batch=4, half_shift_px=6, max_gap=2)
 
@@ -97,30 +95,7 @@ def _onnx_out(path, x):
 def test_cli_trains_checkpoints_and_resumes_after_a_kill(tiny, tmp_path):
     args = ["--data", tiny, "--resolution", "1.6", "--width", "63", "--channels", "4,8", "--max-gap", "2",
             "--steps", "6", "--checkpoint-every", "1", "--val-every", "3", "--seed", "11"]
-    env = dict(os.environ, PYTHONPATH=os.path.join(os.path.dirname(__file__), ".."))
-    cmd = [sys.executable, "-m", "radar_slam_train", "mask"] + args
-    # uninterrupted reference run
-    ref = tmp_path / "ref.onnx"
-    subprocess.run(cmd + ["--out", str(ref)], check=True, env=env, capture_output=True)
-    # killed as soon as its second checkpoint is on disk, then resumed
-    out = tmp_path / "run.onnx"
-    ckpt = str(out) + ".ckpt.npz"
-    proc = subprocess.Popen(cmd + ["--out", str(out)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.time() + 120
-    while time.time() < deadline:
-        if os.path.isfile(ckpt) and int(np.load(ckpt)["step"]) >= 2:
-            break
-        if proc.poll() is not None:
-            break
-        time.sleep(0.05)
-    killed_at = int(np.load(ckpt)["step"])
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    assert proc.returncode == -signal.SIGKILL, "the run finished before it could be killed"
-    assert not out.exists() and 2 <= killed_at < 6
-    res = subprocess.run(cmd + ["--out", str(out)], check=True, env=env, capture_output=True, text=True)
-    assert f"steps {killed_at}..6" in res.stderr
-    assert "validation pose loss" in res.stderr
+    ref, out = kill_and_resume("mask", args, tmp_path, steps=6)
     x = np.random.default_rng(0).random((1, 1, 63, 63), dtype=np.float32)
     assert np.abs(_onnx_out(str(ref), x) - _onnx_out(str(out), x)).max() <= 1e-6
     meta = {p.key: p.value for p in onnx.load(str(out)).metadata_props}
