@@ -4,21 +4,32 @@
 # memory over time (it must stay flat), checks that every output is written and that the
 # poses are identical to a run without publishing.
 #
-#   bash scripts/soak.sh [seconds of driving (default 500, about 2000 scans)] [work dir]
+#   bash scripts/soak.sh [seconds of driving (default 500, about 2000 scans; `all` for the
+#                         whole route)] [work dir]
 #
-# Uses target/debug/radar-slam (build it first: cargo build -p radar-slam-cli).
+# ROUTE=<gt csv> follows a recorded route instead of the procedural loop, e.g. the 9 km
+# traversal: ROUTE=../shared/data/oxford/full_seq_1/gt/radar_odometry.csv bash scripts/soak.sh all
+# Uses target/debug/radar-slam (build it first: cargo build -p radar-slam-cli), or BIN=...
 set -euo pipefail
 SECONDS_DRIVEN=${1:-500}
 WORK=${2:-/tmp/rel/soak}
 BIN=${BIN:-target/debug/radar-slam}
+ROUTE=${ROUTE:-loop}
 SERVICE="soak/$$"
 mkdir -p "$WORK"
 DATA="$WORK/data"
-[ -d "$DATA/radar" ] || "$BIN" simulate -o "$DATA" --duration "$SECONDS_DRIVEN" --seed 21 --traffic 4
+DURATION=()
+[ "$SECONDS_DRIVEN" = all ] || DURATION=(--duration "$SECONDS_DRIVEN")
+if [ ! -d "$DATA/radar" ]; then
+    start=$(date +%s)
+    "$BIN" simulate -o "$DATA" --route "$ROUTE" "${DURATION[@]}" --seed 21 --traffic 4
+    echo "simulated in $(( $(date +%s) - start )) s"
+fi
 echo "dataset: $(ls "$DATA/radar" | wc -l) scans"
 
 # reference run, no publishing
 "$BIN" run "$DATA" -o "$WORK/plain" -q > "$WORK/plain.log"
+tail -n 3 "$WORK/plain.log"
 
 # published run, with a subscriber killed and restarted
 "$BIN" run "$DATA" -o "$WORK/published" -q --publish "$SERVICE" > "$WORK/published.log" &
