@@ -48,8 +48,13 @@ def test_shipped_models_match_their_reference(tiny):
         want = np.array(ref["samples"], np.float32)
         ours = np.asarray(unet.mask(params_from_onnx(model), x, len(channels)))[0, :, ::s, ::s]
         ort = run_onnx(path, x)[0, :, ::s, ::s]
-        assert np.abs(ours - want).max() <= 1e-5, ref_path
-        assert np.abs(ort - want).max() <= 1e-6, ref_path
+        # JAX and ONNX Runtime on the same input, on this machine: the 1e-5
+        assert np.abs(ours - ort).max() <= 1e-5, ref_path
+        # ... and both against the reference written on the training machine: float32
+        # convolutions follow each CPU's vector instructions (both runtimes differed from it
+        # by 1.2e-5 on a fresh CI machine with the reference's own jax and onnxruntime)
+        assert np.abs(ours - want).max() <= 3e-5, ref_path
+        assert np.abs(ort - want).max() <= 3e-5, ref_path
         assert want.max() - want.min() > 0.2  # the mask keeps some returns and drops others
 
 
@@ -59,9 +64,11 @@ def check_keypoint_model(tiny, path, model, meta, ref):
     channels = tuple(int(c) for c in meta["channels"].split(","))
     scans = [os.path.join(tiny, "radar", s) for s in ref["scans"]]
     want = np.array(ref["keypoints"])
-    # ONNX Runtime + the numpy post-processing: the reference itself
+    # ONNX Runtime + the numpy post-processing: the reference itself, up to float32 rounding
+    # (pixel positions reach 128, where one float32 step is 7.6e-6; other ONNX Runtime
+    # releases order the sums differently)
     again = make_keypoint_reference(path, scans)
-    assert np.abs(np.array(again["keypoints"]) - want).max() <= 1e-5
+    np.testing.assert_allclose(np.array(again["keypoints"]), want, rtol=1e-6, atol=1e-5)
     # the JAX network and post-processing of training
     x = model_input(path, scans)
     loc, sc, desc = K.heads(params_from_onnx(model), x, len(channels))
