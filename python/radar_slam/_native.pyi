@@ -137,8 +137,13 @@ def simulate(
     route: str = "loop",
     config: Config = None,
     labels: bool = False,
+    world_seed: Optional[int] = None,
+    reverse: bool = False,
+    start_offset: float = 0.0,
+    layout: str = "oxford",
 ) -> dict[str, Any]:
-    """radar-slam simulate (Oxford layout); returns the simulator's summary."""
+    """radar-slam simulate (layout "oxford", "boreas" or "mulran"; world_seed / reverse /
+    start_offset for the same world on another day); returns the simulator's summary."""
 
 def default_config() -> str:
     """The documented default run configuration (TOML)."""

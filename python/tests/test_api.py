@@ -142,6 +142,27 @@ def test_simulated_drive_python_and_cli_agree(drive, cli, tmp_path):
     compare_runs(tmp_path / "cli", tmp_path / "py")
 
 
+def test_simulate_layouts_and_another_day_match_the_cli(cli, tmp_path):
+    """simulate's layout and same-world keywords write what the CLI's flags write."""
+    args = dict(seed=35, duration=3, traffic=2, world_seed=7, reverse=True, start_offset=40.0)
+    flags = ["--seed", "35", "--duration", "3", "--traffic", "2", "--world-seed", "7",
+             "--reverse", "--start-offset", "40"]
+    for layout, files in [
+        ("oxford", ["radar.timestamps", "gt/radar_odometry.csv", "gt/world_poses.csv"]),
+        ("boreas", ["applanix/radar_poses.csv"]),
+        ("mulran", ["global_pose.csv"]),
+    ]:
+        py_out, cli_out = tmp_path / f"py_{layout}", tmp_path / f"cli_{layout}"
+        summary = rs.simulate(py_out, layout=layout, **args)
+        cli("simulate", "-o", cli_out, "--layout", layout, *flags)
+        assert summary["scans"] == len(rs.Dataset(py_out)) > 0
+        assert rs.Dataset(py_out).format == layout
+        for sub in files:
+            assert (py_out / sub).read_bytes() == (cli_out / sub).read_bytes(), (layout, sub)
+    with pytest.raises(rs.RadarSlamError, match="unknown dataset format"):
+        rs.simulate(tmp_path / "bad", duration=1, layout="kitti")
+
+
 def cli_error(result):
     """What the CLI printed after `error: ` (possibly several lines)."""
     assert result.returncode != 0

@@ -19,8 +19,7 @@ fn main() {
         radar_sim::read_world_poses(&Path::new(&args[3]).join("gt/world_poses.csv")).unwrap();
     let t_world_map = gt_map[0].pose;
     let mut places = KeypointPlaces::new(&map.place_recognition).unwrap();
-    let mut closer =
-        LoopCloser::new(radar_map::localise::closer_config(&map.place_recognition)).unwrap();
+    let mut closer = LoopCloser::new(map.place_recognition.closer_config()).unwrap();
     let mut index = PlaceIndex::new(map.keyframes[0].embedding.len());
     for k in &map.keyframes {
         index.add(&k.embedding);

@@ -25,7 +25,7 @@ use std::collections::VecDeque;
 
 use nalgebra::{Matrix3, Vector3};
 use radar_io::{PolarScan, Pose2, RelativePose, TimestampUs};
-use radar_keypoints::loop_closure::{LoopCloser, LoopClosureConfig as CloserConfig};
+use radar_keypoints::loop_closure::LoopCloser;
 use radar_keypoints::Frame;
 use radar_pose_graph::PlaceIndex;
 use radar_slam::uncertainty::{compose_with_covariance, symmetrise};
@@ -216,22 +216,6 @@ pub struct Localiser {
     stats: LocalisationStats,
 }
 
-/// The any-rotation registration settings [`radar_slam::KeypointPlaces`] uses for
-/// `config`, so map closures are verified exactly as loop closures are.
-pub fn closer_config(config: &PlaceRecognitionConfig) -> CloserConfig {
-    let defaults = CloserConfig::default();
-    CloserConfig {
-        resolution_m: config.resolution_m,
-        width_px: config.width_px,
-        registration: radar_keypoints::RegistrationConfig {
-            max_residual_m: config.max_residual_m,
-            min_inliers: config.min_inliers,
-            ..defaults.registration.clone()
-        },
-        ..defaults
-    }
-}
-
 impl Localiser {
     /// A localiser on `map` (its keyframes are indexed once here).
     pub fn new(map: Map, config: LocalisationConfig) -> Result<Self> {
@@ -240,7 +224,7 @@ impl Localiser {
             return Err(MapError::Invalid("the map has no keyframes".into()));
         }
         let places = KeypointPlaces::new(&map.place_recognition)?;
-        let closer = LoopCloser::new(closer_config(&map.place_recognition))
+        let closer = LoopCloser::new(map.place_recognition.closer_config())
             .map_err(|e| MapError::Invalid(format!("place_recognition: {e}")))?;
         let mut index = PlaceIndex::new(map.keyframes[0].embedding.len());
         for k in &map.keyframes {

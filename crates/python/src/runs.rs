@@ -10,8 +10,9 @@ use numpy::{PyReadonlyArray1, PyReadonlyArray3};
 use pyo3::prelude::*;
 use radar_eval::{DriftOptions, EvalOptions};
 use radar_session::evaluation::{evaluate_estimates, EvalInput};
+use radar_session::simulate::SimulateRequest;
 use radar_session::{FolderSource, RunConfig, Session};
-use radar_sim::{RouteSource, SimConfig};
+use radar_sim::SimConfig;
 
 use crate::config::ConfigText;
 use crate::to_py;
@@ -122,11 +123,13 @@ pub(crate) fn evaluate<'py>(
     json_to_py(py, &text)
 }
 
-/// Simulates a radar traversal into ``output`` in the Oxford layout, as ``radar-slam
-/// simulate`` does with the same arguments (``config``: a simulator config dict or JSON
-/// path, as ``--config``). Returns the simulator's summary (``--json``) as a dict.
+/// Simulates a radar traversal into ``output``, as ``radar-slam simulate`` does with the
+/// same arguments: ``route`` ``"loop"`` or a gt CSV, ``world_seed`` / ``reverse`` /
+/// ``start_offset`` (metres) for the same world on another day, ``layout`` ``"oxford"``,
+/// ``"boreas"`` or ``"mulran"``, ``config`` a simulator config dict or JSON path (as
+/// ``--config``). Returns the simulator's summary (``--json``) as a dict.
 #[pyfunction]
-#[pyo3(signature = (output, seed = 1, duration = None, traffic = 4.0, route = "loop".to_string(), config = None, labels = false))]
+#[pyo3(signature = (output, seed = 1, duration = None, traffic = 4.0, route = "loop".to_string(), config = None, labels = false, world_seed = None, reverse = false, start_offset = 0.0, layout = "oxford"))]
 #[allow(clippy::too_many_arguments)] // the keyword arguments of the Python function
 pub(crate) fn simulate<'py>(
     py: Python<'py>,
@@ -137,26 +140,33 @@ pub(crate) fn simulate<'py>(
     route: String,
     config: Option<&Bound<'py, PyAny>>,
     labels: bool,
+    world_seed: Option<u64>,
+    reverse: bool,
+    start_offset: f64,
+    layout: &str,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let mut config = ConfigText::from_py(config)?
+    let config = ConfigText::from_py(config)?
         .parse_json(|t| serde_json::from_str::<SimConfig>(t).map_err(anyhow::Error::from))?;
-    config.seed = seed;
-    config.traffic.vehicles_in_range = traffic;
-    if duration.is_some() {
-        config.duration_s = duration;
-    }
-    config.route.source = if route == "loop" {
-        RouteSource::Loop
-    } else {
-        RouteSource::GroundTruth(PathBuf::from(&route))
+    let layout: radar_io::DatasetFormat = layout
+        .parse()
+        .map_err(|e: radar_io::IoError| to_py(anyhow::Error::from(e)))?;
+    let request = SimulateRequest {
+        config,
+        route,
+        seed,
+        world_seed,
+        reverse,
+        start_offset_m: start_offset,
+        traffic,
+        duration_s: duration,
+        labels,
+        layout,
+        ..SimulateRequest::new(output)
     };
-    config.write_labels |= labels;
     let text = py
         .detach(|| {
-            let sim = radar_sim::Simulator::new(config).context("setting up the simulation")?;
-            let summary = radar_sim::write_dataset(&sim, &output, &|_, _| {})
-                .with_context(|| format!("writing {}", output.display()))?;
-            anyhow::Ok(serde_json::to_string(&summary)?)
+            let outcome = radar_session::simulate::simulate(&request, &|_| {}, &|_, _| {})?;
+            anyhow::Ok(serde_json::to_string(&outcome.summary)?)
         })
         .map_err(to_py)?;
     json_to_py(py, &text)

@@ -221,6 +221,19 @@ impl Layout {
 }
 
 /// The header line (without a line end) for a file with or without covariance columns.
+/// The six upper-triangle entries of an (x, y, yaw) covariance in the order of the CSV
+/// columns: xx, xy, xyaw, yy, yyaw, yawyaw (m^2, m rad, rad^2).
+pub fn covariance_upper(c: &Matrix3<f64>) -> [f64; 6] {
+    [
+        c[(0, 0)],
+        c[(0, 1)],
+        c[(0, 2)],
+        c[(1, 1)],
+        c[(1, 2)],
+        c[(2, 2)],
+    ]
+}
+
 fn header(with_covariance: bool) -> String {
     let mut h = GT_COLUMNS.join(",");
     if with_covariance {
@@ -253,14 +266,7 @@ pub fn format_odometry_fields(r: &RelativePose, with_covariance: bool) -> String
     if with_covariance {
         match r.covariance {
             Some(c) => {
-                for v in [
-                    c[(0, 0)],
-                    c[(0, 1)],
-                    c[(0, 2)],
-                    c[(1, 1)],
-                    c[(1, 2)],
-                    c[(2, 2)],
-                ] {
+                for v in covariance_upper(&c) {
                     let _ = write!(s, ",{v:?}");
                 }
             }

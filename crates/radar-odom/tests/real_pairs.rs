@@ -2,43 +2,11 @@
 //! the ground truth, median within 8 cm and 0.15 deg, and the fast mode equal to the exact
 //! volume within 1 cm and 0.02 deg. Prints the per-pair table.
 
+mod common;
+
+use common::{gt_pairs, median};
 use radar_io::PolarScan;
 use radar_odom::{DenseOdometry, DenseOdometryConfig, MatchMode};
-
-struct Pair {
-    src: String,
-    dst: String,
-    gt: (f64, f64, f64),
-}
-
-fn pairs(tiny: &std::path::Path) -> Vec<Pair> {
-    let text = std::fs::read_to_string(tiny.join("gt/pairs.csv")).expect("pairs.csv");
-    text.lines()
-        .skip(1)
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            Pair {
-                src: f[0].to_string(),
-                dst: f[1].to_string(),
-                gt: (
-                    f[2].parse().unwrap(),
-                    f[3].parse().unwrap(),
-                    f[4].parse().unwrap(),
-                ),
-            }
-        })
-        .collect()
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
 
 #[test]
 fn real_pairs_meet_the_bar_and_fast_equals_exact() {
@@ -66,7 +34,7 @@ fn real_pairs_meet_the_bar_and_fast_equals_exact() {
         "fx-ex m",
         "deg"
     );
-    for p in pairs(&tiny) {
+    for p in gt_pairs(&tiny) {
         let a = PolarScan::read_png(tiny.join("radar").join(&p.dst)).unwrap();
         let b = PolarScan::read_png(tiny.join("radar").join(&p.src)).unwrap();
         // each pair on its own (no prior from the previous pair)

@@ -6,29 +6,19 @@
 //! (the consecutive match at full weight) bring every step within 15 cm and the median
 //! within 8 cm.
 
+mod common;
+
 use std::collections::HashMap;
 
+use common::{gt_pairs, median};
 use radar_io::PolarScan;
 use radar_odom::{DenseOdometry, DenseOdometryConfig};
 
 /// Per-step translation and yaw errors (metres, degrees) of the streamed odometry.
 fn stream_errors(config: DenseOdometryConfig, tiny: &std::path::Path) -> Vec<(f64, f64)> {
-    let text = std::fs::read_to_string(tiny.join("gt/pairs.csv")).expect("pairs.csv");
-    let gt: HashMap<i64, (f64, f64, f64)> = text
-        .lines()
-        .skip(1)
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            let src: i64 = f[0].trim_end_matches(".png").parse().unwrap();
-            (
-                src,
-                (
-                    f[2].parse().unwrap(),
-                    f[3].parse().unwrap(),
-                    f[4].parse().unwrap(),
-                ),
-            )
-        })
+    let gt: HashMap<i64, (f64, f64, f64)> = gt_pairs(tiny)
+        .into_iter()
+        .map(|p| (p.src.trim_end_matches(".png").parse().unwrap(), p.gt))
         .collect();
     let mut pngs: Vec<_> = std::fs::read_dir(tiny.join("radar"))
         .unwrap()
@@ -52,16 +42,6 @@ fn stream_errors(config: DenseOdometryConfig, tiny: &std::path::Path) -> Vec<(f6
         errors.push((err_t, err_r));
     }
     errors
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
 }
 
 #[test]

@@ -22,6 +22,7 @@ pub mod evaluation;
 pub mod odometry;
 pub mod output;
 pub mod session;
+pub mod simulate;
 pub mod sink;
 pub mod sinks;
 pub mod source;

@@ -47,6 +47,22 @@ impl Default for PlaceRecognitionConfig {
 }
 
 impl PlaceRecognitionConfig {
+    /// The any-rotation registration settings of these loop closures (also used to verify
+    /// closures to a prior map, so both are checked alike).
+    pub fn closer_config(&self) -> radar_keypoints::LoopClosureConfig {
+        let defaults = radar_keypoints::LoopClosureConfig::default();
+        radar_keypoints::LoopClosureConfig {
+            resolution_m: self.resolution_m,
+            width_px: self.width_px,
+            registration: radar_keypoints::RegistrationConfig {
+                max_residual_m: self.max_residual_m,
+                min_inliers: self.min_inliers,
+                ..defaults.registration.clone()
+            },
+            ..defaults
+        }
+    }
+
     /// Checks value ranges, naming the key.
     pub fn validate(&self) -> std::result::Result<(), String> {
         if !(self.resolution_m.is_finite() && self.resolution_m > 0.0) {

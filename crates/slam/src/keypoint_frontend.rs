@@ -11,7 +11,7 @@
 use std::collections::VecDeque;
 
 use radar_io::{PolarScan, RelativePose};
-use radar_keypoints::loop_closure::{LoopCloser, LoopClosureConfig as CloserConfig};
+use radar_keypoints::loop_closure::LoopCloser;
 use radar_keypoints::place::{place_embedding, RingSectorConfig};
 use radar_keypoints::KeypointError;
 
@@ -79,18 +79,7 @@ impl KeypointPlaces {
     /// Builds the front end for `config`.
     pub fn new(config: &PlaceRecognitionConfig) -> Result<Self> {
         config.validate().map_err(SlamError::Config)?;
-        let defaults = CloserConfig::default();
-        let closer_config = CloserConfig {
-            resolution_m: config.resolution_m,
-            width_px: config.width_px,
-            registration: radar_keypoints::RegistrationConfig {
-                max_residual_m: config.max_residual_m,
-                min_inliers: config.min_inliers,
-                ..defaults.registration.clone()
-            },
-            ..defaults
-        };
-        let closer = LoopCloser::new(closer_config)
+        let closer = LoopCloser::new(config.closer_config())
             .map_err(|e| SlamError::Config(format!("place_recognition: {e}")))?;
         let ring = RingSectorConfig {
             max_range_m: config.embedding_max_range_m,

@@ -27,38 +27,39 @@ pub struct Args {
     command: MapCommand,
 }
 
+/// What `map build` and `map localise` both read: a dataset, its configuration, the output style.
+#[derive(clap::Args)]
+struct SessionInput {
+    /// Dataset folder.
+    dataset: PathBuf,
+    /// Run configuration (TOML, as `radar-slam run -c`).
+    #[arg(short, long)]
+    config: Option<PathBuf>,
+    /// Print one JSON summary on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
 #[derive(clap::Subcommand)]
 enum MapCommand {
     /// Run SLAM over a dataset and save its keyframes as a new map.
     Build {
-        /// Dataset folder.
-        dataset: PathBuf,
+        #[command(flatten)]
+        input: SessionInput,
         /// The map file to write (replaced atomically if it exists).
         #[arg(short, long)]
         output: PathBuf,
-        /// Run configuration (TOML, as `radar-slam run -c`).
-        #[arg(short, long)]
-        config: Option<PathBuf>,
-        /// Print one JSON summary on stdout.
-        #[arg(long)]
-        json: bool,
     },
     /// Localise a dataset against a map: poses_map.csv and localisation.json.
     Localise {
-        /// Dataset folder.
-        dataset: PathBuf,
+        #[command(flatten)]
+        input: SessionInput,
         /// The prior map.
         #[arg(long)]
         map: PathBuf,
         /// Output folder (created).
         #[arg(short, long)]
         output: PathBuf,
-        /// Run configuration (TOML, as `radar-slam run -c`).
-        #[arg(short, long)]
-        config: Option<PathBuf>,
-        /// Print one JSON summary on stdout.
-        #[arg(long)]
-        json: bool,
     },
     /// Print a map's sessions, keyframes, edges, extent and size.
     Info {
@@ -81,19 +82,16 @@ enum MapCommand {
 /// Runs `radar-slam map`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     match args.command {
-        MapCommand::Build {
-            dataset,
-            output,
-            config,
-            json,
-        } => build(&dataset, &output, config.as_deref(), json),
-        MapCommand::Localise {
-            dataset,
-            map,
-            output,
-            config,
-            json,
-        } => localise(&dataset, &map, &output, config.as_deref(), json),
+        MapCommand::Build { input, output } => {
+            build(&input.dataset, &output, input.config.as_deref(), input.json)
+        }
+        MapCommand::Localise { input, map, output } => localise(
+            &input.dataset,
+            &map,
+            &output,
+            input.config.as_deref(),
+            input.json,
+        ),
         MapCommand::Info { map, json } => info(&map, json),
         MapCommand::Export { map, output } => {
             let m = Map::load(&map)?;
@@ -170,19 +168,13 @@ pub(crate) fn write_poses_map(path: &Path, poses: &[MapPose]) -> anyhow::Result<
     for p in poses {
         let Some(pose) = p.pose else { continue };
         let v = pose.translation.vector;
-        let c = &p.covariance;
+        let [xx, xy, xyaw, yy, yyaw, yawyaw] = radar_io::gt::covariance_upper(&p.covariance);
         text.push_str(&format!(
-            "{},{:.6},{:.6},{:.9},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e},{}\n",
+            "{},{:.6},{:.6},{:.9},{xx:.9e},{xy:.9e},{xyaw:.9e},{yy:.9e},{yyaw:.9e},{yawyaw:.9e},{}\n",
             p.radar_timestamp,
             v.x,
             v.y,
             pose.rotation.angle(),
-            c[(0, 0)],
-            c[(0, 1)],
-            c[(0, 2)],
-            c[(1, 1)],
-            c[(1, 2)],
-            c[(2, 2)],
             u8::from(p.localised)
         ));
     }

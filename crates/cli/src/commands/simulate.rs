@@ -1,9 +1,9 @@
 //! `radar-slam simulate`: simulate a realistic radar traversal into a folder in the Oxford
 //! layout (or, with `--layout`, the Boreas or MulRan layout).
 
-use anyhow::Context;
 use radar_io::DatasetFormat;
-use radar_sim::{realism, RouteSource, SimConfig, Simulator};
+use radar_session::simulate::{read_sim_config, simulate, SimulateOutcome, SimulateRequest};
+use radar_sim::{SimConfig, Simulator};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 
@@ -64,63 +64,39 @@ pub struct Args {
 
 /// Runs `radar-slam simulate`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let mut config = match &args.config {
-        Some(p) => {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            serde_json::from_str::<SimConfig>(&text)
-                .with_context(|| format!("parsing {}", p.display()))?
-        }
-        None => SimConfig::default(),
+    let request = SimulateRequest {
+        output: args.output.clone(),
+        config: match &args.config {
+            Some(p) => read_sim_config(p)?,
+            None => SimConfig::default(),
+        },
+        route: args.route.clone(),
+        seed: args.seed,
+        world_seed: args.world_seed,
+        reverse: args.reverse,
+        start_offset_m: args.start_offset,
+        traffic: args.traffic,
+        duration_s: args.duration,
+        labels: args.labels,
+        layout: args.layout,
+        compare: args.compare.clone(),
     };
-    config.seed = args.seed;
-    if args.world_seed.is_some() {
-        config.traversal.world_seed = args.world_seed;
-    }
-    config.traversal.reverse |= args.reverse;
-    if args.start_offset != 0.0 {
-        config.traversal.start_offset_m = args.start_offset;
-    }
-    config.traffic.vehicles_in_range = args.traffic;
-    if args.duration.is_some() {
-        config.duration_s = args.duration;
-    }
-    config.route.source = if args.route == "loop" {
-        RouteSource::Loop
-    } else {
-        RouteSource::GroundTruth(PathBuf::from(&args.route))
-    };
-    config.write_labels |= args.labels;
-    // Boreas and MulRan: simulate their radar into an Oxford folder beside the output, then
-    // convert it
-    let converted = args.layout != DatasetFormat::Oxford;
-    if converted {
-        config.sensor.range_resolution_m = args.layout.range_resolution(config.start_time_us);
-        config.sensor.bins = args.layout.nominal_bins();
-    }
-    let oxford_dir = if converted {
-        let mut name = args.output.file_name().unwrap_or_default().to_os_string();
-        name.push(".oxford-tmp");
-        args.output.with_file_name(name)
-    } else {
-        args.output.clone()
-    };
-    let range_resolution_m = config.sensor.range_resolution_m;
-    let sim = Simulator::new(config).context("setting up the simulation")?;
-    let total = sim.len();
     let tty = std::io::stderr().is_terminal() && !args.json;
-    if !args.json {
-        eprintln!(
-            "simulating {total} scans ({:.0} m of route, {} surfaces, {} point reflectors, {} vehicles) into {}",
-            sim.route().path.length(),
-            sim.world().surfaces().len(),
-            sim.world().points().len(),
-            sim.traffic().vehicles.len(),
-            args.output.display()
-        );
-    }
-    let started = std::time::Instant::now();
     let json = args.json;
+    let announce = |sim: &Simulator| {
+        if !json {
+            eprintln!(
+                "simulating {} scans ({:.0} m of route, {} surfaces, {} point reflectors, {} vehicles) into {}",
+                sim.len(),
+                sim.route().path.length(),
+                sim.world().surfaces().len(),
+                sim.world().points().len(),
+                sim.traffic().vehicles.len(),
+                args.output.display()
+            );
+        }
+    };
+    let started = std::time::Instant::now();
     let last_logged = std::sync::atomic::AtomicUsize::new(0);
     let progress = move |done: usize, total: usize| {
         if json {
@@ -138,49 +114,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
         }
     };
-    let mut summary = radar_sim::write_dataset(&sim, &oxford_dir, &progress)
-        .with_context(|| format!("writing {}", oxford_dir.display()))?;
+    let SimulateOutcome {
+        summary,
+        realism_table: table,
+    } = simulate(&request, &announce, &progress)?;
     if tty {
         eprintln!();
-    }
-    let mut table = None;
-    if let Some(real_dir) = &args.compare {
-        let real = read_scans(&real_dir.join("radar"), 22)?;
-        let simulated = read_scans(&oxford_dir.join("radar"), 22)?;
-        let mut t = realism::comparison_table(
-            &realism::ScanStatistics::compute(&real),
-            &realism::ScanStatistics::compute(&simulated),
-        );
-        t.push('\n');
-        t.push_str(&realism::structure_table(
-            &realism::StructureStatistics::compute(&real),
-            &realism::StructureStatistics::compute(&simulated),
-        ));
-        table = Some(t);
-    }
-    if converted {
-        let options = radar_io::LayoutOptions {
-            source_range_resolution_m: Some(range_resolution_m),
-            ..Default::default()
-        };
-        radar_io::write_layout(&oxford_dir, &args.output, args.layout, &options).with_context(
-            || {
-                format!(
-                    "writing {} in the {} layout",
-                    args.output.display(),
-                    args.layout.name()
-                )
-            },
-        )?;
-        // the simulation's description (world model, seed) stays with the data
-        let from = oxford_dir.join("sim.json");
-        if from.exists() {
-            std::fs::copy(&from, args.output.join("sim.json"))
-                .with_context(|| format!("copying {}", from.display()))?;
-        }
-        std::fs::remove_dir_all(&oxford_dir)
-            .with_context(|| format!("removing {}", oxford_dir.display()))?;
-        summary.out_dir = args.output.clone();
     }
     if args.json {
         let mut v = serde_json::to_value(&summary)?;
@@ -203,22 +142,4 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     Ok(())
-}
-
-/// Up to `n` scans spread over the `radar/` folder.
-fn read_scans(dir: &std::path::Path, n: usize) -> anyhow::Result<Vec<radar_io::PolarScan>> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .with_context(|| format!("reading {}", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "png"))
-        .collect();
-    files.sort();
-    anyhow::ensure!(!files.is_empty(), "{}: no scans", dir.display());
-    let step = (files.len() / n).max(1);
-    files
-        .iter()
-        .step_by(step)
-        .take(n)
-        .map(|p| radar_io::PolarScan::read_png(p).map_err(anyhow::Error::from))
-        .collect()
 }

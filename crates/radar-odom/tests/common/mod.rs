@@ -117,3 +117,42 @@ pub fn noise_scan(seed: u64, bins: usize, t0: i64) -> PolarScan {
 pub fn xyyaw(p: &Pose2) -> (f64, f64, f64) {
     (p.translation.x, p.translation.y, p.rotation.angle())
 }
+
+/// One row of the real tiny sample's `gt/pairs.csv`: scan files and the gt pose of `src`
+/// in `dst`'s frame (metres, radians).
+pub struct GtPair {
+    pub src: String,
+    pub dst: String,
+    pub gt: (f64, f64, f64),
+}
+
+/// The gt pairs of the real tiny sample (`tiny/gt/pairs.csv`).
+pub fn gt_pairs(tiny: &std::path::Path) -> Vec<GtPair> {
+    let text = std::fs::read_to_string(tiny.join("gt/pairs.csv")).expect("pairs.csv");
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            GtPair {
+                src: f[0].to_string(),
+                dst: f[1].to_string(),
+                gt: (
+                    f[2].parse().unwrap(),
+                    f[3].parse().unwrap(),
+                    f[4].parse().unwrap(),
+                ),
+            }
+        })
+        .collect()
+}
+
+/// Median of `v` (the mean of the two middle values for an even count).
+pub fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
