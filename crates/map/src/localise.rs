@@ -29,7 +29,7 @@ use radar_keypoints::loop_closure::LoopCloser;
 use radar_keypoints::Frame;
 use radar_pose_graph::PlaceIndex;
 use radar_slam::uncertainty::{compose_with_covariance, symmetrise};
-use radar_slam::{KeypointPlaces, PlaceRecognition, PlaceRecognitionConfig};
+use radar_slam::{KeypointPlaces, PlaceRecognition};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{MapError, Result};
