@@ -373,49 +373,57 @@ struct PowerStats {
     full: usize,
 }
 
-/// Fingerprint, sum and full-scale count of the power bytes in one pass (8 bytes a step:
-/// the byte sum and the count of 0xff bytes are taken word-wise).
+/// Fingerprint, sum and full-scale count of the power bytes, in two passes that the
+/// compiler vectorises with baseline SSE2: the sum and the count in 16 narrow lanes per block,
+/// the fingerprint over four interleaved words so that its multiplies do not wait on each
+/// other (one pass with one hash chain and word tricks took 6 % of `radar-slam odometry`).
 fn power_stats(power: &[u8]) -> PowerStats {
-    const LO7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
-    const EVEN: u64 = 0x00ff_00ff_00ff_00ff;
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325 ^ power.len() as u64;
-    let (mut sum, mut full) = (0u64, 0usize);
-    let mut chunks = power.chunks_exact(8);
-    // byte sums in four 16-bit lanes, flushed before they can overflow (255 * 2 * 128 < 2^16)
-    let mut lanes = 0u64;
-    let mut in_lanes = 0u32;
-    for c in &mut chunks {
-        let w = u64::from_le_bytes(c.try_into().expect("8 bytes"));
-        h = (h ^ w).wrapping_mul(0x0000_0100_0000_01b3);
-        h ^= h >> 29;
-        lanes += (w & EVEN) + ((w >> 8) & EVEN);
-        in_lanes += 1;
-        if in_lanes == 128 {
-            sum += lane_sum(lanes);
-            lanes = 0;
-            in_lanes = 0;
+    const PRIME: u64 = 0x0000_0100_0000_01b3;
+    let mut lanes = [
+        0xcbf2_9ce4_8422_2325 ^ power.len() as u64,
+        0x9e37_79b9_7f4a_7c15,
+        0xc2b2_ae3d_27d4_eb4f,
+        0x1656_67b1_9e37_79f9,
+    ];
+    let mut blocks = power.chunks_exact(32);
+    for block in &mut blocks {
+        for (lane, word) in lanes.iter_mut().zip(block.chunks_exact(8)) {
+            let w = u64::from_le_bytes(word.try_into().expect("8 bytes"));
+            *lane = (*lane ^ w).wrapping_mul(PRIME);
+            *lane ^= *lane >> 29;
         }
-        // a byte of w is 0xff exactly when that byte of !w is zero
-        let x = !w;
-        let zero_bytes = !(((x & LO7).wrapping_add(LO7)) | x | LO7);
-        full += zero_bytes.count_ones() as usize;
     }
-    sum += lane_sum(lanes);
-    for &b in chunks.remainder() {
-        h = (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
-        sum += b as u64;
-        full += (b == 255) as usize;
+    for &b in blocks.remainder() {
+        lanes[0] = (lanes[0] ^ b as u64).wrapping_mul(PRIME);
+    }
+    let fingerprint = lanes
+        .iter()
+        .fold(0u64, |h, &l| (h.rotate_left(23) ^ l).wrapping_mul(PRIME));
+    // 255 rows of 16 bytes per block: a u8 lane counts at most 255 full bytes and a u16
+    // lane sums at most 255 * 255
+    let (mut sum, mut full) = (0u64, 0usize);
+    for block in power.chunks(255 * 16) {
+        let mut sums = [0u16; 16];
+        let mut fulls = [0u8; 16];
+        let mut rows = block.chunks_exact(16);
+        for row in &mut rows {
+            for k in 0..16 {
+                sums[k] += row[k] as u16;
+                fulls[k] += (row[k] == 255) as u8;
+            }
+        }
+        sum += sums.iter().map(|&v| v as u64).sum::<u64>();
+        full += fulls.iter().map(|&v| v as usize).sum::<usize>();
+        for &b in rows.remainder() {
+            sum += b as u64;
+            full += (b == 255) as usize;
+        }
     }
     PowerStats {
-        fingerprint: h,
+        fingerprint,
         sum,
         full,
     }
-}
-
-/// The sum of the four 16-bit lanes of `lanes`.
-fn lane_sum(lanes: u64) -> u64 {
-    (lanes & 0xffff) + ((lanes >> 16) & 0xffff) + ((lanes >> 32) & 0xffff) + (lanes >> 48)
 }
 
 /// Counts the non-zero pixels of a masked image (too few returns to register below
@@ -477,8 +485,8 @@ mod tests {
     }
 
     #[test]
-    fn one_pass_power_stats_match_the_plain_sums() {
-        // lengths not a multiple of 8, runs of 255 and more than 128 words per lane flush
+    fn power_stats_match_the_plain_sums() {
+        // lengths not a multiple of the 32-byte block, runs of 255
         for (len, seed) in [(0usize, 1u64), (7, 2), (8, 3), (1029, 4), (200_001, 5)] {
             let mut x = seed;
             let power: Vec<u8> = (0..len)
@@ -496,10 +504,13 @@ mod tests {
             let s = power_stats(&power);
             assert_eq!(s.sum, power.iter().map(|&p| p as u64).sum::<u64>());
             assert_eq!(s.full, power.iter().filter(|&&p| p == 255).count());
-            let mut other = power.clone();
-            if let Some(p) = other.last_mut() {
-                *p ^= 1;
-                assert_ne!(power_stats(&other).fingerprint, s.fingerprint);
+            // one changed byte anywhere (each lane, the remainder) changes the fingerprint
+            for at in [0, len / 3, len / 2 + 9, len.saturating_sub(1)] {
+                let mut other = power.clone();
+                if let Some(p) = other.get_mut(at) {
+                    *p ^= 1;
+                    assert_ne!(power_stats(&other).fingerprint, s.fingerprint, "{len} {at}");
+                }
             }
         }
         let full = vec![255u8; 4096];

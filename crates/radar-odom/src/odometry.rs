@@ -386,8 +386,16 @@ impl DenseOdometry {
     /// match is redone with the wide search (see [`crate::health`]).
     /// On error the previous scan stays the reference.
     pub fn process(&mut self, scan: &PolarScan) -> Result<Option<RelativePose>, OdomError> {
-        let scan_health = self.scan_check.check(&self.config.health, scan);
-        self.prepare(scan)?;
+        // the scan checks read every power byte once: beside the Cartesian conversion,
+        // not before it (they cost 5 % of a frame on one core)
+        let mut scan_check = std::mem::take(&mut self.scan_check);
+        let health_config = self.config.health.clone();
+        let (scan_health, prepared) = rayon::join(
+            || scan_check.check(&health_config, scan),
+            || self.prepare(scan),
+        );
+        self.scan_check = scan_check;
+        prepared?;
         let scan_health = scan_health.or_else(|| self.returns_check());
         let stamp = Stamp {
             first: scan.first_timestamp(),
