@@ -389,7 +389,7 @@ impl DenseOdometry {
         // the scan checks read every power byte once: beside the Cartesian conversion,
         // not before it (they cost 5 % of a frame on one core)
         let mut scan_check = std::mem::take(&mut self.scan_check);
-        let health_config = self.config.health.clone();
+        let health_config = self.config.health;
         let (scan_health, prepared) = rayon::join(
             || scan_check.check(&health_config, scan),
             || self.prepare(scan),
