@@ -4,7 +4,7 @@
 #                                               the dependencies in target/ are reused)
 #   scripts/install-python-package.sh --release release profile (what `pip install ./python` does)
 # Anyone else: `pip install ./python` (a Rust toolchain is needed); wheels:
-# `maturin build --release -m python/pyproject.toml`.
+# `(cd python && maturin build --release)`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup-python.sh >/dev/null

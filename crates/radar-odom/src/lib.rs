@@ -16,6 +16,7 @@
 
 pub mod calibration;
 mod cartesian;
+pub mod co_moving;
 mod disk;
 pub mod error;
 mod fft2;
@@ -36,6 +37,7 @@ pub mod window;
 pub use calibration::{
     calibrate_beta_cov, mahalanobis_squared, BetaGrid, CalibrationFrame, CalibrationReport,
 };
+pub use co_moving::CoMovingConfig;
 pub use error::OdomError;
 pub use health::{FrameHealth, HealthConfig, HealthReason, Verdict};
 pub use keyframe::{KeyframeConfig, KeyframeMatch};

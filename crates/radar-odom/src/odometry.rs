@@ -9,6 +9,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::cartesian::PolarToCartesian;
+use crate::co_moving::{CoMovingConfig, CoMovingMask};
 use crate::error::OdomError;
 use crate::fourier_mellin::FourierMellin;
 use crate::health::{FrameHealth, HealthConfig, HealthReason, ScanCheck};
@@ -61,6 +62,10 @@ pub struct DenseOdometryConfig {
     /// fusion of the matches is the step (see [`crate::window`]: less noise per step on the
     /// real tiny scans, no gain in traffic on the held-out drives, twice the matching cost).
     pub window: WindowConfig,
+    /// Co-moving return mask (TOML section `[co_moving]`, default off): with keyframes on,
+    /// returns that kept their place in the sensor frame since the keyframe while the motion
+    /// prior moved at least 3 m are dropped before matching (see [`crate::co_moving`]).
+    pub co_moving: CoMovingConfig,
 }
 
 impl Default for DenseOdometryConfig {
@@ -75,6 +80,7 @@ impl Default for DenseOdometryConfig {
             health: HealthConfig::default(),
             local_map: LocalMapConfig::default(),
             window: WindowConfig::default(),
+            co_moving: CoMovingConfig::default(),
         }
     }
 }
@@ -99,6 +105,7 @@ impl DenseOdometryConfig {
         self.health.validate()?;
         self.local_map.validate()?;
         self.window.validate()?;
+        self.co_moving.validate()?;
         if !(self.min_range_m.is_finite() && self.min_range_m >= 0.0) {
             return Err(OdomError::Config(format!(
                 "min_range_m = {} must be >= 0",
@@ -165,6 +172,8 @@ pub struct DenseOdometry {
     local_map: Option<LocalMap>,
     /// Sliding-window fusion: the previous scan's and the older keyframe's spectra.
     window: Option<WindowTrack>,
+    /// Co-moving return mask: the keyframe's image.
+    co_moving: Option<CoMovingMask>,
 }
 
 impl DenseOdometry {
@@ -242,6 +251,10 @@ impl DenseOdometry {
                 .enabled
                 .then(|| LocalMap::new(config.local_map, config.matcher.resolution_m)),
             window: config.window.enabled.then(WindowTrack::default),
+            co_moving: config
+                .co_moving
+                .enabled
+                .then(|| CoMovingMask::new(config.co_moving, config.matcher.resolution_m)),
             config,
         })
     }
@@ -409,6 +422,7 @@ impl DenseOdometry {
                 self.matcher.set_reference(&self.image)?;
                 self.previous_image.assign(&self.image);
                 self.keyframe.restart();
+                self.co_moving_keyframe();
                 if let Some(m) = self.local_map.as_mut() {
                     m.push(&self.image, None);
                 }
@@ -503,6 +517,9 @@ impl DenseOdometry {
     fn match_keyframe(&mut self, step: Option<&Pose2>) -> Result<MatchResult, OdomError> {
         let cfg = self.config.keyframe;
         let prior = self.keyframe.prior(step);
+        if let (Some(mask), Some(p)) = (self.co_moving.as_ref(), prior.as_ref()) {
+            mask.apply(&mut self.image, p);
+        }
         let previous_in_keyframe = self.keyframe.previous_in_keyframe();
         // the window's extra matches first: the volume stays the keyframe match's
         let extra = match self.window.as_mut() {
@@ -605,7 +622,15 @@ impl DenseOdometry {
     /// Makes scan k the keyframe: the matcher's reference becomes its image, or, with the
     /// local map on, its image fused with the earlier keyframes (`T_{kf,k}` = `in_keyframe`;
     /// `None` after a failed keyframe match restarts the map).
+    /// Scan k's image is the new keyframe of the co-moving mask.
+    fn co_moving_keyframe(&mut self) {
+        if let Some(mask) = self.co_moving.as_mut() {
+            mask.set_keyframe(&self.image);
+        }
+    }
+
     fn promote_keyframe(&mut self, in_keyframe: Option<&Pose2>) -> Result<(), OdomError> {
+        self.co_moving_keyframe();
         match self.local_map.as_mut() {
             None => {
                 self.matcher.promote_later();

@@ -201,6 +201,7 @@ impl DenseOdometry {
         self.last_keyframe_match = None;
         self.matcher.set_reference(&self.image)?;
         self.previous_image.assign(&self.image);
+        self.co_moving_keyframe();
         Ok(())
     }
 
