@@ -10,7 +10,7 @@ import os
 
 import pytest
 
-from conftest import _missing
+from pytest_fixtures import missing
 
 RUN_FILES = ["odometry.csv", "poses.csv", "poses_kitti.txt", "poses_tum.txt",
              "loop_closures.csv", "run.mcap", "trajectory.png"]
@@ -21,7 +21,7 @@ def ray():
     try:
         import ray
     except ImportError:
-        _missing("the ray package (pip install ray)")
+        missing("the ray package (pip install ray)")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield ray
     ray.shutdown()

@@ -1,13 +1,8 @@
 """Shared fixtures: the real Oxford tiny sample and the radar-slam binary.
-
-The real data is found at $RADAR_SLAM_OXFORD/tiny or ../shared/data/oxford/tiny beside the
-repository; the binary at $RADAR_SLAM_BIN or target/debug/radar-slam. Without them the tests
-that need them are skipped, except under CI (CI=true) or RADAR_SLAM_REQUIRE_REAL_DATA=1,
-where a missing input fails.
+(`tiny` and `radar_slam_bin` from scripts/pytest_fixtures.py, shared with python/tests).
 """
 
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -21,36 +16,8 @@ os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 REPO = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
-
-
-def _required():
-    return os.environ.get("CI") == "true" or os.environ.get("RADAR_SLAM_REQUIRE_REAL_DATA") == "1"
-
-
-def _missing(what):
-    if _required():
-        pytest.fail(f"{what} is required here (CI / RADAR_SLAM_REQUIRE_REAL_DATA)")
-    pytest.skip(f"{what} not found")
-
-
-@pytest.fixture(scope="session")
-def tiny():
-    base = os.environ.get("RADAR_SLAM_OXFORD") or os.path.join(REPO, "..", "shared", "data", "oxford")
-    path = os.path.join(base, "tiny")
-    if not os.path.isdir(os.path.join(path, "radar")):
-        _missing(f"the real Oxford tiny sample ({path})")
-    return os.path.abspath(path)
-
-
-@pytest.fixture(scope="session")
-def radar_slam_bin():
-    path = os.environ.get("RADAR_SLAM_BIN") or os.path.join(REPO, "target", "debug", "radar-slam")
-    if not os.path.isfile(path):
-        found = shutil.which("radar-slam")
-        if not found:
-            _missing(f"the radar-slam binary ({path}; cargo build -p radar-slam-cli)")
-        path = found
-    return path
+sys.path.insert(0, os.path.join(REPO, "scripts"))
+from pytest_fixtures import missing, radar_slam_bin, tiny  # noqa: E402,F401  (fixtures)
 
 
 @pytest.fixture(scope="session")
