@@ -6,9 +6,10 @@
 //! several keyframes 2-6 m apart, a return fixed in the world lands on the same pixel in
 //! each of them, while a vehicle (moving through the world, or alongside at the ego speed)
 //! lands somewhere else in each and a shadow covers a different part of the world in each.
-//! The simulator's labels say that occlusion, not the moving returns themselves, is most of
-//! the traffic's damage: zeroing every moving return takes a 20-vehicle loop drive from
-//! 1.43 % only to 1.20 % (no traffic: 0.30 %).
+//! The simulator separates the two (README "Traffic robustness"): the moving returns make
+//! the forward motion underestimated, their shadows leave a yaw bias; on world v1 zeroing the
+//! moving returns took a 20-vehicle loop drive from 1.43 % only to 1.20 % (no traffic:
+//! 0.30 %), on v2 loops 1313 / 1515 from 5.1 / 6.0 % to 2.1 / 3.6 % (the rest: shadows).
 //!
 //! Fusion per pixel over the keyframes that see it ([`MapFusion`]): the mean (default: a
 //! return seen by one keyframe of three keeps a third of its value, a wall hidden from one
