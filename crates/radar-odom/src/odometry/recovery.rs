@@ -162,8 +162,13 @@ impl DenseOdometry {
                     || sigma_m > h.lost_sigma_m
                 {
                     // farther than any vehicle moves in the time, or a match the images
-                    // hardly support (a kidnap): where scan k is relative to k-1 is unknown
+                    // hardly support (a kidnap, or a false match): where scan k is
+                    // relative to k-1 is unknown. The step is the prediction, as for any
+                    // implausible step (a vehicle does not jump, and an odometry-only user
+                    // summing steps must not get a false 30 m one), with the covariance of
+                    // a lost track that lets a loop closure re-localise a real teleport
                     let lost = MatchResult {
+                        pose: prior.unwrap_or_else(Pose2::identity),
                         covariance: self.prediction_covariance(false),
                         ..w
                     };
