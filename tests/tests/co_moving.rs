@@ -1,7 +1,8 @@
-//! The co-moving return mask on a simulated drive with heavy traffic (40 s procedural loop,
-//! 20 moving vehicles, seed 2121): without it the forward motion is underestimated (vehicles
-//! moving with us pull the correlation towards zero relative motion); with it that bias
-//! shrinks to less than half and the per-frame forward error with it.
+//! The traffic defences on a simulated drive with heavy traffic (40 s procedural loop, 20
+//! moving vehicles, seed 2121): with the near field kept (returns from 2 m, the old
+//! default) the forward motion is underestimated (vehicles moving with us pull the
+//! correlation towards zero relative motion); the default near-field cut (6 m) halves that
+//! bias, and the co-moving return mask on top of it shrinks it further.
 
 use std::collections::HashMap;
 
@@ -48,18 +49,30 @@ fn co_moving_mask_removes_most_of_the_forward_bias_in_heavy_traffic() {
     })
     .expect("simulator");
     let scans = sim.scans_parallel(0..sim.len());
+    // the near field to 2 m and no slant projection: the defaults before the traffic work
+    let near = DenseOdometryConfig {
+        min_range_m: 2.0,
+        slant_height_m: 0.0,
+        ..DenseOdometryConfig::default()
+    };
+    let (near_bias, near_rms) = forward_error(&scans, &sim, near);
     let (bias, rms) = forward_error(&scans, &sim, DenseOdometryConfig::default());
     let mut config = DenseOdometryConfig::default();
     config.co_moving.enabled = true;
     let (masked_bias, masked_rms) = forward_error(&scans, &sim, config);
     println!(
-        "forward error per frame: default bias {bias:+.3} m, rms {rms:.3} m; \
-         co-moving mask bias {masked_bias:+.3} m, rms {masked_rms:.3} m"
+        "forward error per frame: near field kept bias {near_bias:+.3} m, rms {near_rms:.3} m; \
+         default bias {bias:+.3} m, rms {rms:.3} m; co-moving mask bias {masked_bias:+.3} m, \
+         rms {masked_rms:.3} m"
     );
-    assert!(bias < -0.1, "the drive shows the traffic's bias: {bias}");
+    // the traffic's bias is there with the near field kept, the default's near-field cut
+    // removes most of it, and the mask on top removes more
     assert!(
-        masked_bias.abs() < 0.5 * bias.abs(),
-        "{masked_bias} vs {bias}"
+        near_bias < -0.1,
+        "the drive shows the traffic's bias: {near_bias}"
     );
-    assert!(masked_rms < 0.7 * rms, "{masked_rms} vs {rms}");
+    assert!(bias.abs() < 0.5 * near_bias.abs(), "{bias} vs {near_bias}");
+    assert!(rms < 0.7 * near_rms, "{rms} vs {near_rms}");
+    assert!(masked_bias.abs() < bias.abs(), "{masked_bias} vs {bias}");
+    assert!(masked_rms < rms, "{masked_rms} vs {rms}");
 }

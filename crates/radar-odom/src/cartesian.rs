@@ -54,6 +54,7 @@ impl PolarToCartesian {
         scan: &PolarScan,
         resolution_m: f64,
         width: usize,
+        slant_height_m: f64,
     ) -> Result<Self, OdomError> {
         let rows = scan.rows();
         if rows < 2 || scan.bins == 0 {
@@ -88,7 +89,8 @@ impl PolarToCartesian {
                 }
                 let x = (c - i as f64) * resolution_m;
                 let y = (j as f64 - c) * resolution_m;
-                let range = (x * x + y * y).sqrt();
+                // the slant range a reflector at this ground position is seen at
+                let range = (x * x + y * y + slant_height_m * slant_height_m).sqrt();
                 let mut ang = y.atan2(x);
                 if ang < 0.0 {
                     ang += std::f64::consts::TAU;

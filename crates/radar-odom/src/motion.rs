@@ -219,6 +219,9 @@ pub struct MotionCompensatedGrid {
     node_spacing_px: usize,
     /// Scratch for the coarse grid of exactly located pixels (reused across scans).
     nodes: std::sync::Mutex<Vec<(f64, f64)>>,
+    /// Square of the reflectors' height above the sensor for the slant-range projection,
+    /// m^2 (0: ranges are ground ranges, the SDK's conversion).
+    slant_height2: f64,
 }
 
 impl Clone for MotionCompensatedGrid {
@@ -229,6 +232,7 @@ impl Clone for MotionCompensatedGrid {
             config: self.config,
             node_spacing_px: self.node_spacing_px,
             nodes: std::sync::Mutex::new(Vec::new()),
+            slant_height2: self.slant_height2,
         }
     }
 }
@@ -342,7 +346,17 @@ impl MotionCompensatedGrid {
             config,
             node_spacing_px: 4,
             nodes: std::sync::Mutex::new(Vec::new()),
+            slant_height2: 0.0,
         })
+    }
+
+    /// The same converter, placing a return at slant range `s` at ground range
+    /// `sqrt(s^2 - h^2)` (`h` = `height_m`, the reflectors' typical height relative to the
+    /// sensor; see `DenseOdometryConfig::slant_height_m`). A pixel at ground range `r`
+    /// samples the polar data at `sqrt(r^2 + h^2)`.
+    pub fn with_slant_height(mut self, height_m: f64) -> Self {
+        self.slant_height2 = height_m * height_m;
+        self
     }
 
     /// The Cartesian configuration.
@@ -410,6 +424,7 @@ impl MotionCompensatedGrid {
         // where each pixel samples the polar data, (range, fractional row): exact on a
         // coarse grid of nodes, bilinear in between (the map is smooth there; 1/16 of the
         // searches); near the sensor and across the azimuth seam every pixel is exact
+        let h2 = self.slant_height2;
         let locate = |i: f64, j: f64| {
             let q = ((c - i) * res, (j - c) * res);
             let q_angle = q.1.atan2(q.0);
@@ -420,7 +435,7 @@ impl MotionCompensatedGrid {
                 p = timing.to_row_frame(timing.row_of(angle), q);
                 angle = q_angle + angle_between(q, p);
             }
-            ((p.0 * p.0 + p.1 * p.1).sqrt(), timing.row_of(angle))
+            ((p.0 * p.0 + p.1 * p.1 + h2).sqrt(), timing.row_of(angle))
         };
         // not moving: the plain polar map, every pixel exact (the SDK's conversion)
         let k = if moving { self.node_spacing_px } else { 1 };

@@ -33,9 +33,34 @@ pub struct DenseOdometryConfig {
     pub matcher: MatcherConfig,
     /// Mask applied before matching (default `classical`, 40 strongest bins per azimuth).
     pub mask: MaskConfig,
-    /// Returns nearer than this are dropped (vehicle body, antenna near field), metres
-    /// (default 2.0).
+    /// Returns nearer than this are dropped (vehicle body, antenna near field, and the
+    /// vehicles in the next lanes), metres (default 6.0). Why 6 and not 2: a car alongside
+    /// or a queue moving with the ego vehicle is the strongest thing within a few metres and
+    /// drags the match towards zero motion, while the static world that anchors it is
+    /// farther. Measured on 100 s simulated drives (release, drift %, 2 m -> 6 m): at 20
+    /// vehicles 5.12 -> 2.64, 6.01 -> 3.77, 4.09 -> 3.13, 1.93 -> 1.22, 2.43 -> 2.03, 0.33
+    /// -> 0.33 and on drives never looked at before choosing 2.03 -> 1.82, 1.12 -> 0.88,
+    /// 3.39 -> 2.33 (one worse: 9.23 -> 10.38 on a route with a standing queue); at 0 and 4
+    /// vehicles between -0.15 and +0.01 points on all 16 drives; the real tiny pairs
+    /// median / max 0.088 / 0.176 -> 0.092 / 0.158 m. 4 m changes nothing (the simulator's sensor sees nothing nearer
+    /// than 4.5 m), 8 m is no better overall (README "Traffic robustness").
     pub min_range_m: f64,
+    /// Height of the reflectors relative to the sensor for the slant-range projection,
+    /// metres (default 2.5; 0: polar ranges are taken as ground ranges, as the SDK's
+    /// Cartesian conversion does). A spinning radar measures slant range: a facade, a
+    /// parked car or a tree `h` above or below the antenna at ground distance `r` appears
+    /// at `sqrt(r^2 + h^2)`, pushed outwards by about `h^2 / 2r` (0.6 m at 5 m for h = 2.5
+    /// m), and a range tail behind each return pushes the same way. Both scans of a match
+    /// are pushed alike, but where the structure is lopsided the push reads as a yaw: on a
+    /// simulated drive without traffic with one 90 degree sector blanked in every scan
+    /// (what a bus alongside does) the yaw bias is -0.021 deg per frame on the left and
+    /// +0.021 on the right (1.9 % drift); shifting every range in by 5 / 10 bins takes it
+    /// to -0.015 / -0.008, the projection with h = 3.5 m to -0.002 / -0.007 (0.33 / 0.76 %).
+    /// This is most of the yaw bias traffic causes through the structure it hides. 2.5 m,
+    /// not the 3.5 m that cancels the sector test best, because it is better than 0 on 25
+    /// of 26 simulated drives at 0-20 vehicles while 3.5 m loses on some (README "Traffic
+    /// robustness"); the real tiny pairs median / max 0.092 / 0.158 -> 0.086 / 0.168 m.
+    pub slant_height_m: f64,
     /// Centre the fast mode's yaw window on the previous yaw rate (constant velocity);
     /// default true. Does not bias the estimate.
     pub constant_velocity_prior: bool,
@@ -73,7 +98,8 @@ impl Default for DenseOdometryConfig {
         Self {
             matcher: MatcherConfig::default(),
             mask: MaskConfig::default(),
-            min_range_m: 2.0,
+            min_range_m: 6.0,
+            slant_height_m: 2.5,
             constant_velocity_prior: true,
             motion_compensation: Some(MotionCompensationConfig::default()),
             keyframe: KeyframeConfig::default(),
@@ -106,6 +132,12 @@ impl DenseOdometryConfig {
         self.local_map.validate()?;
         self.window.validate()?;
         self.co_moving.validate()?;
+        if !(self.slant_height_m.is_finite() && self.slant_height_m.abs() < 20.0) {
+            return Err(OdomError::Config(format!(
+                "slant_height_m = {} must be within +-20 m",
+                self.slant_height_m
+            )));
+        }
         if !(self.min_range_m.is_finite() && self.min_range_m >= 0.0) {
             return Err(OdomError::Config(format!(
                 "min_range_m = {} must be >= 0",
@@ -214,7 +246,8 @@ impl DenseOdometry {
                     },
                     mc,
                 )
-                .map_err(|e| OdomError::Config(e.to_string()))?,
+                .map_err(|e| OdomError::Config(e.to_string()))?
+                .with_slant_height(config.slant_height_m),
             ),
             _ => None,
         };
@@ -325,7 +358,7 @@ impl DenseOdometry {
         let res = self.config.matcher.resolution_m;
         let w = self.matcher.width_px();
         if !self.grid.as_ref().is_some_and(|g| g.fits(scan)) {
-            let g = PolarToCartesian::for_scan(scan, res, w)?;
+            let g = PolarToCartesian::for_scan(scan, res, w, self.config.slant_height_m)?;
             self.polar = vec![0.0; g.rows() * g.used_bins()];
             self.grid = Some(g);
         }
