@@ -11,12 +11,14 @@
 
 use nalgebra::Matrix3;
 use radar_io::{PolarScan, Pose2, TimestampUs};
-use radar_slam::uncertainty::{compose_with_covariance, information_from_covariance};
+use radar_slam::uncertainty::{compose_with_covariance, information_from_covariance, symmetrise};
 use radar_slam::{KeypointPlaces, PlaceRecognition, PlaceRecognitionConfig, SlamResult, Update};
 
 use serde::Serialize;
 
 use crate::error::{MapError, Result};
+use crate::localise::{MapClosure, MapPose};
+use crate::optimise::{OptimiseConfig, OptimiseReport};
 use crate::store::{EdgeKind, Keyframe, Map, MapEdge, Session};
 
 /// Smallest covariance eigenvalue when edge covariances become information (m^2, rad^2).
@@ -232,8 +234,65 @@ pub struct MergeReport {
     pub added: usize,
     /// Its keyframes left out because the map already had one there.
     pub thinned: usize,
-    /// Inter-session edges added.
+    /// Inter-session edges added (direct closures of kept keyframes, and edges through the
+    /// closures of left-out ones).
     pub inter_session_edges: usize,
+    /// The re-optimisation of the merged graph (`None` when [`MergeConfig::reoptimise`] is
+    /// off).
+    pub optimisation: Option<OptimiseReport>,
+}
+
+/// How [`Map::merge_session`] merges a session (`--update-map`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MergeConfig {
+    /// A new keyframe this close to a keyframe of an earlier session, metres, ... Default 2.0.
+    pub thin_radius_m: f64,
+    /// ... and within this yaw, degrees, adds nothing and is left out. Default 20.0.
+    pub thin_yaw_deg: f64,
+    /// Re-optimise the merged multi-session graph with these settings (`None`: keep the
+    /// old keyframes where they are and the new ones at their localised poses). Default on.
+    pub reoptimise: Option<OptimiseConfig>,
+}
+
+impl Default for MergeConfig {
+    fn default() -> Self {
+        MergeConfig {
+            thin_radius_m: 2.0,
+            thin_yaw_deg: 20.0,
+            reoptimise: Some(OptimiseConfig::default()),
+        }
+    }
+}
+
+impl MergeConfig {
+    /// Checks value ranges, naming the field.
+    pub fn validate(&self) -> Result<()> {
+        for (k, v) in [
+            ("thin_radius_m", self.thin_radius_m),
+            ("thin_yaw_deg", self.thin_yaw_deg),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(MapError::Invalid(format!(
+                    "merge.{k} must be >= 0, got {v}"
+                )));
+            }
+        }
+        if let Some(o) = &self.reoptimise {
+            o.validate()?;
+        }
+        Ok(())
+    }
+}
+
+/// `T_b_a = T_a_b^-1` with first-order propagation of the (x, y, yaw) covariance (the
+/// parameter convention of [`compose_with_covariance`]).
+pub(crate) fn inverse_with_covariance(a_b: &Pose2, cov: &Matrix3<f64>) -> (Pose2, Matrix3<f64>) {
+    let inv = a_b.inverse();
+    let (c, s) = (a_b.rotation.cos_angle(), a_b.rotation.sin_angle());
+    let t = inv.translation.vector;
+    // t' = -R^T t, yaw' = -yaw
+    let j = Matrix3::new(-c, -s, t.y, s, -c, -t.x, 0.0, 0.0, -1.0);
+    (inv, symmetrise(&(j * cov * j.transpose())))
 }
 
 /// A verified registration of a new session's keyframe against a map keyframe.
@@ -253,18 +312,23 @@ impl Map {
     /// Adds a session localised against this map: each keyframe at its localised map pose
     /// (`map_poses[i]`; `None` = carried from the nearest localised one by the session's own
     /// poses), inter-session edges from `closures`, and thinning: a new keyframe within
-    /// `thin_radius_m` and `thin_yaw_deg` of a keyframe of an earlier session adds nothing
-    /// and is left out (its neighbours are joined by their chained odometry), so the map grows
-    /// with the area covered, not with the number of drives. The graph is not re-optimised
-    /// here.
+    /// `config.thin_radius_m` and `config.thin_yaw_deg` of a keyframe of an earlier session
+    /// adds nothing and is left out, so the map grows with the area covered, not with the
+    /// number of drives. What the left-out keyframes measured is kept as edges: consecutive
+    /// anchors (kept keyframes, and the map keyframes that left-out keyframes registered
+    /// against) are joined by the session's chained odometry. With `config.reoptimise` the
+    /// whole multi-session graph is then re-optimised ([`Map::optimise`]) and every
+    /// keyframe's pose rewritten from the solution; nothing is saved here (save the map once
+    /// afterwards: one transaction).
     pub fn merge_session(
         &mut self,
         data: SessionData,
         map_poses: &[Option<Pose2>],
         closures: &[InterSessionClosure],
-        thin_radius_m: f64,
-        thin_yaw_deg: f64,
+        config: &MergeConfig,
     ) -> Result<MergeReport> {
+        config.validate()?;
+        let (thin_radius_m, thin_yaw_deg) = (config.thin_radius_m, config.thin_yaw_deg);
         let n = data.keyframes.len();
         if map_poses.len() != n {
             return Err(MapError::Invalid(format!(
@@ -317,35 +381,73 @@ impl Map {
                 });
             }
         }
-        // odometry edges between consecutive kept keyframes, chained over the left-out ones
-        let odometry: Vec<&MapEdge> = data
-            .edges
-            .iter()
-            .filter(|e| e.kind == EdgeKind::Odometry)
+        // The session's constraints survive thinning: walking the session in order, every
+        // kept keyframe and every left-out keyframe with a closure to the map is an anchor
+        // (the kept node itself, or the map keyframe it registered against), and consecutive
+        // anchors are joined by the session's chained odometry between them. Kept -> kept is
+        // plain odometry; an edge through a closure is inter-session (it carries this
+        // session's view of the map's geometry into the graph even when every keyframe of a
+        // re-traversal is thinned).
+        let odometry: Vec<Option<&MapEdge>> = (0..n)
+            .map(|i| {
+                data.edges
+                    .iter()
+                    .find(|e| e.kind == EdgeKind::Odometry && e.target as usize == i)
+            })
             .collect();
-        let mut from: Option<(u32, Pose2, Matrix3<f64>)> = None;
-        for (i, kept) in new_id.iter().enumerate() {
-            if let Some((src, pose, cov)) = from.as_mut() {
-                if let Some(e) = odometry.iter().find(|e| e.target as usize == i) {
-                    let c = e
-                        .information
-                        .try_inverse()
-                        .unwrap_or_else(|| Matrix3::from_diagonal_element(1.0));
-                    (*pose, *cov) = compose_with_covariance(pose, cov, &e.measurement, &c);
-                }
-                if let Some(id) = *kept {
+        let mut first_closure: Vec<Option<&InterSessionClosure>> = vec![None; n];
+        for c in closures {
+            if c.session_keyframe < n
+                && (c.map_keyframe as usize) < old
+                && first_closure[c.session_keyframe].is_none()
+            {
+                first_closure[c.session_keyframe] = Some(c);
+            }
+        }
+        let mut derived = 0;
+        // previous anchor: (node, T_node_keyframe, its covariance, whether a kept keyframe)
+        let mut prev: Option<(u32, Pose2, Matrix3<f64>, bool)> = None;
+        let (mut chain, mut chain_cov) = (Pose2::identity(), Matrix3::zeros());
+        for i in 0..n {
+            if let Some(e) = odometry[i] {
+                let c = e
+                    .information
+                    .try_inverse()
+                    .unwrap_or_else(|| Matrix3::from_diagonal_element(1.0));
+                (chain, chain_cov) =
+                    compose_with_covariance(&chain, &chain_cov, &e.measurement, &c);
+            }
+            let here = match (new_id[i], first_closure[i]) {
+                (Some(id), _) => Some((id, Pose2::identity(), Matrix3::zeros(), true)),
+                (None, Some(c)) => Some((c.map_keyframe, c.pose, c.covariance, false)),
+                (None, None) => None,
+            };
+            let Some((node, t_node_i, cov_node_i, kept)) = here else {
+                continue;
+            };
+            if let Some((p, t_p_ip, cov_p, p_kept)) = prev {
+                if p != node {
+                    // T_p_node = T_p_ip * T_ip_i * T_node_i^-1
+                    let (a, ca) = compose_with_covariance(&t_p_ip, &cov_p, &chain, &chain_cov);
+                    let (inv, cinv) = inverse_with_covariance(&t_node_i, &cov_node_i);
+                    let (m, cm) = compose_with_covariance(&a, &ca, &inv, &cinv);
+                    let kind = if p_kept && kept {
+                        EdgeKind::Odometry
+                    } else {
+                        derived += 1;
+                        EdgeKind::InterSession
+                    };
                     self.edges.push(MapEdge {
-                        kind: EdgeKind::Odometry,
-                        source: *src,
-                        target: id,
-                        measurement: *pose,
-                        information: information_from_covariance(cov, COVARIANCE_FLOOR),
+                        kind,
+                        source: p,
+                        target: node,
+                        measurement: m,
+                        information: information_from_covariance(&cm, COVARIANCE_FLOOR),
                     });
                 }
             }
-            if let Some(id) = *kept {
-                from = Some((id, Pose2::identity(), Matrix3::zeros()));
-            }
+            prev = Some((node, t_node_i, cov_node_i, kept));
+            (chain, chain_cov) = (Pose2::identity(), Matrix3::zeros());
         }
         for e in data
             .edges
@@ -376,11 +478,107 @@ impl Map {
             }
         }
         let added = new_id.iter().filter(|x| x.is_some()).count();
+        let optimisation = match &config.reoptimise {
+            Some(o) => Some(self.optimise(o)?),
+            None => None,
+        };
         Ok(MergeReport {
             session: sid,
             added,
             thinned: n - added,
-            inter_session_edges: inter,
+            inter_session_edges: inter + derived,
+            optimisation,
         })
+    }
+}
+
+/// Records a session localised against a map, for merging into it (`--update-map`): its
+/// keyframes (a [`SessionRecorder`] with the map's place recognition) and, for each one, the
+/// localised map pose and the map closure of its scan.
+pub struct SessionMerger {
+    recorder: SessionRecorder,
+    fixes: Vec<(Option<Pose2>, Option<MapClosure>)>,
+}
+
+impl SessionMerger {
+    /// A merger for a session localised against `map`.
+    pub fn new(map: &Map) -> Result<Self> {
+        Ok(SessionMerger {
+            recorder: SessionRecorder::new(&map.place_recognition)?,
+            fixes: Vec::new(),
+        })
+    }
+
+    /// Takes note of one processed scan, the pipeline's update and the localiser's answer
+    /// for it ([`crate::Localiser::process`]).
+    pub fn observe(&mut self, scan: &PolarScan, update: &Update, pose: &MapPose) -> Result<()> {
+        self.recorder.observe(scan, update)?;
+        if update.keyframe.is_some() {
+            self.fixes
+                .push((pose.pose.filter(|_| pose.localised), pose.closure));
+        }
+        Ok(())
+    }
+
+    /// Merges the finished session into `map` ([`Map::merge_session`] with `config`); `name`
+    /// and `source`: how the session is listed.
+    pub fn finish(
+        self,
+        result: &SlamResult,
+        name: &str,
+        source: &str,
+        map: &mut Map,
+        config: &MergeConfig,
+    ) -> Result<MergeReport> {
+        let data = self.recorder.finish(result, name, source)?;
+        let poses: Vec<Option<Pose2>> = self.fixes.iter().map(|f| f.0).collect();
+        let closures: Vec<InterSessionClosure> = self
+            .fixes
+            .iter()
+            .enumerate()
+            .filter_map(|(i, (_, c))| {
+                let c = c.as_ref()?;
+                let kf = map.keyframes.get(c.keyframe as usize)?;
+                // the closure's covariance is over T_map_scan: rotate its translation block
+                // into the map keyframe's frame for T_keyframe_scan
+                let r = kf.pose.rotation.to_rotation_matrix();
+                let mut rot = Matrix3::identity();
+                rot.fixed_view_mut::<2, 2>(0, 0).copy_from(r.matrix());
+                Some(InterSessionClosure {
+                    session_keyframe: i,
+                    map_keyframe: c.keyframe,
+                    pose: kf.pose.inverse() * c.pose,
+                    covariance: symmetrise(&(rot.transpose() * c.covariance * rot)),
+                })
+            })
+            .collect();
+        map.merge_session(data, &poses, &closures, config)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn inverse_covariance_matches_finite_differences() {
+        let p = Pose2::new(nalgebra::Vector2::new(3.0, -1.5), 0.7);
+        let cov = Matrix3::new(0.04, 0.01, 0.002, 0.01, 0.09, -0.003, 0.002, -0.003, 0.001);
+        let (inv, c) = inverse_with_covariance(&p, &cov);
+        assert!((inv * p).translation.vector.norm() < 1e-12);
+        // numerical Jacobian of (x, y, yaw) -> inverse's (x, y, yaw)
+        let v = |q: &Pose2| {
+            nalgebra::Vector3::new(q.translation.x, q.translation.y, q.rotation.angle())
+        };
+        let mut j = Matrix3::zeros();
+        let h = 1e-6;
+        for k in 0..3 {
+            let mut d = v(&p);
+            d[k] += h;
+            let q = Pose2::new(nalgebra::Vector2::new(d.x, d.y), d.z).inverse();
+            j.set_column(k, &((v(&q) - v(&inv)) / h));
+        }
+        let expected = j * cov * j.transpose();
+        assert!((expected - c).abs().max() < 1e-6, "{expected} vs {c}");
     }
 }

@@ -6,9 +6,13 @@
 //!   SQLite file with a versioned schema, saved atomically ([`Map::save`], [`Map::load`]).
 //! - [`SessionRecorder`] ([`build`]): watches a [`radar_slam::Slam`] run and turns its
 //!   keyframes, odometry and loop closures into [`SessionData`] for [`Map::add_session`].
+//! - [`Map::merge_session`] ([`build`], [`optimise`]): a localised session merged into the
+//!   map (thinning, inter-session edges) and the multi-session pose graph re-optimised.
 //! - [`Localiser`] ([`localise`]): from the first scan with no initial guess, place
 //!   recognition against the map's embeddings, verification at any rotation, false-fix
 //!   guards, then tracking with odometry and map closures: [`MapPose`] per scan.
+//! - [`MapSlam`] ([`session`]): the embeddable pipeline built with a prior map (map-frame
+//!   pose per scan; optionally merging the drive into the map at the end).
 //! - [`export`]: keyframe CSV and the map picture.
 //!
 //! Conventions (DESIGN.md sections 2 and 2c): x forward, y right, yaw positive = right turn;
@@ -22,12 +26,19 @@ mod error;
 pub mod evaluate;
 pub mod export;
 pub mod localise;
+pub mod optimise;
 pub mod session;
 pub mod store;
 
-pub use build::{InterSessionClosure, MergeReport, SessionData, SessionRecorder};
+pub use build::{
+    InterSessionClosure, MergeConfig, MergeReport, SessionData, SessionMerger, SessionRecorder,
+};
 pub use error::{MapError, Result};
 pub use evaluate::{evaluate, LocalisationMetrics};
 pub use localise::{LocalisationConfig, LocalisationStats, Localiser, MapClosure, MapPose};
-pub use session::{backfill, localise_session, map_session};
+pub use optimise::{OptimiseConfig, OptimiseReport};
+pub use session::{
+    backfill, localise_session, map_session, update_map, MapSlam, MapSlamResult, MapUpdate,
+    UpdatedMap,
+};
 pub use store::{EdgeKind, Keyframe, Map, MapEdge, MapSummary, Session, SCHEMA_VERSION};

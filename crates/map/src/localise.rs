@@ -249,6 +249,11 @@ impl Localiser {
         &self.map
     }
 
+    /// The map localised against, given back (e.g. to merge the session into it).
+    pub fn into_map(self) -> Map {
+        self.map
+    }
+
     /// Counters so far.
     pub fn stats(&self) -> &LocalisationStats {
         &self.stats

@@ -1,0 +1,168 @@
+//! Merging sessions (issue 16): a second short drive of the same world, localised against a
+//! one-session map and merged into it, with the multi-session pose graph re-optimised. The map
+//! was made on a busy day (traffic biases the odometry), the second drive on a quiet one;
+//! re-optimisation makes the merged graph consistent (its chi2 drops) and brings the map's
+//! keyframes closer to the simulator's world truth than the map alone or the merge without
+//! it. (With equal traffic on both days the gain is within the noise either way: measured in
+//! the README.)
+
+use std::collections::HashMap;
+
+use radar_io::{PolarScan, Pose2, TimestampUs};
+use radar_map::{LocalisationConfig, Map, MergeConfig, OptimiseConfig};
+use radar_sim::{SimConfig, Simulator, TraversalConfig};
+use radar_slam::SlamConfig;
+
+const WORLD: u64 = 2024;
+
+fn traversal(seed: u64, seconds: f64, offset_m: f64, reverse: bool, traffic: f64) -> Simulator {
+    Simulator::new(SimConfig {
+        traversal: TraversalConfig {
+            world_seed: Some(WORLD),
+            start_offset_m: offset_m,
+            reverse,
+            ..TraversalConfig::default()
+        },
+        ..SimConfig::quick(seconds, seed, traffic)
+    })
+    .unwrap()
+}
+
+fn scans(sim: &Simulator) -> impl Iterator<Item = radar_map::Result<PolarScan>> + '_ {
+    sim.iter().map(|s| Ok(s.scan))
+}
+
+fn truth(sims: &[&Simulator]) -> HashMap<TimestampUs, Pose2> {
+    sims.iter()
+        .flat_map(|sim| (0..sim.len()).map(|k| (sim.scan_times(k).0, sim.scan_pose(k))))
+        .collect()
+}
+
+/// Position errors of the map's keyframes against the world truth (map frame = `t_world_map`).
+fn keyframe_errors(
+    map: &Map,
+    truth: &HashMap<TimestampUs, Pose2>,
+    t_world_map: &Pose2,
+) -> Vec<f64> {
+    map.keyframes
+        .iter()
+        .map(|k| {
+            let t = t_world_map.inverse() * truth[&k.radar_timestamp];
+            (k.pose.translation.vector - t.translation.vector).norm()
+        })
+        .collect()
+}
+
+/// Position errors after the best rigid 2D alignment of the keyframes onto the truth (the map's
+/// shape, without the gauge of its first keyframe).
+fn aligned_errors(map: &Map, truth: &HashMap<TimestampUs, Pose2>) -> Vec<f64> {
+    let est: Vec<nalgebra::Vector2<f64>> = map
+        .keyframes
+        .iter()
+        .map(|k| k.pose.translation.vector)
+        .collect();
+    let gt: Vec<nalgebra::Vector2<f64>> = map
+        .keyframes
+        .iter()
+        .map(|k| truth[&k.radar_timestamp].translation.vector)
+        .collect();
+    let n = est.len() as f64;
+    let ce = est.iter().sum::<nalgebra::Vector2<f64>>() / n;
+    let cg = gt.iter().sum::<nalgebra::Vector2<f64>>() / n;
+    let (mut sxx, mut sxy) = (0.0, 0.0);
+    for (e, g) in est.iter().zip(&gt) {
+        let (a, b) = (e - ce, g - cg);
+        sxx += a.x * b.x + a.y * b.y;
+        sxy += a.x * b.y - a.y * b.x;
+    }
+    let r = nalgebra::Rotation2::new(sxy.atan2(sxx));
+    est.iter()
+        .zip(&gt)
+        .map(|(e, g)| (r * (e - ce) - (g - cg)).norm())
+        .collect()
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+#[test]
+fn reoptimising_merged_sessions_reduces_the_error_against_the_world() {
+    let config = SlamConfig::default();
+    // mapped on a busy day: 12 vehicles bias the odometry (DESIGN 2b: returns of moving
+    // traffic pull the registration), so the map is bent
+    let day1 = traversal(1, 20.0, 0.0, false, 12.0);
+    let (session, _) = radar_map::map_session(scans(&day1), &config, "day1", "simulated").unwrap();
+    let mut map = Map::new(config.place_recognition.clone());
+    map.add_session(session, &Pose2::identity()).unwrap();
+    let t_world_map = day1.scan_pose(0);
+    // a quiet day over the same stretch: its odometry is the better one
+    let day2 = traversal(3, 20.0, 5.0, false, 1.0);
+    let gt = truth(&[&day1, &day2]);
+    let one_session = keyframe_errors(&map, &gt, &t_world_map);
+    let merged = radar_map::update_map(
+        scans(&day2),
+        &config,
+        map,
+        &LocalisationConfig::default(),
+        &MergeConfig {
+            reoptimise: None,
+            ..MergeConfig::default()
+        },
+        "day2",
+        "simulated",
+    )
+    .unwrap();
+    eprintln!("{:?}\n{:?}", merged.stats, merged.report);
+    assert!(
+        merged.report.inter_session_edges >= 5,
+        "{:?}",
+        merged.report
+    );
+    let before = merged.map.clone();
+    let mut after = merged.map;
+    let report = after.optimise(&OptimiseConfig::default()).unwrap();
+    eprintln!("{report:?}");
+    assert_eq!(
+        after.keyframes[0].pose, before.keyframes[0].pose,
+        "the map frame moved"
+    );
+    let e_before = keyframe_errors(&before, &gt, &t_world_map);
+    let e_after = keyframe_errors(&after, &gt, &t_world_map);
+    let n1 = one_session.len();
+    let day1_only = |m: &Map| {
+        let mut m = m.clone();
+        m.keyframes.truncate(n1);
+        m
+    };
+    let (shape_one, shape_before, shape_after) = (
+        mean(&aligned_errors(&day1_only(&before), &gt)),
+        mean(&aligned_errors(&before, &gt)),
+        mean(&aligned_errors(&after, &gt)),
+    );
+    eprintln!(
+        "mean keyframe error vs world (map frame / best-aligned): one session {:.3} / {shape_one:.3} m; \
+         merged {:.3} / {shape_before:.3} m; re-optimised {:.3} / {shape_after:.3} m \
+         (day-1 keyframes {:.3} m)",
+        mean(&one_session),
+        mean(&e_before),
+        mean(&e_after),
+        mean(&e_after[..n1]),
+    );
+    // the merged graph is consistent after, not before
+    assert!(report.final_chi2 < 0.6 * report.initial_chi2, "{report:?}");
+    assert_eq!(report.rejected, 0, "{report:?}");
+    // and closer to the world: the day-1 keyframes (moved by the quiet day's odometry) and
+    // the map's shape as a whole
+    assert!(
+        mean(&e_after[..n1]) < 0.85 * mean(&one_session),
+        "day-1 keyframes {:.3} m after, {:.3} m before",
+        mean(&e_after[..n1]),
+        mean(&one_session)
+    );
+    assert!(
+        shape_after < 0.85 * shape_before && shape_after < 0.85 * shape_one,
+        "shape {shape_after:.3} m after, {shape_before:.3} m before"
+    );
+    assert!(mean(&e_after) < mean(&e_before));
+}
