@@ -64,6 +64,13 @@ fn save_localise_merge_info_and_export_a_map() {
     assert!(k1 > 10, "{first}");
     assert_eq!(first["sessions"].as_array().unwrap().len(), 1);
     let out2 = tmp.path().join("out2");
+    // a vehicle listening to the map-frame poses while the second day runs (--publish)
+    let service = format!("radar-slam-test-map-publish-{}", std::process::id());
+    let listener = Command::new(env!("CARGO_BIN_EXE_radar-slam"))
+        .args(["listen", &service, "--json", "--timeout", "60"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
     let run2 = radar_slam(&[
         "run",
         b.to_str().unwrap(),
@@ -73,7 +80,17 @@ fn save_localise_merge_info_and_export_a_map() {
         "--map",
         m,
         "--update-map",
+        "--publish",
+        &service,
     ]);
+    let received = listener.wait_with_output().unwrap();
+    let rows: Vec<serde_json::Value> = String::from_utf8(received.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let localised: Vec<&serde_json::Value> =
+        rows.iter().filter(|r| r["kind"] == "localised").collect();
     let text = String::from_utf8_lossy(&run2.stdout).to_string();
     assert!(text.contains("first fix at scan"), "{text}");
     let loc: serde_json::Value =
@@ -85,6 +102,34 @@ fn save_localise_merge_info_and_export_a_map() {
     let rows = std::fs::read_to_string(out2.join("poses_map.csv")).unwrap();
     assert!(rows.starts_with("radar_timestamp,x,y,yaw,cov_xx"));
     assert!(rows.lines().count() > 40, "{} rows", rows.lines().count());
+    // every scan with a map pose was published in the prior map's frame, with its flag; the
+    // last one is the last row of poses_map.csv
+    let with_pose = rows.lines().skip(1).count();
+    assert!(
+        localised.len() + 6 >= with_pose && localised.len() <= with_pose,
+        "{} localised poses published, {with_pose} map poses",
+        localised.len()
+    );
+    assert!(localised.iter().all(|r| r["frame_id"] == "prior_map"));
+    let anchored = localised.iter().filter(|r| r["localised"] == true).count();
+    assert!(
+        anchored * 10 >= localised.len() * 9,
+        "{anchored} of {}",
+        localised.len()
+    );
+    let last: Vec<f64> = rows
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let published = localised.last().unwrap();
+    assert_eq!(
+        published["radar_timestamp"].as_i64().unwrap(),
+        last[0] as i64
+    );
+    assert!((published["x"].as_f64().unwrap() - last[1]).abs() < 1e-6);
     let merged = info(m);
     let sessions = merged["sessions"].as_array().unwrap();
     assert_eq!(sessions.len(), 2, "{merged}");

@@ -28,7 +28,7 @@ class PoseMessage(ctypes.Structure):
         ("y", ctypes.c_double),  # metres
         ("yaw", ctypes.c_double),  # radians, positive turns x towards y
         ("covariance", ctypes.c_double * 9),  # row-major (x, y, yaw)
-        ("kind", ctypes.c_uint32),  # 0 odometry, 1 optimised
+        ("kind", ctypes.c_uint32),  # 0 odometry, 1 optimised, 2 localised (prior map)
         ("flags", ctypes.c_uint32),  # bit 0: covariance known
         ("frame_id", ctypes.c_uint8 * 32),  # UTF-8, NUL padded
     ]
@@ -45,7 +45,7 @@ def as_dict(m: PoseMessage) -> dict:
     frame = bytes(m.frame_id).split(b"\0", 1)[0].decode("utf-8", "replace")
     return {
         "sequence": m.sequence,
-        "kind": ["odometry", "optimised"][m.kind] if m.kind < 2 else m.kind,
+        "kind": ["odometry", "optimised", "localised"][m.kind] if m.kind < 3 else m.kind,
         "frame_id": frame,
         "radar_timestamp": m.radar_timestamp,
         "timestamp": m.timestamp,
@@ -53,6 +53,7 @@ def as_dict(m: PoseMessage) -> dict:
         "y": m.y,
         "yaw": m.yaw,
         "covariance": list(m.covariance) if m.flags & 1 else None,
+        "localised": bool(m.flags & 2) if m.kind == 2 else None,
     }
 
 

@@ -29,8 +29,8 @@ mod stream;
 pub use channel::{ChannelConfig, Overflow, ReceiveConfig};
 pub use error::{IpcError, Result};
 pub use message::{
-    PoseKind, PoseMessage, FLAG_HAS_COVARIANCE, FRAME_ID_LEN, ODOMETRY_FRAME, OPTIMISED_FRAME,
-    POSE_MESSAGE_TYPE,
+    PoseKind, PoseMessage, FLAG_HAS_COVARIANCE, FLAG_LOCALISED, FRAME_ID_LEN, ODOMETRY_FRAME,
+    OPTIMISED_FRAME, POSE_MESSAGE_TYPE, PRIOR_MAP_FRAME,
 };
 pub use node::unique_service_name;
 pub use pose::{PosePublisher, PoseSubscriber};

@@ -20,6 +20,10 @@ pub const ODOMETRY_FRAME: &str = "odom";
 /// Frame id of optimised poses by default: the map frame of the pose graph.
 pub const OPTIMISED_FRAME: &str = "map";
 
+/// Frame id of poses localised against a prior map by default (`run --map`): the prior map's
+/// frame, the frame of its first session's first scan.
+pub const PRIOR_MAP_FRAME: &str = "prior_map";
+
 /// Which estimate a pose message carries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PoseKind {
@@ -28,50 +32,65 @@ pub enum PoseKind {
     /// Pose-graph optimised, `T_map_k`; after a loop closure every corrected pose is
     /// published again with this kind, so consumers can update earlier scans.
     Optimised,
+    /// Localised against a prior map (`radar-slam run --map`), `T_priormap_k` in the prior
+    /// map's frame, once per scan that has a map pose; [`FLAG_LOCALISED`] says whether it is
+    /// anchored to the map (a fix and a recent map closure) or carried by odometry since.
+    Localised,
 }
 
 impl PoseKind {
-    /// The wire code (`PoseMessage::kind`): 0 odometry, 1 optimised.
+    /// The wire code (`PoseMessage::kind`): 0 odometry, 1 optimised, 2 localised.
     pub fn code(self) -> u32 {
         match self {
             Self::Odometry => 0,
             Self::Optimised => 1,
+            Self::Localised => 2,
         }
     }
 
     /// The kind for a wire code.
     ///
     /// # Errors
-    /// [`IpcError::Malformed`] for a code other than 0 or 1.
+    /// [`IpcError::Malformed`] for a code other than 0, 1 or 2.
     pub fn from_code(code: u32) -> Result<Self> {
         match code {
             0 => Ok(Self::Odometry),
             1 => Ok(Self::Optimised),
+            2 => Ok(Self::Localised),
             other => Err(IpcError::Malformed {
-                reason: format!("pose kind {other} (expected 0 odometry or 1 optimised)"),
+                reason: format!(
+                    "pose kind {other} (expected 0 odometry, 1 optimised or 2 localised)"
+                ),
             }),
         }
     }
 
-    /// Lower-case name (`odometry`, `optimised`).
+    /// Lower-case name (`odometry`, `optimised`, `localised`).
     pub fn as_str(self) -> &'static str {
         match self {
             Self::Odometry => "odometry",
             Self::Optimised => "optimised",
+            Self::Localised => "localised",
         }
     }
 
-    /// The default frame id for this kind ([`ODOMETRY_FRAME`] or [`OPTIMISED_FRAME`]).
+    /// The default frame id for this kind ([`ODOMETRY_FRAME`], [`OPTIMISED_FRAME`] or
+    /// [`PRIOR_MAP_FRAME`]).
     pub fn default_frame(self) -> &'static str {
         match self {
             Self::Odometry => ODOMETRY_FRAME,
             Self::Optimised => OPTIMISED_FRAME,
+            Self::Localised => PRIOR_MAP_FRAME,
         }
     }
 }
 
 /// `flags` bit: the covariance is known.
 pub const FLAG_HAS_COVARIANCE: u32 = 1;
+
+/// `flags` bit of a [`PoseKind::Localised`] pose: anchored to the prior map (a fix and a map
+/// closure within the localiser's `lost_after_m`); clear = odometry only since.
+pub const FLAG_LOCALISED: u32 = 2;
 
 /// One pose of the sensor (scan k) in frame `frame_id`, as it lies in shared memory
 /// (`#[repr(C)]`, 160 bytes, no padding, native endianness; zero-copy).
@@ -100,11 +119,12 @@ pub struct PoseMessage {
     /// Row-major 3x3 covariance of (x, y, yaw) in metres and radians; zeros when unknown
     /// (see `flags`).
     pub covariance: [f64; 9],
-    /// [`PoseKind::code`]: 0 odometry, 1 optimised.
+    /// [`PoseKind::code`]: 0 odometry, 1 optimised, 2 localised against a prior map.
     pub kind: u32,
-    /// Bit set; [`FLAG_HAS_COVARIANCE`] when `covariance` holds a real value.
+    /// Bit set; [`FLAG_HAS_COVARIANCE`] when `covariance` holds a real value,
+    /// [`FLAG_LOCALISED`] when a localised pose is anchored to the prior map.
     pub flags: u32,
-    /// Frame the pose is expressed in (`odom`, `map`, ...), UTF-8, NUL padded.
+    /// Frame the pose is expressed in (`odom`, `map`, `prior_map`, ...), UTF-8, NUL padded.
     pub frame_id: [u8; FRAME_ID_LEN],
 }
 
@@ -148,6 +168,11 @@ impl PoseMessage {
     /// [`IpcError::Malformed`] for an unknown kind code.
     pub fn pose_kind(&self) -> Result<PoseKind> {
         PoseKind::from_code(self.kind)
+    }
+
+    /// Whether [`FLAG_LOCALISED`] is set (a [`PoseKind::Localised`] pose anchored to the map).
+    pub fn localised(&self) -> bool {
+        self.flags & FLAG_LOCALISED != 0
     }
 
     /// The frame id as text (up to the first NUL; invalid UTF-8 is replaced).

@@ -72,6 +72,21 @@ impl PosePublisher {
         self.publish_message(PoseMessage::new(kind, kind.default_frame(), pose)?)
     }
 
+    /// Publishes a pose localised against a prior map ([`PoseKind::Localised`], frame
+    /// [`crate::message::PRIOR_MAP_FRAME`]); `localised` sets [`crate::message::FLAG_LOCALISED`]
+    /// (false: carried by odometry since the last map closure). Returns its sequence number.
+    ///
+    /// # Errors
+    /// As [`PosePublisher::publish`].
+    pub fn publish_localised(&self, pose: &StampedPose, localised: bool) -> Result<u64> {
+        let kind = PoseKind::Localised;
+        let mut message = PoseMessage::new(kind, kind.default_frame(), pose)?;
+        if localised {
+            message.flags |= crate::message::FLAG_LOCALISED;
+        }
+        self.publish_message(message)
+    }
+
     /// Publishes a prepared message (any frame id); its `sequence` is overwritten with the
     /// publisher's next number, which is returned.
     ///
@@ -223,6 +238,33 @@ mod tests {
             assert_eq!(m.frame_id(), "odom");
         }
         assert_eq!(subscriber.try_recv().unwrap(), None);
+    }
+
+    #[test]
+    fn localised_poses_carry_the_prior_map_frame_and_the_localised_flag() {
+        let service = unique("localised");
+        let publisher = PosePublisher::new(&service, 4).unwrap();
+        let subscriber = PoseSubscriber::new(&service).unwrap();
+        let mut anchored = pose(3);
+        anchored.covariance = Some(nalgebra::Matrix3::from_diagonal_element(0.01));
+        publisher.publish_localised(&anchored, true).unwrap();
+        publisher.publish_localised(&pose(4), false).unwrap();
+        let a = subscriber
+            .recv_timeout(Duration::from_secs(1))
+            .unwrap()
+            .unwrap();
+        let b = subscriber
+            .recv_timeout(Duration::from_secs(1))
+            .unwrap()
+            .unwrap();
+        for m in [&a, &b] {
+            assert_eq!(m.pose_kind().unwrap(), PoseKind::Localised);
+            assert_eq!(m.frame_id(), crate::message::PRIOR_MAP_FRAME);
+        }
+        assert!(a.localised() && !b.localised());
+        assert_eq!(a.covariance(), anchored.covariance);
+        assert_eq!((b.x, b.y), (4.0, -2.0));
+        assert_eq!(b.covariance(), None);
     }
 
     #[test]

@@ -205,6 +205,8 @@ fn json_line(m: &PoseMessage) -> anyhow::Result<String> {
         "y": m.y,
         "yaw": m.yaw,
         "covariance": covariance,
+        // prior-map poses (`run --map --publish`): anchored to the map, or odometry only
+        "localised": (m.pose_kind()? == radar_ipc::PoseKind::Localised).then(|| m.localised()),
     });
     Ok(value.to_string())
 }

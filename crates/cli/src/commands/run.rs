@@ -36,6 +36,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, OnceLock};
 use std::time::Duration;
 
+use anyhow::Context as _;
 use radar_session::output::settings::RunConfig;
 use radar_session::output::summary::{self, Summary};
 use radar_session::{FolderSource, ScanSource, Session};
@@ -254,14 +255,20 @@ pub fn run_input(
         .max_scans(options.max_scans)
         .stop_flag(stop)
         .standard_sinks();
-    if let Some(service) = options.publish.clone() {
+    // one publisher per service: the pipeline's poses and, with --map, the prior-map poses
+    let publisher = match &options.publish {
+        Some(service) => Some(Arc::new(
+            radar_ipc::PosePublisher::new(service, config.output.publish_history)
+                .with_context(|| format!("--publish {service}"))?,
+        )),
+        None => None,
+    };
+    if let Some(publisher) = publisher.clone() {
         builder = builder.sink(move |_, config| {
-            let out = &config.output;
             Ok(Box::new(PublisherSink::new(
-                &service,
-                out.publish_history,
-                out.publish_corrections_every_scans,
-            )?))
+                publisher,
+                config.output.publish_corrections_every_scans,
+            )))
         });
     }
     let session_name = match input {
@@ -286,6 +293,7 @@ pub fn run_input(
                 &name,
                 update,
                 &config.localisation,
+                publisher,
             )?))
         });
     }

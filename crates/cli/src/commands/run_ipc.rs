@@ -125,7 +125,7 @@ impl ScanSource for SharedSource {
 /// publishing stops, the run goes on (a slow or absent subscriber never blocks: see
 /// radar-ipc). Measures its own cost, which it reports next to the run's wall time.
 pub struct PublisherSink {
-    inner: Option<radar_ipc::PosePublisher>,
+    inner: Option<Arc<radar_ipc::PosePublisher>>,
     /// After an optimisation, republish every corrected pose at most every this many scans.
     corrections_every: usize,
     corrections_dirty: bool,
@@ -136,17 +136,15 @@ pub struct PublisherSink {
 }
 
 impl PublisherSink {
-    /// Offers `service`, keeping `history` poses for late subscribers.
-    pub fn new(service: &str, history: usize, corrections_every: usize) -> anyhow::Result<Self> {
-        let inner = radar_ipc::PosePublisher::new(service, history)
-            .with_context(|| format!("--publish {service}"))?;
-        Ok(PublisherSink {
-            inner: Some(inner),
+    /// Publishes on `publisher` (shared with the prior-map localiser of `--map`).
+    pub fn new(publisher: Arc<radar_ipc::PosePublisher>, corrections_every: usize) -> Self {
+        PublisherSink {
+            inner: Some(publisher),
             corrections_every: corrections_every.max(1),
             corrections_dirty: false,
             sent: 0,
             spent: Duration::ZERO,
-        })
+        }
     }
 
     fn publish(&mut self, kind: radar_ipc::PoseKind, pose: &StampedPose, progress: &Progress) {

@@ -4,18 +4,14 @@
 //! radar-map.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use anyhow::Context as _;
 use radar_io::{PolarScan, Pose2};
 use radar_map::{
-    InterSessionClosure, LocalisationConfig, Localiser, Map, MapPose, SessionRecorder,
+    LocalisationConfig, Localiser, Map, MapPose, MergeConfig, SessionMerger, SessionRecorder,
 };
 use radar_session::{FinishEvent, ScanEvent, Sink, SinkOutcome};
-
-/// Thinning on `--update-map`: a new keyframe this close to a map keyframe (metres)...
-const THIN_RADIUS_M: f64 = 2.0;
-/// ... and within this yaw (degrees) adds nothing.
-const THIN_YAW_DEG: f64 = 20.0;
 
 /// Records the session's keyframes; at the end saves them as a new map (`--save-map`).
 pub struct MapWriter {
@@ -78,15 +74,16 @@ impl Sink for MapWriter {
 }
 
 /// Localises every scan against a prior map (`--map`); with `update`, merges the session
-/// into it at the end (`--update-map`).
+/// into it at the end (`--update-map`); with a publisher (`--publish`), sends every map pose
+/// as it is computed (`PoseKind::Localised`, frame `prior_map`, the localised flag).
 pub struct MapLocaliser {
+    publisher: Option<Arc<radar_ipc::PosePublisher>>,
+    published: u64,
     path: PathBuf,
     name: String,
     localiser: Localiser,
-    recorder: Option<SessionRecorder>,
+    merger: Option<SessionMerger>,
     poses: Vec<MapPose>,
-    /// (keyframe index in the session, the scan's map pose and closure) per keyframe scan.
-    keyframe_fixes: Vec<(Option<Pose2>, Option<radar_map::MapClosure>)>,
     last: Option<PolarScan>,
 }
 
@@ -97,20 +94,22 @@ impl MapLocaliser {
         name: &str,
         update: bool,
         localisation: &LocalisationConfig,
+        publisher: Option<Arc<radar_ipc::PosePublisher>>,
     ) -> anyhow::Result<Self> {
         let map = Map::load(path)?;
-        let recorder = if update {
-            Some(SessionRecorder::new(&map.place_recognition)?)
+        let merger = if update {
+            Some(SessionMerger::new(&map)?)
         } else {
             None
         };
         Ok(MapLocaliser {
+            publisher,
+            published: 0,
             path: path.to_path_buf(),
             name: name.to_string(),
             localiser: Localiser::new(map, localisation.clone())?,
-            recorder,
+            merger,
             poses: Vec::new(),
-            keyframe_fixes: Vec::new(),
             last: None,
         })
     }
@@ -129,12 +128,25 @@ impl Sink for MapLocaliser {
             .localiser
             .process(&scan, e.update.odometry.as_ref())
             .map_err(anyhow::Error::from)?;
-        if let Some(r) = self.recorder.as_mut() {
-            r.observe(&scan, e.update).map_err(anyhow::Error::from)?;
-            if e.update.keyframe.is_some() {
-                let pose = p.pose.filter(|_| p.localised);
-                self.keyframe_fixes.push((pose, p.closure));
+        if let (Some(publisher), Some(pose)) = (&self.publisher, p.pose) {
+            let stamped = radar_io::StampedPose {
+                radar_timestamp: e.update.radar_timestamp,
+                timestamp: e.update.timestamp,
+                pose,
+                covariance: Some(p.covariance),
+            };
+            match publisher.publish_localised(&stamped, p.localised) {
+                Ok(_) => self.published += 1,
+                Err(err) => {
+                    e.progress
+                        .println(&format!("prior-map pose publishing stopped: {err}"));
+                    self.publisher = None;
+                }
             }
+        }
+        if let Some(m) = self.merger.as_mut() {
+            m.observe(&scan, e.update, &p)
+                .map_err(anyhow::Error::from)?;
         }
         self.poses.push(p);
         Ok(())
@@ -172,29 +184,16 @@ impl Sink for MapLocaliser {
         )
         .with_context(|| format!("writing {}", json.display()))?;
         let mut files = vec!["poses_map.csv".to_string(), "localisation.json".to_string()];
-        if let Some(recorder) = this.recorder.take() {
-            let data = recorder
-                .finish(e.result, e.input_name, &this.name)
-                .map_err(anyhow::Error::from)?;
-            let mut map = this.localiser.map().clone();
-            let poses: Vec<Option<Pose2>> = this.keyframe_fixes.iter().map(|f| f.0).collect();
-            let closures: Vec<InterSessionClosure> = this
-                .keyframe_fixes
-                .iter()
-                .enumerate()
-                .filter_map(|(i, (_, c))| {
-                    let c = c.as_ref()?;
-                    let kf = map.keyframes.get(c.keyframe as usize)?;
-                    Some(InterSessionClosure {
-                        session_keyframe: i,
-                        map_keyframe: c.keyframe,
-                        pose: kf.pose.inverse() * c.pose,
-                        covariance: c.covariance,
-                    })
-                })
-                .collect();
-            let report = map
-                .merge_session(data, &poses, &closures, THIN_RADIUS_M, THIN_YAW_DEG)
+        if let Some(merger) = this.merger.take() {
+            let mut map = this.localiser.into_map();
+            let report = merger
+                .finish(
+                    e.result,
+                    e.input_name,
+                    &this.name,
+                    &mut map,
+                    &MergeConfig::default(),
+                )
                 .map_err(anyhow::Error::from)?;
             map.save(&this.path).map_err(anyhow::Error::from)?;
             lines.push(format!(
@@ -205,7 +204,19 @@ impl Sink for MapLocaliser {
                 report.thinned,
                 report.inter_session_edges
             ));
+            if let Some(o) = &report.optimisation {
+                lines.push(format!(
+                    "map: re-optimised {} keyframes / {} edges: chi2 {:.1} -> {:.1}, {} closures rejected, largest move {:.2} m, {:.2} s",
+                    o.nodes, o.edges, o.initial_chi2, o.final_chi2, o.rejected, o.max_moved_m, o.time_s
+                ));
+            }
             files.push(this.path.display().to_string());
+        }
+        if this.published > 0 {
+            lines.push(format!(
+                "map: published {} prior-map poses (kind localised, frame prior_map)",
+                this.published
+            ));
         }
         if let Some(m) = metrics {
             lines.push(format!(
