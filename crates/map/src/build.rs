@@ -247,7 +247,10 @@ pub struct MergeReport {
 pub struct MergeConfig {
     /// A new keyframe this close to a keyframe of an earlier session, metres, ... Default 2.0.
     pub thin_radius_m: f64,
-    /// ... and within this yaw, degrees, adds nothing and is left out. Default 20.0.
+    /// ... and within this yaw, degrees, adds nothing and is left out. Default 180 (position
+    /// only): a spinning radar sees all around and the localiser registers at any rotation,
+    /// so a keyframe of the same place driven the other way adds nothing either (with 20,
+    /// one reversed drive of ten nearly doubled a merged map: README "Maps").
     pub thin_yaw_deg: f64,
     /// Re-optimise the merged multi-session graph with these settings (`None`: keep the
     /// old keyframes where they are and the new ones at their localised poses). Default on.
@@ -258,7 +261,7 @@ impl Default for MergeConfig {
     fn default() -> Self {
         MergeConfig {
             thin_radius_m: 2.0,
-            thin_yaw_deg: 20.0,
+            thin_yaw_deg: 180.0,
             reoptimise: Some(OptimiseConfig::default()),
         }
     }

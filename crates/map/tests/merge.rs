@@ -166,3 +166,40 @@ fn reoptimising_merged_sessions_reduces_the_error_against_the_world() {
     );
     assert!(mean(&e_after) < mean(&e_before));
 }
+
+#[test]
+fn a_reversed_drive_over_the_mapped_stretch_is_thinned_but_still_joins_the_graph() {
+    let config = SlamConfig::default();
+    let day1 = traversal(5, 16.0, 0.0, false, 4.0);
+    let (session, _) = radar_map::map_session(scans(&day1), &config, "day1", "simulated").unwrap();
+    let mut map = Map::new(config.place_recognition.clone());
+    map.add_session(session, &Pose2::identity()).unwrap();
+    let before = map.keyframes.len();
+    // the same stretch the other way: start where the mapped drive ended, minus a margin
+    let route = day1.route();
+    let total = route.samples.last().unwrap().s;
+    let covered = route.distance_at(16.0);
+    let day2 = traversal(6, 12.0, total - covered + 10.0, true, 4.0);
+    let merged = radar_map::update_map(
+        scans(&day2),
+        &config,
+        map,
+        &LocalisationConfig::default(),
+        &MergeConfig::default(),
+        "day2 reversed",
+        "simulated",
+    )
+    .unwrap();
+    let r = &merged.report;
+    eprintln!("{:?}\n{r:?}", merged.stats);
+    let day2_keyframes = r.added + r.thinned;
+    assert!(day2_keyframes > 20, "{r:?}");
+    // a spinning radar sees the same place whichever way it faces: (nearly) nothing added
+    assert!(r.added * 10 <= day2_keyframes, "{r:?}");
+    assert_eq!(merged.map.keyframes.len(), before + r.added);
+    // ... but its measurements are in the graph, and consistent with the map
+    assert!(r.inter_session_edges >= 5, "{r:?}");
+    let o = r.optimisation.as_ref().expect("re-optimised by default");
+    assert!(o.rejected * 5 <= r.inter_session_edges, "{o:?}");
+    assert!(o.max_moved_m < 1.5, "{o:?}");
+}
