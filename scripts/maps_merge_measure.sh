@@ -8,9 +8,10 @@
 #
 # Usage (from the repository root, after `cargo build -p radar-slam-cli`):
 #   nice bash scripts/maps_merge_measure.sh <out dir> <world seed> [drive seconds]
-# e.g. nice bash scripts/maps_merge_measure.sh /tmp/maps-merge 401 30
-# Environment: RADAR_SLAM (default target/debug/radar-slam), REVERSED_AT (which traversal is
-# reversed, default 6), THIN_YAW_DEG is not a knob here: see `map info` / README.
+# e.g. nice bash scripts/maps_merge_measure.sh /tmp/maps-merge 401 30   (about 3 minutes, dev)
+# Environment: RADAR_SLAM (default target/debug/radar-slam), PYTHON (default python3),
+# REVERSED_AT (which traversal is reversed, default 6). Simulated drives already in <out dir>
+# are reused. Results of worlds 401 and 402: README "Maps".
 set -euo pipefail
 out=$1; w=$2; secs=${3:-30}
 bin=${RADAR_SLAM:-target/debug/radar-slam}
