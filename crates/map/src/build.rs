@@ -14,7 +14,7 @@ use radar_io::{PolarScan, Pose2, TimestampUs};
 use radar_slam::uncertainty::{compose_with_covariance, information_from_covariance, symmetrise};
 use radar_slam::{KeypointPlaces, PlaceRecognition, PlaceRecognitionConfig, SlamResult, Update};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{MapError, Result};
 use crate::localise::{MapClosure, MapPose};
@@ -238,12 +238,14 @@ pub struct MergeReport {
     /// closures of left-out ones).
     pub inter_session_edges: usize,
     /// The re-optimisation of the merged graph (`None` when [`MergeConfig::reoptimise`] is
-    /// off).
+    /// false).
     pub optimisation: Option<OptimiseReport>,
 }
 
-/// How [`Map::merge_session`] merges a session (`--update-map`).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// How [`Map::merge_session`] merges a session (`--update-map`; `[merge]` of the run
+/// configuration).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct MergeConfig {
     /// A new keyframe this close to a keyframe of an earlier session, metres, ... Default 2.0.
     pub thin_radius_m: f64,
@@ -252,9 +254,12 @@ pub struct MergeConfig {
     /// so a keyframe of the same place driven the other way adds nothing either (with 20,
     /// one reversed drive of ten nearly doubled a merged map: README "Maps").
     pub thin_yaw_deg: f64,
-    /// Re-optimise the merged multi-session graph with these settings (`None`: keep the
-    /// old keyframes where they are and the new ones at their localised poses). Default on.
-    pub reoptimise: Option<OptimiseConfig>,
+    /// Re-optimise the merged multi-session graph ([`Map::optimise`] with `optimise`); false
+    /// keeps the old keyframes where they are and the new ones at their localised poses.
+    /// Default true.
+    pub reoptimise: bool,
+    /// The re-optimisation (`[merge.optimise]`).
+    pub optimise: OptimiseConfig,
 }
 
 impl Default for MergeConfig {
@@ -262,7 +267,8 @@ impl Default for MergeConfig {
         MergeConfig {
             thin_radius_m: 2.0,
             thin_yaw_deg: 180.0,
-            reoptimise: Some(OptimiseConfig::default()),
+            reoptimise: true,
+            optimise: OptimiseConfig::default(),
         }
     }
 }
@@ -280,10 +286,7 @@ impl MergeConfig {
                 )));
             }
         }
-        if let Some(o) = &self.reoptimise {
-            o.validate()?;
-        }
-        Ok(())
+        self.optimise.validate()
     }
 }
 
@@ -481,9 +484,10 @@ impl Map {
             }
         }
         let added = new_id.iter().filter(|x| x.is_some()).count();
-        let optimisation = match &config.reoptimise {
-            Some(o) => Some(self.optimise(o)?),
-            None => None,
+        let optimisation = if config.reoptimise {
+            Some(self.optimise(&config.optimise)?)
+        } else {
+            None
         };
         Ok(MergeReport {
             session: sid,

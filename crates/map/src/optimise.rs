@@ -14,13 +14,14 @@ use radar_pose_graph::{
     EdgeKind as GraphEdgeKind, NodeId, OptimizerConfig, OutlierRejectionConfig, PoseGraph,
     ResidualForm,
 };
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{MapError, Result};
 use crate::store::{EdgeKind, Map};
 
-/// Settings of [`Map::optimise`].
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// Settings of [`Map::optimise`] (`[merge.optimise]` of the run configuration).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct OptimiseConfig {
     /// Levenberg-Marquardt iterations per solve. Default 100.
     pub max_iterations: usize,

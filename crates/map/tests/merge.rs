@@ -106,7 +106,7 @@ fn reoptimising_merged_sessions_reduces_the_error_against_the_world() {
         map,
         &LocalisationConfig::default(),
         &MergeConfig {
-            reoptimise: None,
+            reoptimise: false,
             ..MergeConfig::default()
         },
         "day2",

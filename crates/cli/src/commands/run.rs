@@ -293,6 +293,7 @@ pub fn run_input(
                 &name,
                 update,
                 &config.localisation,
+                &config.merge,
                 publisher,
             )?))
         });

@@ -82,7 +82,7 @@ pub struct MapLocaliser {
     path: PathBuf,
     name: String,
     localiser: Localiser,
-    merger: Option<SessionMerger>,
+    merger: Option<(SessionMerger, MergeConfig)>,
     poses: Vec<MapPose>,
     last: Option<PolarScan>,
 }
@@ -94,11 +94,12 @@ impl MapLocaliser {
         name: &str,
         update: bool,
         localisation: &LocalisationConfig,
+        merge: &MergeConfig,
         publisher: Option<Arc<radar_ipc::PosePublisher>>,
     ) -> anyhow::Result<Self> {
         let map = Map::load(path)?;
         let merger = if update {
-            Some(SessionMerger::new(&map)?)
+            Some((SessionMerger::new(&map)?, merge.clone()))
         } else {
             None
         };
@@ -144,7 +145,7 @@ impl Sink for MapLocaliser {
                 }
             }
         }
-        if let Some(m) = self.merger.as_mut() {
+        if let Some((m, _)) = self.merger.as_mut() {
             m.observe(&scan, e.update, &p)
                 .map_err(anyhow::Error::from)?;
         }
@@ -184,16 +185,10 @@ impl Sink for MapLocaliser {
         )
         .with_context(|| format!("writing {}", json.display()))?;
         let mut files = vec!["poses_map.csv".to_string(), "localisation.json".to_string()];
-        if let Some(merger) = this.merger.take() {
+        if let Some((merger, merge)) = this.merger.take() {
             let mut map = this.localiser.into_map();
             let report = merger
-                .finish(
-                    e.result,
-                    e.input_name,
-                    &this.name,
-                    &mut map,
-                    &MergeConfig::default(),
-                )
+                .finish(e.result, e.input_name, &this.name, &mut map, &merge)
                 .map_err(anyhow::Error::from)?;
             map.save(&this.path).map_err(anyhow::Error::from)?;
             lines.push(format!(

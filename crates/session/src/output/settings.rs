@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use anyhow::Context as _;
-use radar_map::LocalisationConfig;
+use radar_map::{LocalisationConfig, MergeConfig};
 use radar_slam::SlamConfig;
 use serde::{Deserialize, Serialize};
 
@@ -107,6 +107,8 @@ pub struct RunConfig {
     pub output: OutputConfig,
     /// Localisation against a prior map (`run --map`, `map localise`).
     pub localisation: LocalisationConfig,
+    /// Merging a session into a prior map (`run --map --update-map`).
+    pub merge: MergeConfig,
 }
 
 impl RunConfig {
@@ -123,12 +125,18 @@ impl RunConfig {
             None => LocalisationConfig::default(),
         };
         localisation.validate()?;
+        let merge = match table.remove("merge") {
+            Some(v) => MergeConfig::deserialize(v).context("in [merge]")?,
+            None => MergeConfig::default(),
+        };
+        merge.validate()?;
         let rest = toml::to_string(&table)?;
         let slam = SlamConfig::from_toml(&rest)?;
         Ok(RunConfig {
             slam,
             output,
             localisation,
+            merge,
         })
     }
 
@@ -150,6 +158,11 @@ impl RunConfig {
             "localisation",
             &toml::Value::try_from(LocalisationConfig::default())?,
             LOCALISATION_DOCS,
+        ));
+        text.push_str(&radar_slam::config_doc::document_section(
+            "merge",
+            &toml::Value::try_from(MergeConfig::default())?,
+            MERGE_DOCS,
         ));
         Ok(text)
     }
@@ -206,6 +219,42 @@ const OUTPUT_DOCS: &[(&str, &str)] = &[
     (
         "output.decode_threads",
         "Threads decoding scans ahead of the pipeline.",
+    ),
+];
+
+/// One line of documentation per `[merge]` key (the rustdoc of [`MergeConfig`]).
+const MERGE_DOCS: &[(&str, &str)] = &[
+    (
+        "merge",
+        "Merging a session into a prior map (run --map --update-map).",
+    ),
+    (
+        "merge.thin_radius_m",
+        "A new keyframe this close to a keyframe of an earlier session, metres ...",
+    ),
+    (
+        "merge.thin_yaw_deg",
+        "... and within this yaw, degrees, is left out (180: position only; the radar sees all around).",
+    ),
+    (
+        "merge.reoptimise",
+        "Re-optimise the merged multi-session pose graph (false: old keyframes stay, new ones at their localised poses).",
+    ),
+    (
+        "merge.optimise",
+        "The re-optimisation: closures under DCS, chi-square check, least-squares refinement.",
+    ),
+    (
+        "merge.optimise.max_iterations",
+        "Levenberg-Marquardt iterations per solve.",
+    ),
+    (
+        "merge.optimise.dcs_phi",
+        "DCS phi on loop and inter-session closures in the robust solve (chi2 units).",
+    ),
+    (
+        "merge.optimise.chi2_threshold",
+        "A closure whose chi2 at the robust solution exceeds this is removed (99.9 % of chi2, 3 dof).",
     ),
 ];
 
