@@ -189,3 +189,137 @@ impl Map {
         Ok(report)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::store::{Keyframe, MapEdge, Session};
+    use radar_io::{PolarScan, Pose2};
+
+    fn keyframe(id: u32, session: u32, pose: Pose2) -> Keyframe {
+        Keyframe {
+            id,
+            session,
+            radar_timestamp: id as i64,
+            timestamp: id as i64,
+            pose,
+            embedding: vec![1.0],
+            scan: PolarScan {
+                timestamps: vec![0],
+                encoders: vec![0],
+                valid_bytes: vec![255],
+                power: vec![0],
+                bins: 1,
+                range_resolution: 0.0432,
+            },
+        }
+    }
+
+    fn edge(kind: EdgeKind, source: u32, target: u32, measurement: Pose2) -> MapEdge {
+        MapEdge {
+            kind,
+            source,
+            target,
+            measurement,
+            information: Matrix3::from_diagonal(&nalgebra::Vector3::new(400.0, 400.0, 4e4)),
+        }
+    }
+
+    /// Session 0 along a street (stored at the truth), session 1 in the next lane stored with
+    /// a drift, joined by true inter-session closures and one false one; session 2 joined to
+    /// nothing.
+    fn two_sessions() -> (Map, Vec<Pose2>) {
+        let mut map = Map::new(Default::default());
+        for id in 0..3 {
+            map.sessions.push(Session {
+                id,
+                name: format!("s{id}"),
+                source: "synthetic".into(),
+                scans: 10,
+                first_radar_timestamp: 0,
+                last_radar_timestamp: 0,
+            });
+        }
+        let mut truth = Vec::new();
+        for lane in 0..2u32 {
+            for i in 0..10 {
+                let t = Pose2::new(nalgebra::Vector2::new(2.5 * i as f64, lane as f64), 0.0);
+                let drift = Pose2::new(nalgebra::Vector2::new(0.0, 0.04 * (lane * i) as f64), 0.0);
+                map.keyframes.push(keyframe(lane * 10 + i, lane, drift * t));
+                truth.push(t);
+            }
+        }
+        let base = truth.len() as u32;
+        for i in 0..2u32 {
+            let p = Pose2::new(nalgebra::Vector2::new(100.0 + i as f64, 0.0), 0.0);
+            map.keyframes.push(keyframe(base + i, 2, p));
+            truth.push(p);
+        }
+        let rel = |a: usize, b: usize, truth: &[Pose2]| truth[a].inverse() * truth[b];
+        for lane in 0..2usize {
+            for i in 1..10 {
+                let (a, b) = (lane * 10 + i - 1, lane * 10 + i);
+                map.edges.push(edge(
+                    EdgeKind::Odometry,
+                    a as u32,
+                    b as u32,
+                    rel(a, b, &truth),
+                ));
+            }
+        }
+        for i in (0..10).step_by(2) {
+            map.edges.push(edge(
+                EdgeKind::InterSession,
+                i,
+                10 + i,
+                rel(i as usize, 10 + i as usize, &truth),
+            ));
+        }
+        // an aliased place accepted by mistake: keyframe 2 "is" keyframe 17, 12.5 m off
+        map.edges
+            .push(edge(EdgeKind::InterSession, 2, 17, rel(2, 12, &truth)));
+        map.edges.push(edge(
+            EdgeKind::Odometry,
+            base,
+            base + 1,
+            rel(20, 21, &truth),
+        ));
+        (map, truth)
+    }
+
+    #[test]
+    fn merged_sessions_become_consistent_and_a_false_closure_is_removed() {
+        let (mut map, truth) = two_sessions();
+        let first = map.keyframes[0].pose;
+        let edges = map.edges.len();
+        let report = map.optimise(&OptimiseConfig::default()).unwrap();
+        assert_eq!(report.rejected, 1, "{report:?}");
+        assert_eq!(map.edges.len(), edges - 1);
+        assert!(!map.edges.iter().any(|e| e.source == 2 && e.target == 17));
+        assert_eq!(report.disconnected, 2, "{report:?}");
+        assert!(
+            report.final_chi2 < 1e-6 && report.initial_chi2 > 100.0,
+            "{report:?}"
+        );
+        assert_eq!(map.keyframes[0].pose, first, "the map frame moved");
+        for (k, t) in map.keyframes.iter().zip(&truth) {
+            let e = (k.pose.translation.vector - t.translation.vector).norm();
+            assert!(e < 1e-3, "keyframe {}: {e:.4} m from the truth", k.id);
+        }
+        // a second optimisation of a consistent map changes nothing
+        let again = map.optimise(&OptimiseConfig::default()).unwrap();
+        assert_eq!(again.rejected, 0);
+        assert!(again.max_moved_m < 1e-6, "{again:?}");
+    }
+
+    #[test]
+    fn bad_settings_name_the_key() {
+        let (mut map, _) = two_sessions();
+        let bad = OptimiseConfig {
+            chi2_threshold: -1.0,
+            ..OptimiseConfig::default()
+        };
+        let err = map.optimise(&bad).unwrap_err().to_string();
+        assert!(err.contains("optimise.chi2_threshold"), "{err}");
+    }
+}
