@@ -10,7 +10,8 @@
 #   nice bash scripts/maps_merge_measure.sh <out dir> <world seed> [drive seconds]
 # e.g. nice bash scripts/maps_merge_measure.sh /tmp/maps-merge 401 30   (about 3 minutes, dev)
 # Environment: RADAR_SLAM (default target/debug/radar-slam), PYTHON (default python3),
-# REVERSED_AT (which traversal is reversed, default 6). Simulated drives already in <out dir>
+# REVERSED_AT (which traversal is reversed, default 6), RUN_CONFIG (a run configuration for
+# the merging runs, e.g. one with `[merge] reoptimise = false`). Simulated drives already in <out dir>
 # are reused. Results of worlds 401 and 402: README "Maps".
 set -euo pipefail
 out=$1; w=$2; secs=${3:-30}
@@ -64,6 +65,7 @@ PY
 report 1
 for i in 2 3 4 5 6 7 8 9 10; do
   mkdir -p "$out/run$i"
-  $bin run "$out/t$i" -o "$out/run$i" -q --map "$map" --update-map > "$out/run$i/stdout.txt"
+  $bin run "$out/t$i" -o "$out/run$i" -q --map "$map" --update-map ${RUN_CONFIG:+-c "$RUN_CONFIG"} \
+    > "$out/run$i/stdout.txt"
   report "$i"
 done
