@@ -140,6 +140,18 @@ pub struct Route {
     pub junctions: Vec<[f64; 2]>,
     /// How the route was made.
     pub kind: RouteKind,
+    /// Where the samples lie on `path` after [`Route::driven`]: the path's arc length at a
+    /// sample is `path_offset_m + s`, or `path_offset_m - s` when `path_reversed` (0 and
+    /// false for the route as made).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub path_offset_m: f64,
+    /// The traversal drives the path backwards (see `path_offset_m`).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub path_reversed: bool,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl Route {
@@ -202,6 +214,8 @@ impl Route {
             closed,
             junctions: Vec::new(),
             kind,
+            path_offset_m: 0.0,
+            path_reversed: false,
         })
     }
 
@@ -417,6 +431,8 @@ impl Route {
         let mut out = self.clone();
         if reverse {
             let (t_end, s_end) = (self.duration_s(), self.samples.last().map_or(0.0, |l| l.s));
+            out.path_offset_m = self.path_offset_m + s_end;
+            out.path_reversed = !self.path_reversed;
             out.samples = self
                 .samples
                 .iter()
@@ -439,6 +455,7 @@ impl Route {
                 )));
             }
             let (t0, s0) = (out.samples[i].t, out.samples[i].s);
+            out.path_offset_m += if out.path_reversed { -s0 } else { s0 };
             out.samples = out.samples[i..]
                 .iter()
                 .map(|q| TrajectorySample {
@@ -512,6 +529,18 @@ impl Route {
         };
         let (a, b) = (&self.samples[i], &self.samples[i + 1]);
         a.s + (b.s - a.s) * (t - a.t) / (b.t - a.t)
+    }
+
+    /// The arc length along [`Route::path`] where the vehicle is at time `t` (seconds since
+    /// the start): [`Route::distance_at`] mapped through the traversal's start offset and
+    /// direction.
+    pub fn path_distance_at(&self, t: f64) -> f64 {
+        let s = self.distance_at(t);
+        if self.path_reversed {
+            self.path_offset_m - s
+        } else {
+            self.path_offset_m + s
+        }
     }
 
     /// The first time (seconds since the start) the vehicle has driven `s` metres.

@@ -176,7 +176,11 @@ impl Traffic {
                 }
             } else {
                 let oncoming = rng.gen::<bool>();
-                let s_ego = route.distance_at(t_meet) % route.path.length().max(1e-9);
+                // where the ego is along the path (a traversal may start part-way along
+                // it or drive it backwards)
+                let s_ego = route
+                    .path_distance_at(t_meet)
+                    .rem_euclid(route.path.length().max(1e-9));
                 let dir = if oncoming { -1.0 } else { 1.0 };
                 let lateral = if oncoming { -3.5 } else { 3.5 };
                 Vehicle {
@@ -294,6 +298,58 @@ mod tests {
             ys.iter().any(|&y| y < -5.0) && ys.iter().any(|&y| y > 5.0)
         };
         assert!(crossing.iter().any(|v| crosses(v)));
+    }
+
+    #[test]
+    fn traffic_meets_a_traversal_that_starts_part_way_or_drives_backwards() {
+        // an open path, as read from a gt CSV (a loop would bring any vehicle round): 2 km
+        // east at 8 m/s, driven for 60 s (480 m) from the start, from 1 km in, and backwards
+        let samples: Vec<TrajectorySample> = (0..=500)
+            .map(|i| TrajectorySample {
+                t: 0.5 * i as f64,
+                x: 4.0 * i as f64,
+                y: 0.0,
+                yaw: 0.0,
+                s: 0.0,
+            })
+            .collect();
+        let route = Route::from_samples(0, samples, RouteKind::Samples).unwrap();
+        let cfg = TrafficConfig {
+            vehicles_in_range: 5.0,
+            ..TrafficConfig::default()
+        };
+        let d = 60.0;
+        for (reverse, offset) in [(false, 0.0), (false, 1000.0), (true, 300.0)] {
+            let driven = route.driven(reverse, offset).unwrap();
+            // the path position of the ego is where the path is
+            for t in [0.0, 20.0, 40.0] {
+                let e = driven.state_at(t);
+                let (p, _) = driven
+                    .path
+                    .at(driven.path_distance_at(t).rem_euclid(driven.path.length()));
+                assert!(
+                    (p[0] - e[0]).hypot(p[1] - e[1]) < 1.0,
+                    "reverse {reverse}, offset {offset}: path {p:?} vs ego {e:?} at {t} s"
+                );
+            }
+            let tr = Traffic::generate(&cfg, &driven, d, 4);
+            let mut seen = 0usize;
+            for k in 0..120 {
+                let t = 0.5 * k as f64;
+                let e = driven.state_at(t);
+                seen += tr
+                    .vehicles
+                    .iter()
+                    .filter_map(|v| v.state_at(&driven, t))
+                    .filter(|(c, _)| (c[0] - e[0]).hypot(c[1] - e[1]) < IN_RANGE_M)
+                    .count();
+            }
+            let mean = seen as f64 / 120.0;
+            assert!(
+                mean > 0.5 * cfg.vehicles_in_range,
+                "reverse {reverse}, offset {offset}: {mean:.1} vehicles in range on average"
+            );
+        }
     }
 
     #[test]
