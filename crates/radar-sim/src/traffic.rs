@@ -265,10 +265,9 @@ mod tests {
     use crate::config::RouteConfig;
     use crate::route::{RouteKind, TrajectorySample};
 
-    #[test]
-    fn traffic_crosses_at_the_junctions_of_a_ground_truth_route() {
-        // a lone straight path, as read from a gt CSV: 1 km east at 8 m/s
-        let samples: Vec<TrajectorySample> = (0..=250)
+    /// A straight path east of `length_m` metres at 8 m/s, as a gt CSV route would be.
+    fn straight_east(length_m: f64) -> Route {
+        let samples: Vec<TrajectorySample> = (0..=(length_m / 4.0) as usize)
             .map(|i| TrajectorySample {
                 t: 0.5 * i as f64,
                 x: 4.0 * i as f64,
@@ -277,7 +276,13 @@ mod tests {
                 s: 0.0,
             })
             .collect();
-        let mut route = Route::from_samples(0, samples, RouteKind::Samples).unwrap();
+        Route::from_samples(0, samples, RouteKind::Samples).unwrap()
+    }
+
+    #[test]
+    fn traffic_crosses_at_the_junctions_of_a_ground_truth_route() {
+        // a lone straight path, as read from a gt CSV: 1 km east at 8 m/s
+        let mut route = straight_east(1000.0);
         let none = Traffic::generate(&TrafficConfig::default(), &route, 120.0, 3);
         assert!(none.vehicles.iter().all(|v| v.road.is_none()));
         route.add_crossing_streets([120.0, 200.0], 150.0, 3);
@@ -304,16 +309,7 @@ mod tests {
     fn traffic_meets_a_traversal_that_starts_part_way_or_drives_backwards() {
         // an open path, as read from a gt CSV (a loop would bring any vehicle round): 2 km
         // east at 8 m/s, driven for 60 s (480 m) from the start, from 1 km in, and backwards
-        let samples: Vec<TrajectorySample> = (0..=500)
-            .map(|i| TrajectorySample {
-                t: 0.5 * i as f64,
-                x: 4.0 * i as f64,
-                y: 0.0,
-                yaw: 0.0,
-                s: 0.0,
-            })
-            .collect();
-        let route = Route::from_samples(0, samples, RouteKind::Samples).unwrap();
+        let route = straight_east(2000.0);
         let cfg = TrafficConfig {
             vehicles_in_range: 5.0,
             ..TrafficConfig::default()
