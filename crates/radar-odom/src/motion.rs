@@ -711,12 +711,14 @@ mod tests {
         pub const RANGE_RES: f64 = 0.0432;
 
         /// A scan of `rows` azimuths x `bins` bins; reflectors (position in the frame of the
-        /// sensor at `t_ref` = mid-time, power) seen from the moving sensor.
+        /// sensor at `t_ref` = mid-time, power) seen from the moving sensor, all `height_m`
+        /// above (or below) it: their returns lie at slant range.
         pub fn scan(
             reflectors: &[(Vector2<f64>, f32)],
             velocity: &Velocity,
             rows: usize,
             bins: usize,
+            height_m: f64,
         ) -> PolarScan {
             let t0: i64 = 1_547_131_046_000_000;
             let timestamps: Vec<i64> = (0..rows as i64)
@@ -742,7 +744,7 @@ mod tests {
                     if beam == 0.0 {
                         continue;
                     }
-                    let u = local.coords.norm() / RANGE_RES - 0.5;
+                    let u = local.coords.norm().hypot(height_m) / RANGE_RES - 0.5;
                     // range profile: triangular over +- 1.5 bins
                     let k0 = (u - 1.5).ceil().max(0.0) as usize;
                     for k in k0..((u + 1.5).floor() as usize + 1).min(bins) {
@@ -767,8 +769,63 @@ mod tests {
             rows: usize,
             bins: usize,
         ) -> PolarScan {
-            scan(reflectors, &Velocity::zero(), rows, bins)
+            scan(reflectors, &Velocity::zero(), rows, bins, 0.0)
         }
+    }
+
+    #[test]
+    fn slant_projection_puts_raised_reflectors_at_their_ground_range() {
+        // point reflectors 3 m above the antenna, 4-30 m away, standing still
+        let h = 3.0;
+        let reflectors: Vec<(Vector2<f64>, f32)> = [4.0, 6.0, 10.0, 18.0, 30.0]
+            .iter()
+            .enumerate()
+            .map(|(k, &r)| {
+                let a = 0.4 + k as f64 * 1.1;
+                (Vector2::new(r * a.cos(), r * a.sin()), 1.0)
+            })
+            .collect();
+        let scan = sim::scan(&reflectors, &Velocity::zero(), 400, 900, h);
+        let (res, w) = (0.1, 701);
+        let grid = |height: f64| {
+            MotionCompensatedGrid::new(
+                CartesianConfig {
+                    resolution_m: res,
+                    width_px: w,
+                    interpolate_crossover: true,
+                },
+                MotionCompensationConfig::default(),
+            )
+            .unwrap()
+            .with_slant_height(height)
+        };
+        // the ground range of each reflector's power-weighted centroid in the image
+        let ranges = |height: f64| -> Vec<f64> {
+            let image = grid(height).convert(&scan, &Velocity::zero()).unwrap();
+            let c = (w as f64 - 1.0) / 2.0;
+            reflectors
+                .iter()
+                .map(|(p, _)| {
+                    let (mut sum, mut weight) = (0.0, 0.0);
+                    for ((i, j), &v) in image.indexed_iter() {
+                        let q = Vector2::new((c - i as f64) * res, (j as f64 - c) * res);
+                        if (q - p).norm() < 1.5 && v > 0.0 {
+                            sum += q.norm() * v as f64;
+                            weight += v as f64;
+                        }
+                    }
+                    sum / weight - p.norm()
+                })
+                .collect()
+        };
+        let plain = ranges(0.0);
+        let projected = ranges(h);
+        eprintln!("range error per reflector: plain {plain:.3?} m, projected {projected:.3?} m");
+        // plain: pushed out by about h^2 / 2r (1 m at 4 m, 0.15 m at 30 m)
+        assert!(plain[0] > 0.8 && plain[4] > 0.1, "{plain:?}");
+        assert!(plain.windows(2).all(|w| w[0] > w[1]), "{plain:?}");
+        // projected: where they are, to the image's resolution
+        assert!(projected.iter().all(|e| e.abs() < 0.05), "{projected:?}");
     }
 
     #[test]
@@ -786,7 +843,7 @@ mod tests {
             vy: 0.0,
             yaw_rate: 0.5,
         };
-        let scan = sim::scan(&reflectors, &velocity, 400, 1500);
+        let scan = sim::scan(&reflectors, &velocity, 400, 1500, 0.0);
         let mid = scan.mid_timestamp();
         let error_with = |v: &Velocity| -> f64 {
             let points = undistorted_points(&scan, v, mid, 1);
@@ -831,8 +888,8 @@ mod tests {
             .map(|(p, a)| (truth.inverse_transform_point(&Point2::from(*p)).coords, *a))
             .collect();
         let (rows, bins) = (400, 1100);
-        let scan_a = sim::scan(&reflectors_a, &first, rows, bins);
-        let scan_b = sim::scan(&reflectors_b, &second, rows, bins);
+        let scan_a = sim::scan(&reflectors_a, &first, rows, bins, 0.0);
+        let scan_b = sim::scan(&reflectors_b, &second, rows, bins, 0.0);
         let cartesian = CartesianConfig {
             resolution_m: 0.2,
             width_px: 451,
