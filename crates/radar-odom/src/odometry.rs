@@ -38,28 +38,32 @@ pub struct DenseOdometryConfig {
     /// or a queue moving with the ego vehicle is the strongest thing within a few metres and
     /// drags the match towards zero motion, while the static world that anchors it is
     /// farther. Measured on 100 s simulated drives (release, drift %, 2 m -> 6 m): at 20
-    /// vehicles 5.12 -> 2.64, 6.01 -> 3.77, 4.09 -> 3.13, 1.93 -> 1.22, 2.43 -> 2.03, 0.33
-    /// -> 0.33 and on drives never looked at before choosing 2.03 -> 1.82, 1.12 -> 0.88,
-    /// 3.39 -> 2.33 (one worse: 9.23 -> 10.38 on a route with a standing queue); at 0 and 4
-    /// vehicles between -0.15 and +0.01 points on all 16 drives; the real tiny pairs
-    /// median / max 0.088 / 0.176 -> 0.092 / 0.158 m. 4 m changes nothing (the simulator's sensor sees nothing nearer
-    /// than 4.5 m), 8 m is no better overall (README "Traffic robustness").
+    /// vehicles 5.12 -> 2.64, 6.01 -> 3.77, 4.09 -> 3.13, 1.93 -> 1.22, 2.43 -> 2.03 (one
+    /// worse: 9.23 -> 10.38 on a route with a standing queue); on 16 drives never run
+    /// before at 20 vehicles 5.68 -> 3.89, 3.05 -> 2.45, 3.82 -> 2.50, 1.30 -> 1.08 and at 10
+    /// 0.96 -> 0.72, 2.02 -> 2.04, 2.84 -> 1.96, 0.94 -> 0.49; at 0 and 4 vehicles -0.15 to
+    /// +0.05 points on all 24 such drives; the real tiny pairs median / max 0.088 / 0.176 ->
+    /// 0.092 / 0.158 m. 4 m changes nothing (the simulator's sensor sees nothing nearer than
+    /// 4.5 m), 8 m is no better overall (README "Traffic robustness").
     pub min_range_m: f64,
     /// Height of the reflectors relative to the sensor for the slant-range projection,
-    /// metres (default 2.5; 0: polar ranges are taken as ground ranges, as the SDK's
-    /// Cartesian conversion does). A spinning radar measures slant range: a facade, a
-    /// parked car or a tree `h` above or below the antenna at ground distance `r` appears
-    /// at `sqrt(r^2 + h^2)`, pushed outwards by about `h^2 / 2r` (0.6 m at 5 m for h = 2.5
-    /// m), and a range tail behind each return pushes the same way. Both scans of a match
-    /// are pushed alike, but where the structure is lopsided the push reads as a yaw: on a
+    /// metres (default 0: polar ranges are taken as ground ranges, as the SDK's Cartesian
+    /// conversion does). A spinning radar measures slant range: a facade, a parked car or a
+    /// tree `h` above or below the antenna at ground distance `r` appears at
+    /// `sqrt(r^2 + h^2)`, pushed outwards by about `h^2 / 2r` (0.6 m at 5 m for h = 2.5 m),
+    /// and a range tail behind each return pushes the same way. Both scans of a match are
+    /// pushed alike, but where the structure is lopsided the push reads as a yaw: on a
     /// simulated drive without traffic with one 90 degree sector blanked in every scan
     /// (what a bus alongside does) the yaw bias is -0.021 deg per frame on the left and
-    /// +0.021 on the right (1.9 % drift); shifting every range in by 5 / 10 bins takes it
-    /// to -0.015 / -0.008, the projection with h = 3.5 m to -0.002 / -0.007 (0.33 / 0.76 %).
-    /// This is most of the yaw bias traffic causes through the structure it hides. 2.5 m,
-    /// not the 3.5 m that cancels the sector test best, because it is better than 0 on 25
-    /// of 26 simulated drives at 0-20 vehicles while 3.5 m loses on some (README "Traffic
-    /// robustness"); the real tiny pairs median / max 0.092 / 0.158 -> 0.086 / 0.168 m.
+    /// +0.021 on the right (1.9 % drift); shifting every range in by 5 / 10 bins takes it to
+    /// -0.015 / -0.008, the projection with h = 3.5 m to -0.002 / -0.007 (0.33 / 0.76 %).
+    /// With h = 2.5 m dense odometry is better on 25 of 26 simulated drives at 0-20
+    /// vehicles and on 14 of 16 never run before (at 20 vehicles e.g. 3.89 -> 2.49 %, README
+    /// "Traffic robustness"). Not the default, because the keypoint registration behind
+    /// loop closure and map localisation still works in slant range: mixing the two
+    /// geometries cost a map-localisation test its accuracy (yaw error median 0.12 -> 0.57
+    /// deg, `crates/map/tests/localise.rs`). Use it for odometry on its own
+    /// (`radar-slam odometry --config`) until that conversion projects too.
     pub slant_height_m: f64,
     /// Centre the fast mode's yaw window on the previous yaw rate (constant velocity);
     /// default true. Does not bias the estimate.
@@ -99,7 +103,7 @@ impl Default for DenseOdometryConfig {
             matcher: MatcherConfig::default(),
             mask: MaskConfig::default(),
             min_range_m: 6.0,
-            slant_height_m: 2.5,
+            slant_height_m: 0.0,
             constant_velocity_prior: true,
             motion_compensation: Some(MotionCompensationConfig::default()),
             keyframe: KeyframeConfig::default(),

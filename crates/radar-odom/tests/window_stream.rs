@@ -77,9 +77,10 @@ fn window_fusion_brings_streamed_real_steps_within_the_bar() {
     let (pm, px, _) = rows[0];
     // the window (either way) keeps the median within 5 mm of keyframes alone and makes the
     // worst step better; with the past poses held exact (the consecutive match at full
-    // weight) every step is within the pairwise bar. Measured: with the near field to 2 m
-    // and no slant projection, 0.088 / 0.176 -> 0.081 / 0.140 -> 0.076 / 0.123 m; with
-    // today's defaults (6 m, 2.5 m) 0.086 / 0.168 -> 0.083 / 0.142 -> 0.087 / 0.114 m
+    // weight) every step is within the pairwise bar. Measured: with the near field to 2 m,
+    // 0.088 / 0.176 -> 0.081 / 0.140 -> 0.076 / 0.123 m; from 6 m (today's default) 0.092 /
+    // 0.158 -> 0.086 / 0.126 -> 0.080 / 0.122 m; from 6 m with the slant projection (2.5 m)
+    // 0.086 / 0.168 -> 0.083 / 0.142 -> 0.087 / 0.114 m
     for &(m, x, rx) in &rows[1..] {
         assert!(
             m <= pm + 0.005 && x < px,
