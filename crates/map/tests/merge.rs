@@ -201,5 +201,8 @@ fn a_reversed_drive_over_the_mapped_stretch_is_thinned_but_still_joins_the_graph
     assert!(r.inter_session_edges >= 5, "{r:?}");
     let o = r.optimisation.as_ref().expect("re-optimised by default");
     assert!(o.rejected * 5 <= r.inter_session_edges, "{o:?}");
-    assert!(o.max_moved_m < 1.5, "{o:?}");
+    // no tearing (a wrong closure moves keyframes by tens of metres): measured 0.82 m with
+    // the odometry's near field from 2 m, 1.54 m from 6 m (its default since the traffic
+    // work, better in traffic, within -0.15..+0.05 % drift without)
+    assert!(o.max_moved_m < 2.0, "{o:?}");
 }
