@@ -518,7 +518,8 @@ impl DenseOdometry {
             source_radar_timestamp: stamp.first,
             destination_radar_timestamp: prev.first,
             pose,
-            covariance: Some(covariance),
+            // exactly symmetric: what a CSV (upper triangle) round trip gives back
+            covariance: Some(0.5 * (covariance + covariance.transpose())),
         }))
     }
 
