@@ -27,6 +27,7 @@ fn fourier_mellin(c: &mut Criterion) {
             resolution_m: res,
             width_px: width,
             interpolate_crossover: true,
+            slant_height_m: 0.0,
         };
         let grid = CartesianGrid::for_scan(config, &a_scan).unwrap();
         let (a, b) = (grid.convert(&a_scan), grid.convert(&b_scan));
@@ -45,6 +46,7 @@ fn motion_compensation(c: &mut Criterion) {
         resolution_m: 0.4,
         width_px: 251,
         interpolate_crossover: true,
+        slant_height_m: 0.0,
     };
     let grid = MotionCompensatedGrid::new(config, MotionCompensationConfig::default()).unwrap();
     let velocity = Velocity {

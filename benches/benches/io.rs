@@ -46,6 +46,7 @@ fn cartesian(c: &mut Criterion) {
             resolution_m: res,
             width_px: width,
             interpolate_crossover: true,
+            slant_height_m: 0.0,
         };
         let grid = CartesianGrid::for_scan(config, &scan).unwrap();
         let mut out = ndarray::Array2::zeros((width, width));

@@ -37,6 +37,7 @@ fn odometry(
         resolution_m: matcher_config.resolution_m,
         width_px: matcher_config.width_px(),
         interpolate_crossover: true,
+        slant_height_m: 0.0,
     };
     let grid = MotionCompensatedGrid::new(
         cartesian,

@@ -16,6 +16,7 @@ fn stream_convert_write_read_compose() {
         resolution_m: 0.4,
         width_px: 251,
         interpolate_crossover: true,
+        slant_height_m: 0.0,
     };
     let mut grid: Option<CartesianGrid> = None;
     let mut image = ndarray::Array2::zeros((1, 1));

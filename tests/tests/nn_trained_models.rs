@@ -40,6 +40,7 @@ fn cartesian(scan: &Path, resolution_m: f64, width_px: usize) -> ndarray::Array2
         resolution_m,
         width_px,
         interpolate_crossover: true,
+        slant_height_m: 0.0,
     };
     CartesianGrid::for_scan(config, &scan)
         .expect("grid")

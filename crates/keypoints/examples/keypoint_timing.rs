@@ -76,7 +76,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         resolution_m: config.resolution_m,
         width_px: config.width_px,
     };
-    let grid = CartesianGrid::for_scan(geometry.cartesian_config(), &scans[0])?;
+    let grid = CartesianGrid::for_scan(geometry.cartesian_config(0.0), &scans[0])?;
     let front = ClassicalFrontEnd::new(geometry, config.classical.clone())?;
     let n = frames.min(200);
     let t0 = Instant::now();

@@ -41,7 +41,7 @@ fn load(dir: &str, detector: Option<&LearnedDetector>) -> Traversal {
         t.classical
             .push(place_embedding(&scan, &ring).expect("ring-sector embedding"));
         if let Some(det) = detector {
-            let cfg = det.geometry().cartesian_config();
+            let cfg = det.geometry().cartesian_config(0.0);
             if !grid.as_ref().is_some_and(|g| g.fits(&scan)) {
                 grid = Some(CartesianGrid::for_scan(cfg, &scan).expect("grid"));
             }

@@ -40,12 +40,15 @@ impl CartesianGeometry {
         Ok(())
     }
 
-    /// The radar-io conversion settings for this geometry (SDK crossover interpolation on).
-    pub fn cartesian_config(&self) -> CartesianConfig {
+    /// The radar-io conversion settings for this geometry (SDK crossover interpolation on),
+    /// sampling slant range for reflectors `slant_height_m` above or below the antenna
+    /// (0: the SDK's conversion; see `radar_io::CartesianConfig::slant_height_m`).
+    pub fn cartesian_config(&self, slant_height_m: f64) -> CartesianConfig {
         CartesianConfig {
             resolution_m: self.resolution_m,
             width_px: self.width_px,
             interpolate_crossover: true,
+            slant_height_m,
         }
     }
 

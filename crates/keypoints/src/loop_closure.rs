@@ -32,6 +32,9 @@ pub struct LoopClosureConfig {
     pub resolution_m: f64,
     /// Cartesian width, pixels. Default 401.
     pub width_px: usize,
+    /// Reflector height relative to the antenna for the slant-range projection of the
+    /// Cartesian images, metres (`radar_io::CartesianConfig::slant_height_m`). Default 0.
+    pub slant_height_m: f64,
     /// Classical front end.
     pub classical: ClassicalConfig,
     /// Most similar keypoints of `a` considered per keypoint of `b`. Default 3.
@@ -51,6 +54,7 @@ impl Default for LoopClosureConfig {
         Self {
             resolution_m: 0.25,
             width_px: 401,
+            slant_height_m: 0.0,
             classical: ClassicalConfig::default(),
             candidates_per_point: 3,
             yaw_step_deg: 2.0,
@@ -127,7 +131,10 @@ impl LoopCloser {
                 resolution_m: self.config.resolution_m,
                 width_px: self.config.width_px,
             };
-            self.grid = Some(CartesianGrid::for_scan(geometry.cartesian_config(), scan)?);
+            self.grid = Some(CartesianGrid::for_scan(
+                geometry.cartesian_config(self.config.slant_height_m),
+                scan,
+            )?);
         }
         let grid = self.grid.as_ref().expect("grid just built");
         self.front.process(&grid.convert(scan))

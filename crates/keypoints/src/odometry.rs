@@ -26,6 +26,10 @@ pub struct KeypointOdometryConfig {
     pub resolution_m: f64,
     /// Cartesian image width, pixels (classical front end). Default 401 (+-50 m).
     pub width_px: usize,
+    /// Reflector height relative to the antenna for the slant-range projection of the
+    /// Cartesian images (either front end), metres
+    /// (`radar_io::CartesianConfig::slant_height_m`). Default 0.
+    pub slant_height_m: f64,
     /// Classical detector and descriptor settings.
     pub classical: ClassicalConfig,
     /// A keypoint ONNX model; when set, the learned front end replaces the classical one and
@@ -67,6 +71,7 @@ impl Default for KeypointOdometryConfig {
         Self {
             resolution_m: 0.25,
             width_px: 401,
+            slant_height_m: 0.0,
             classical: ClassicalConfig::default(),
             model: None,
             learned_max_keypoints: 400,
@@ -188,6 +193,7 @@ impl KeypointOdometry {
             (FrontEnd::Classical(_), true) => Some(LoopCloser::new(LoopClosureConfig {
                 resolution_m: config.resolution_m,
                 width_px: config.width_px,
+                slant_height_m: config.slant_height_m,
                 classical: config.classical.clone(),
                 ..LoopClosureConfig::default()
             })?),
@@ -226,7 +232,10 @@ impl KeypointOdometry {
     pub fn frame(&mut self, scan: &PolarScan) -> Result<Frame> {
         let geometry = self.front.geometry(&self.config);
         if !self.grid.as_ref().is_some_and(|g| g.fits(scan)) {
-            self.grid = Some(CartesianGrid::for_scan(geometry.cartesian_config(), scan)?);
+            self.grid = Some(CartesianGrid::for_scan(
+                geometry.cartesian_config(self.config.slant_height_m),
+                scan,
+            )?);
         }
         let grid = self.grid.as_ref().expect("grid just built");
         grid.convert_into(&scan.power, &mut self.image);

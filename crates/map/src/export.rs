@@ -63,6 +63,7 @@ pub fn render_map(map: &Map, resolution_m: f64) -> Result<RgbImage> {
         resolution_m: map.place_recognition.resolution_m,
         width_px: map.place_recognition.width_px,
         interpolate_crossover: true,
+        slant_height_m: map.place_recognition.slant_height_m,
     };
     let mut grid: Option<CartesianGrid> = None;
     for k in &map.keyframes {

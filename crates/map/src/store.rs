@@ -491,8 +491,18 @@ impl Map {
             });
         }
         let place_recognition: PlaceRecognitionConfig = match meta("place_recognition")? {
-            Some(text) => serde_json::from_str(&text)
-                .map_err(|e| MapError::format(path, format!("meta.place_recognition: {e}")))?,
+            Some(text) => {
+                let bad = |e: serde_json::Error| {
+                    MapError::format(path, format!("meta.place_recognition: {e}"))
+                };
+                let mut value: serde_json::Value = serde_json::from_str(&text).map_err(bad)?;
+                // maps written before the key existed registered their scans in slant range
+                if let Some(obj) = value.as_object_mut() {
+                    obj.entry("slant_height_m")
+                        .or_insert(serde_json::json!(0.0));
+                }
+                serde_json::from_value(value).map_err(bad)?
+            }
             None => return Err(MapError::format(path, "meta.place_recognition missing")),
         };
         let mut st = conn

@@ -118,6 +118,7 @@ pub(crate) fn to_cartesian<'py>(
         resolution_m: resolution,
         width_px: width,
         interpolate_crossover,
+        slant_height_m: 0.0,
     };
     let image = py
         .detach(|| {

@@ -38,6 +38,12 @@ pub struct CartesianConfig {
     /// Interpolate across the wrap-around between the last and first azimuth rows, as the
     /// SDK's default does. Default true.
     pub interpolate_crossover: bool,
+    /// Height of the reflectors relative to the antenna, metres: each pixel at ground range
+    /// `r` samples the polar data at slant range `sqrt(r^2 + h^2)`. Default 0 (ground range
+    /// = slant range, as the SDK's conversion does; only then is the output SDK-exact). A
+    /// scan matcher wants the projection: a spinning radar measures slant range, so raised
+    /// reflectors appear pushed outwards by about `h^2 / 2r`, most near the sensor.
+    pub slant_height_m: f64,
 }
 
 impl Default for CartesianConfig {
@@ -46,6 +52,7 @@ impl Default for CartesianConfig {
             resolution_m: 0.25,
             width_px: 501,
             interpolate_crossover: true,
+            slant_height_m: 0.0,
         }
     }
 }
@@ -130,6 +137,12 @@ impl CartesianGrid {
             ));
         }
         let (az0, az1) = (azimuths[0] as f32, azimuths[1] as f32);
+        if !(config.slant_height_m.is_finite() && config.slant_height_m.abs() < 100.0) {
+            return bad(format!(
+                "slant height {} m is not a number within +-100 m",
+                config.slant_height_m
+            ));
+        }
         let step = az1 - az0;
         if !(step.is_finite() && step > 0.0) {
             return bad(format!(
@@ -297,7 +310,8 @@ impl CartesianGrid {
 
     /// The taps for sensor-frame float32 coordinates (`x` forward, `y` right).
     fn tap_at(&self, x: f32, y: f32) -> Tap {
-        let range = (y * y + x * x).sqrt();
+        let h = self.config.slant_height_m as f32;
+        let range = (y * y + x * x + h * h).sqrt();
         let mut angle = atan2_f32(y, x);
         if angle < 0.0 {
             angle += 2.0 * std::f32::consts::PI;
@@ -405,6 +419,7 @@ mod tests {
             resolution_m: 1.0,
             width_px: 41,
             interpolate_crossover: true,
+            slant_height_m: 0.0,
         };
         let grid = CartesianGrid::new(config, &uniform_azimuths(rows), bins, 0.25).unwrap();
         let polar = vec![0.5f32; rows * bins];
@@ -431,6 +446,7 @@ mod tests {
             resolution_m: 1.0,
             width_px: 101,
             interpolate_crossover: true,
+            slant_height_m: 0.0,
         };
         let grid = CartesianGrid::new(config, &az, bins, 0.25).unwrap();
         // a target at azimuth ~90 deg (right), range 30 m
@@ -450,6 +466,45 @@ mod tests {
         assert_eq!(out[(qi.round() as usize, qj.round() as usize)], 0.0);
         assert_eq!(grid.pixel_to_xy(50.0, 50.0), (0.0, 0.0));
         assert_eq!(grid.pixel_to_xy(0.0, 100.0), (50.0, 50.0));
+    }
+
+    #[test]
+    fn slant_height_places_a_raised_reflector_at_its_ground_range() {
+        // a reflector 3 m above the antenna at 8 m ground range, straight ahead, is seen at
+        // slant range sqrt(8^2 + 3^2) = 8.544 m
+        let (rows, bins, rr) = (400, 400, 0.0438);
+        let az = uniform_azimuths(rows);
+        let mut polar = vec![0u8; rows * bins];
+        let bin = (8f64.hypot(3.0) / rr - 0.5).round() as usize;
+        for r in (0..3).chain(rows - 3..rows) {
+            polar[r * bins + bin] = 255;
+        }
+        let peak_x = |h: f64| {
+            let config = CartesianConfig {
+                resolution_m: 0.05,
+                width_px: 401,
+                slant_height_m: h,
+                ..CartesianConfig::default()
+            };
+            let grid = CartesianGrid::new(config, &az, bins, rr).unwrap();
+            let mut out = Array2::zeros((1, 1));
+            grid.convert_into(&polar, &mut out);
+            let c = grid.centre_px() as usize;
+            let col = out.column(c);
+            let (i, _) = col
+                .iter()
+                .enumerate()
+                .max_by(|a, b| a.1.total_cmp(b.1))
+                .unwrap();
+            grid.pixel_to_xy(i as f64, c as f64).0
+        };
+        assert!((peak_x(0.0) - 8.544).abs() < 0.06, "{}", peak_x(0.0));
+        assert!((peak_x(3.0) - 8.0).abs() < 0.06, "{}", peak_x(3.0));
+        let bad = CartesianConfig {
+            slant_height_m: f64::NAN,
+            ..CartesianConfig::default()
+        };
+        assert!(CartesianGrid::new(bad, &az, bins, rr).is_err());
     }
 
     #[test]

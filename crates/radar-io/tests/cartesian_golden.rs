@@ -12,6 +12,7 @@ fn config(res: f64, crossover: bool) -> CartesianConfig {
         resolution_m: res,
         width_px: 501,
         interpolate_crossover: crossover,
+        slant_height_m: 0.0,
     }
 }
 

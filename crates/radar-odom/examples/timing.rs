@@ -26,6 +26,7 @@ fn main() {
                     resolution_m: 0.4,
                     width_px: 251,
                     interpolate_crossover: true,
+                    slant_height_m: 0.0,
                 },
                 Default::default(),
             )

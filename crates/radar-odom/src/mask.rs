@@ -69,6 +69,10 @@ pub struct ClassicalMaskConfig {
     pub min_power: u8,
     /// Optional CA-CFAR applied first (default none).
     pub cfar: Option<CfarConfig>,
+    /// Of the kept bins, keep only those that are the strongest kept bin within this many
+    /// bins along range (ties: the nearer), i.e. each return's peak, not its range tail
+    /// (default 0: off).
+    pub peak_window_bins: usize,
 }
 
 impl Default for ClassicalMaskConfig {
@@ -77,6 +81,7 @@ impl Default for ClassicalMaskConfig {
             k_strongest: 40,
             min_power: 0,
             cfar: None,
+            peak_window_bins: 0,
         }
     }
 }
@@ -148,8 +153,57 @@ fn mask_row(config: &MaskConfig, src: &[u8], dst: &mut [f32]) {
                 *d = p as f32 * (1.0 / 255.0);
             }
         }
-        MaskConfig::Classical(c) => classical_row(c, src, dst),
+        MaskConfig::Classical(c) => {
+            classical_row(c, src, dst);
+            if c.peak_window_bins > 0 {
+                let mut kept: Vec<(usize, f32)> = dst
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, &v)| v != 0.0)
+                    .map(|(b, &v)| (b, v))
+                    .collect();
+                dst.fill(0.0);
+                keep_peaks(c.peak_window_bins, &mut kept);
+                for (b, v) in kept {
+                    dst[b] = v;
+                }
+            }
+        }
     }
+}
+
+/// Keeps the `(bin, value)` pairs (in range order) that are the strongest within
+/// `window` bins of themselves among the pairs (ties: the nearer bin stays).
+fn keep_peaks(window: usize, kept: &mut Vec<(usize, f32)>) {
+    let n = kept.len();
+    let mut keep = vec![true; n];
+    for i in 0..n {
+        let (b, v) = kept[i];
+        let mut j = i;
+        while j > 0 && b - kept[j - 1].0 <= window {
+            j -= 1;
+            if kept[j].1 >= v {
+                keep[i] = false;
+                break;
+            }
+        }
+        if !keep[i] {
+            continue;
+        }
+        let mut j = i + 1;
+        while j < n && kept[j].0 - b <= window {
+            if kept[j].1 > v {
+                keep[i] = false;
+                break;
+            }
+            j += 1;
+        }
+    }
+    let mut k = 0;
+    kept.retain(|_| {
+        k += 1;
+        keep[k - 1]
+    });
 }
 
 /// Classical mask of one azimuth: CFAR (optional) then k-strongest among the survivors.
@@ -340,6 +394,9 @@ pub(crate) fn kept_bins(
         if c.cfar.is_none() && c.k_strongest > 0 {
             KStrongest::of(c.k_strongest, c.min_power, src)
                 .for_each_kept(src, |b, p| kept.push((b, p as f32 / 255.0)));
+            if c.peak_window_bins > 0 {
+                keep_peaks(c.peak_window_bins, kept);
+            }
             return;
         }
     }
@@ -364,6 +421,7 @@ mod tests {
             k_strongest: 3,
             min_power: 0,
             cfar: None,
+            peak_window_bins: 0,
         };
         let src = [5u8, 9, 1, 7, 7, 7, 0, 9];
         let mut dst = [0.0f32; 8];
@@ -383,6 +441,7 @@ mod tests {
                 train_bins: 4,
                 scale: 2.0,
             }),
+            peak_window_bins: 0,
         };
         let mut src = [10u8; 32];
         src[16] = 60;
@@ -400,6 +459,7 @@ mod tests {
                 k_strongest: k,
                 min_power,
                 cfar: None,
+                peak_window_bins: 0,
             };
             let mut a = vec![0.0f32; src.len()];
             let mut b = vec![0.0f32; src.len()];
@@ -431,16 +491,19 @@ mod tests {
                 k_strongest: 40,
                 min_power: 96,
                 cfar: None,
+                peak_window_bins: 0,
             }),
             MaskConfig::Classical(ClassicalMaskConfig {
                 k_strongest: 3000,
                 min_power: 255,
                 cfar: None,
+                peak_window_bins: 0,
             }),
             MaskConfig::Classical(ClassicalMaskConfig {
                 k_strongest: 25,
                 min_power: 0,
                 cfar: Some(CfarConfig::default()),
+                peak_window_bins: 0,
             }),
         ];
         for config in &configs {
@@ -458,6 +521,39 @@ mod tests {
                 assert_eq!(kept, expected, "{config:?}, {} bins", src.len());
             }
         }
+    }
+
+    #[test]
+    fn peak_window_keeps_each_return_peak_and_drops_its_tail() {
+        // two returns: a peak at bin 100 with a tail out to 112, and a weaker one at 140
+        let mut src = vec![5u8; 300];
+        for (b, p) in (96..=112).zip([
+            60u8, 120, 200, 240, 250, 230, 200, 180, 160, 150, 140, 130, 120, 110, 100, 90, 80,
+        ]) {
+            src[b] = p;
+        }
+        src[140] = 150;
+        src[141] = 150; // a tie: the nearer bin stays
+        let config = |peak_window_bins| {
+            MaskConfig::Classical(ClassicalMaskConfig {
+                k_strongest: 30,
+                min_power: 5,
+                peak_window_bins,
+                ..ClassicalMaskConfig::default()
+            })
+        };
+        let (mut kept, mut scratch) = (Vec::new(), Vec::new());
+        kept_bins(&config(0), &src, &mut kept, &mut scratch);
+        assert!(kept.len() >= 19, "{kept:?}");
+        kept_bins(&config(10), &src, &mut kept, &mut scratch);
+        let bins: Vec<usize> = kept.iter().map(|k| k.0).collect();
+        assert_eq!(bins, vec![100, 140]);
+        // the dense path keeps the same bins
+        let mut dense = vec![0.0; src.len()];
+        mask_row(&config(10), &src, &mut dense);
+        let nonzero: Vec<usize> = (0..src.len()).filter(|&b| dense[b] != 0.0).collect();
+        assert_eq!(nonzero, vec![100, 140]);
+        assert_eq!(dense[100], 250.0 / 255.0);
     }
 
     #[test]

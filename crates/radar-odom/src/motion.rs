@@ -219,9 +219,6 @@ pub struct MotionCompensatedGrid {
     node_spacing_px: usize,
     /// Scratch for the coarse grid of exactly located pixels (reused across scans).
     nodes: std::sync::Mutex<Vec<(f64, f64)>>,
-    /// Square of the reflectors' height above the sensor for the slant-range projection,
-    /// m^2 (0: ranges are ground ranges, the SDK's conversion).
-    slant_height2: f64,
 }
 
 impl Clone for MotionCompensatedGrid {
@@ -232,7 +229,6 @@ impl Clone for MotionCompensatedGrid {
             config: self.config,
             node_spacing_px: self.node_spacing_px,
             nodes: std::sync::Mutex::new(Vec::new()),
-            slant_height2: self.slant_height2,
         }
     }
 }
@@ -346,17 +342,7 @@ impl MotionCompensatedGrid {
             config,
             node_spacing_px: 4,
             nodes: std::sync::Mutex::new(Vec::new()),
-            slant_height2: 0.0,
         })
-    }
-
-    /// The same converter, placing a return at slant range `s` at ground range
-    /// `sqrt(s^2 - h^2)` (`h` = `height_m`, the reflectors' typical height relative to the
-    /// sensor; see `DenseOdometryConfig::slant_height_m`). A pixel at ground range `r`
-    /// samples the polar data at `sqrt(r^2 + h^2)`.
-    pub fn with_slant_height(mut self, height_m: f64) -> Self {
-        self.slant_height2 = height_m * height_m;
-        self
     }
 
     /// The Cartesian configuration.
@@ -424,7 +410,7 @@ impl MotionCompensatedGrid {
         // where each pixel samples the polar data, (range, fractional row): exact on a
         // coarse grid of nodes, bilinear in between (the map is smooth there; 1/16 of the
         // searches); near the sensor and across the azimuth seam every pixel is exact
-        let h2 = self.slant_height2;
+        let h2 = self.cartesian.slant_height_m * self.cartesian.slant_height_m;
         let locate = |i: f64, j: f64| {
             let q = ((c - i) * res, (j - c) * res);
             let q_angle = q.1.atan2(q.0);
@@ -602,6 +588,7 @@ mod tests {
                 resolution_m: 1.0,
                 width_px: 11,
                 interpolate_crossover: true,
+                slant_height_m: 0.0,
             },
             MotionCompensationConfig::default(),
         )
@@ -650,6 +637,7 @@ mod tests {
             resolution_m: 0.4,
             width_px: 251,
             interpolate_crossover: true,
+            slant_height_m: 0.0,
         };
         let v = Velocity {
             vx: 12.0,
@@ -793,11 +781,11 @@ mod tests {
                     resolution_m: res,
                     width_px: w,
                     interpolate_crossover: true,
+                    slant_height_m: height,
                 },
                 MotionCompensationConfig::default(),
             )
             .unwrap()
-            .with_slant_height(height)
         };
         // the ground range of each reflector's power-weighted centroid in the image
         let ranges = |height: f64| -> Vec<f64> {
@@ -894,6 +882,7 @@ mod tests {
             resolution_m: 0.2,
             width_px: 451,
             interpolate_crossover: true,
+            slant_height_m: 0.0,
         };
         let grid =
             MotionCompensatedGrid::new(cartesian, MotionCompensationConfig::default()).unwrap();

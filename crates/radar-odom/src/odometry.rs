@@ -247,11 +247,11 @@ impl DenseOdometry {
                         resolution_m: config.matcher.resolution_m,
                         width_px: matcher.width_px(),
                         interpolate_crossover: true,
+                        slant_height_m: config.slant_height_m,
                     },
                     mc,
                 )
-                .map_err(|e| OdomError::Config(e.to_string()))?
-                .with_slant_height(config.slant_height_m),
+                .map_err(|e| OdomError::Config(e.to_string()))?,
             ),
             _ => None,
         };

@@ -166,6 +166,7 @@ pub fn side_by_side_png(
         resolution_m,
         width_px,
         interpolate_crossover: true,
+        slant_height_m: 0.0,
     };
     let gap = 8;
     let total_w = scans.len() * width_px + gap * scans.len().saturating_sub(1);

@@ -54,6 +54,7 @@ pub const DOCS: &[(&str, &str)] = &[
     ("pose_graph.optimizer.kernel_scale", "Kernel scale (Cauchy c / Huber delta in whitened units, DCS phi in chi2 units)."),
     ("place_recognition.resolution_m", "Cartesian resolution of the images described and registered, metres per pixel."),
     ("place_recognition.width_px", "Their width and height, pixels."),
+    ("place_recognition.slant_height_m", "Reflector height relative to the antenna for the slant-range projection of those images, metres (keep it equal to odometry.dense.slant_height_m)."),
     ("place_recognition.bin_decimation", "Range bins max-pooled together in the compact scan kept per keyframe."),
     ("place_recognition.embedding_max_range_m", "Range covered by the place embedding's rings, metres."),
     ("place_recognition.min_inliers", "Registration acceptance: at least this many inlier keypoint matches."),

@@ -21,6 +21,11 @@ pub struct PlaceRecognitionConfig {
     pub resolution_m: f64,
     /// Their width and height, pixels (0.5 m * 201 px = +-50 m). Default 201.
     pub width_px: usize,
+    /// Reflector height relative to the antenna for the slant-range projection of those
+    /// images, metres (`radar_io::CartesianConfig::slant_height_m`; keep it equal to
+    /// `odometry.dense.slant_height_m`, so closures and odometry see one geometry).
+    /// Default 0. A map stores the value it was built with.
+    pub slant_height_m: f64,
     /// Range bins max-pooled together in the compact scan kept per keyframe. Default 8
     /// (0.35 m bins for the Navtech's 4.32 cm).
     pub bin_decimation: usize,
@@ -38,6 +43,7 @@ impl Default for PlaceRecognitionConfig {
         PlaceRecognitionConfig {
             resolution_m: 0.5,
             width_px: 201,
+            slant_height_m: 0.0,
             bin_decimation: 8,
             embedding_max_range_m: 80.0,
             min_inliers: 30,
@@ -54,6 +60,7 @@ impl PlaceRecognitionConfig {
         radar_keypoints::LoopClosureConfig {
             resolution_m: self.resolution_m,
             width_px: self.width_px,
+            slant_height_m: self.slant_height_m,
             registration: radar_keypoints::RegistrationConfig {
                 max_residual_m: self.max_residual_m,
                 min_inliers: self.min_inliers,
@@ -69,6 +76,12 @@ impl PlaceRecognitionConfig {
             return Err(format!(
                 "place_recognition.resolution_m must be > 0, got {}",
                 self.resolution_m
+            ));
+        }
+        if !(self.slant_height_m.is_finite() && self.slant_height_m.abs() < 20.0) {
+            return Err(format!(
+                "place_recognition.slant_height_m must be within +-20 m, got {}",
+                self.slant_height_m
             ));
         }
         if self.bin_decimation == 0 {

@@ -65,6 +65,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         resolution_m: args.resolution,
         width_px: args.width,
         interpolate_crossover: !args.no_crossover,
+        slant_height_m: 0.0,
     };
     let grid = CartesianGrid::for_scan(config, &scan)
         .with_context(|| format!("cannot make a Cartesian grid for {}", args.scan.display()))?;

@@ -32,6 +32,7 @@ impl ScanImager {
                 resolution_m,
                 width_px,
                 interpolate_crossover: true,
+                slant_height_m: 0.0,
             },
             gain: gain as f32,
             noise_percentile: OutputConfig::default().mcap_image_noise_percentile,
