@@ -59,11 +59,14 @@ pub struct DenseOdometryConfig {
     /// -0.015 / -0.008, the projection with h = 3.5 m to -0.002 / -0.007 (0.33 / 0.76 %).
     /// With h = 2.5 m dense odometry is better on 25 of 26 simulated drives at 0-20
     /// vehicles and on 14 of 16 never run before (at 20 vehicles e.g. 3.89 -> 2.49 %, README
-    /// "Traffic robustness"). Not the default, because the keypoint registration behind
-    /// loop closure and map localisation still works in slant range: mixing the two
-    /// geometries cost a map-localisation test its accuracy (yaw error median 0.12 -> 0.57
-    /// deg, `crates/map/tests/localise.rs`). Use it for odometry on its own
-    /// (`radar-slam odometry --config`) until that conversion projects too.
+    /// "Traffic robustness"). The same value goes to the keypoint registration of loop
+    /// closure and map localisation (`place_recognition.slant_height_m`, radar-io's
+    /// `CartesianConfig::slant_height_m`), so all matchers see one geometry. Not the
+    /// default: the simulator renders ground range (its range tail is what the projection
+    /// compensates), and where a drive's structure is balanced it costs accuracy: on the
+    /// 30 s drive of `crates/map/tests/localise.rs` the yaw bias goes +0.0025 -> +0.0115
+    /// deg per frame (0.51 -> 0.79 %), and that test's map-frame yaw error median 0.12 ->
+    /// 0.66 deg even with every matcher projected.
     pub slant_height_m: f64,
     /// Centre the fast mode's yaw window on the previous yaw rate (constant velocity);
     /// default true. Does not bias the estimate.
