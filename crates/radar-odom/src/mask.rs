@@ -77,7 +77,7 @@ pub struct ClassicalMaskConfig {
     /// the reflector, and by an amount that changes with the bearing between the two scans
     /// of a match: a forward and, with lopsided structure, a yaw bias. With 20 (0.9 m) on
     /// 16 simulated drives never tuned on (README "Traffic robustness"), drift at 20
-    /// vehicles 3.89 -> 1.12, 2.45 -> 1.02, 2.50 -> 1.21, 1.08 -> 0.80 %, and 13 of the 16
+    /// vehicles 3.89 -> 1.12, 2.45 -> 1.02, 2.50 -> 1.21, 1.08 -> 0.80 %, and 14 of the 16
     /// drives better; but two quiet drives worse (0.26 -> 0.51, 0.43 -> 0.64 %) and the
     /// real tiny pairs' worst error 0.158 -> 0.398 m (median 0.092 -> 0.089): the real
     /// scenes lose structure the sparse peaks do not carry (k = 30 without peaks also gives
