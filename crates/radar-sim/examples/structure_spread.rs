@@ -120,6 +120,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     println!("{line}");
+    if std::env::var("SIM_PSF").is_ok() {
+        println!("{}", spread_line("real", &real));
+    }
     let mut png_scans: Vec<PolarScan> = vec![real[0].clone()];
     for m in models.split(',') {
         for drive in drives.split(',') {
@@ -161,12 +164,31 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 100.0 * wb
             ));
             println!("{line}");
+            if std::env::var("SIM_PSF").is_ok() {
+                println!("{}", spread_line(&format!("{m} {drive}"), &s));
+            }
             if std::env::var("SIM_VERBOSE").is_ok() {
                 println!("{}", radar_sim::realism::comparison_table(&rb, &sb));
                 println!("{}", radar_sim::realism::structure_table(&rs, &ss));
             }
-            png_scans.push(s[3].clone());
-            png_scans.push(s[12].clone());
+            if std::env::var("SIM_PER_SCAN").is_ok() {
+                // bins at >= 60 beyond 100 m, per scan (which scans make the band's mean)
+                let per: Vec<String> = s
+                    .iter()
+                    .map(|x| {
+                        let one = StructureStatistics::compute(std::slice::from_ref(x));
+                        format!("{:.0}", one.strong_bins[0][3])
+                    })
+                    .collect();
+                println!("  >=60 100-163 m per scan: {}", per.join(" "));
+            }
+            let picks: Vec<usize> = std::env::var("SIM_PNG_SCANS")
+                .ok()
+                .map(|v| v.split(',').filter_map(|x| x.parse().ok()).collect())
+                .unwrap_or_else(|| vec![3, 12]);
+            for k in picks {
+                png_scans.push(s[k].clone());
+            }
         }
     }
     if let Ok(p) = std::env::var("SIM_PNG") {
@@ -175,4 +197,90 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("wrote {p}");
     }
     Ok(())
+}
+
+/// Range bands of [`spread_line`], metres.
+const SPREAD_BANDS_M: [(f64, f64); 3] = [(10.0, 50.0), (50.0, 100.0), (100.0, 160.0)];
+
+/// The spread of bright peaks (`SIM_PSF=1`): per range band, the number of peaks per scan
+/// (local maxima of 100-130 bytes over 5 rows x 31 bins) and their mean extent through the
+/// peak at -3 dB (peak - 6 bytes) and -10 dB (peak - 20 bytes), along azimuth (rows) and
+/// range (bins): the beam and range response the scans show, speckle included.
+fn spread_line(name: &str, scans: &[PolarScan]) -> String {
+    let nb = SPREAD_BANDS_M.len();
+    let mut n = vec![0f64; nb];
+    let mut sum = vec![[0f64; 8]; nb];
+    for s in scans {
+        let (rows, bins) = (s.rows(), s.bins);
+        let at = |i: isize, k: usize| s.power[(i.rem_euclid(rows as isize) as usize) * bins + k];
+        for i in 0..rows as isize {
+            for k in 15..bins - 15 {
+                let r = (k as f64 + 0.5) * s.range_resolution;
+                let Some(b) = SPREAD_BANDS_M
+                    .iter()
+                    .position(|&(lo, hi)| r >= lo && r < hi)
+                else {
+                    continue;
+                };
+                let p = at(i, k);
+                if !(100..=130).contains(&p) {
+                    continue;
+                }
+                let is_max = (-2..=2isize).all(|di| {
+                    (k - 15..=k + 15).all(|kk| {
+                        let q = at(i + di, kk);
+                        q < p || (q == p && (di, kk as isize) >= (0, k as isize))
+                    })
+                });
+                if !is_max {
+                    continue;
+                }
+                n[b] += 1.0;
+                for (c, drop) in [6u8, 20].iter().enumerate() {
+                    let lvl = p - drop;
+                    let mut w = 1;
+                    for dir in [-1isize, 1] {
+                        let mut d = 1;
+                        while d < 40 && at(i + dir * d, k) >= lvl {
+                            d += 1;
+                        }
+                        w += d - 1;
+                    }
+                    sum[b][c] += w as f64;
+                    let mut kk = k;
+                    while kk > 0 && k - kk < 200 && at(i, kk - 1) >= lvl {
+                        kk -= 1;
+                    }
+                    let near = k - kk;
+                    let mut kk = k;
+                    while kk + 1 < bins && kk - k < 200 && at(i, kk + 1) >= lvl {
+                        kk += 1;
+                    }
+                    let far = kk - k;
+                    sum[b][2 + c] += (1 + near + far) as f64;
+                    sum[b][4 + c] += near as f64;
+                    sum[b][6 + c] += far as f64;
+                }
+            }
+        }
+    }
+    let mut line = format!(
+        "{name:<14} peaks/scan, rows -3/-10 dB, bins -3/-10 dB (-10 dB before/after the peak):"
+    );
+    for b in 0..nb {
+        let c = n[b].max(1.0);
+        line.push_str(&format!(
+            "  {:.0}-{:.0} m: {:.0}, {:.1}/{:.1}, {:.1}/{:.1} ({:.1}/{:.1})",
+            SPREAD_BANDS_M[b].0,
+            SPREAD_BANDS_M[b].1,
+            n[b] / scans.len() as f64,
+            sum[b][0] / c,
+            sum[b][1] / c,
+            sum[b][2] / c,
+            sum[b][3] / c,
+            sum[b][5] / c,
+            sum[b][7] / c
+        ));
+    }
+    line
 }
