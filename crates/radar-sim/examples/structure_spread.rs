@@ -123,6 +123,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if std::env::var("SIM_PSF").is_ok() {
         println!("{}", spread_line("real", &real));
     }
+    if std::env::var("SIM_HIST").is_ok() {
+        println!("{}", histogram_line("real", &real));
+    }
     let mut png_scans: Vec<PolarScan> = vec![real[0].clone()];
     for m in models.split(',') {
         for drive in drives.split(',') {
@@ -166,6 +169,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             println!("{line}");
             if std::env::var("SIM_PSF").is_ok() {
                 println!("{}", spread_line(&format!("{m} {drive}"), &s));
+            }
+            if std::env::var("SIM_HIST").is_ok() {
+                println!("{}", histogram_line(&format!("{m} {drive}"), &s));
             }
             if std::env::var("SIM_VERBOSE").is_ok() {
                 println!("{}", radar_sim::realism::comparison_table(&rb, &sb));
@@ -281,6 +287,36 @@ fn spread_line(name: &str, scans: &[PolarScan]) -> String {
             sum[b][5] / c,
             sum[b][7] / c
         ));
+    }
+    line
+}
+
+/// Bins per scan by byte decile (30-39, ..., 100+) per structure band (`SIM_HIST=1`): how
+/// the power of what is seen is distributed, beyond the two thresholds.
+fn histogram_line(name: &str, scans: &[PolarScan]) -> String {
+    let mut h = vec![[0f64; 8]; STRUCTURE_BANDS_M.len()];
+    for s in scans {
+        for i in 0..s.rows() {
+            for (k, &v) in s.row(i).iter().enumerate() {
+                let r = (k as f64 + 0.5) * s.range_resolution;
+                let Some(b) = STRUCTURE_BANDS_M
+                    .iter()
+                    .position(|&(lo, hi)| r >= lo && r < hi)
+                else {
+                    continue;
+                };
+                if v >= 30 {
+                    h[b][((v as usize - 30) / 10).min(7)] += 1.0;
+                }
+            }
+        }
+    }
+    let mut line = format!("{name:<14} bins/scan at 30-39 ... 90-99, 100+:");
+    for (b, (lo, hi)) in STRUCTURE_BANDS_M.iter().enumerate() {
+        line.push_str(&format!("\n    {lo:.0}-{hi:.0} m:"));
+        for x in h[b] {
+            line.push_str(&format!(" {:>6.0}", x / scans.len() as f64));
+        }
     }
     line
 }

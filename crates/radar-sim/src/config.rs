@@ -479,6 +479,50 @@ pub struct WorldConfig {
     /// v3: how facades and other surfaces return with incidence angle, and their details.
     /// Ignored by v1 and v2.
     pub facades: FacadeConfig,
+    /// v3: the sensor's point response (azimuth beam and range resolution) as measured on
+    /// the real scans, in place of [`SensorConfig::beam_width_deg`] and
+    /// [`SensorConfig::range_psf_fwhm_bins`]. Ignored by v1 and v2.
+    pub response: ResponseConfig,
+}
+
+/// World model v3: the point response of the real CTS350-X, measured on the real tiny
+/// scans (`SIM_PSF=1 cargo run --release -p radar-sim --example structure_spread`: bright
+/// isolated peaks are 1.3-1.6 rows wide at -3 dB and 2.4-3.1 at -10 dB along azimuth, and
+/// 8.5-9.4 bins at -3 dB, 15-19 at -10 dB along range, at 10-160 m; v1 / v2's 1.8 deg and
+/// 6 bins give 2.0 / 3.7-4.0 rows and 6.3 / 12 bins). A point target lit at byte 60 or 90
+/// then covers as many rows and bins as on the real sensor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ResponseConfig {
+    /// Two-way azimuth beam width (power FWHM), degrees. Default 1.27: the datasheet's
+    /// 1.8 deg is the one-way beam; sending and receiving through it squares the pattern,
+    /// narrowing a Gaussian's FWHM by `sqrt(2)`.
+    pub beam_width_deg: f64,
+    /// Range point-spread function (power FWHM), bins (also the speckle's correlation
+    /// length along range). Default 9.0 (0.39 m: the range window's main lobe).
+    pub range_psf_fwhm_bins: f64,
+}
+
+impl Default for ResponseConfig {
+    fn default() -> Self {
+        ResponseConfig {
+            beam_width_deg: 1.27,
+            range_psf_fwhm_bins: 9.0,
+        }
+    }
+}
+
+impl WorldConfig {
+    /// The sensor as the world model sees it: v3 with [`ResponseConfig`]'s point
+    /// response, v1 / v2 `sensor` unchanged.
+    pub fn effective_sensor(&self, sensor: &SensorConfig) -> SensorConfig {
+        let mut s = sensor.clone();
+        if self.world_model >= WorldModel::V3 {
+            s.beam_width_deg = self.response.beam_width_deg;
+            s.range_psf_fwhm_bins = self.response.range_psf_fwhm_bins;
+        }
+        s
+    }
 }
 
 /// World model v3: surface backscatter against incidence angle and the facade details that
@@ -509,6 +553,13 @@ pub struct FacadeConfig {
     pub point_tail_fraction: f64,
     /// Depth over which the point targets' multipath tails decay, metres. Default 1.0.
     pub point_tail_m: f64,
+    /// Grazing angle (between the sight line and the facade), degrees, below which the
+    /// facade details hide each other: details protruding (or recessed) by about 0.25 m
+    /// every 1-3 m along a facade leave `s tan(psi) / p` of each one in view when looked
+    /// at along the facade at grazing angle `psi`, so their return falls as
+    /// `sin(psi) / sin(this)` below it (far along a street almost all are hidden; across
+    /// it all are seen). 0 disables. Default 7.0 (`atan(0.25 m / 2 m)`).
+    pub detail_shadow_grazing_deg: f64,
 }
 
 impl Default for FacadeConfig {
@@ -519,6 +570,7 @@ impl Default for FacadeConfig {
             elevation_fill_range_m: 20.0,
             point_tail_fraction: 0.0,
             point_tail_m: 1.0,
+            detail_shadow_grazing_deg: 7.0,
         }
     }
 }
@@ -692,6 +744,7 @@ impl Default for WorldConfig {
             district_scale_m: 350.0,
             heights: HeightConfig::default(),
             facades: FacadeConfig::default(),
+            response: ResponseConfig::default(),
         }
     }
 }
@@ -755,6 +808,17 @@ impl WorldConfig {
             self.facades.point_tail_fraction,
         )?;
         pos("facades.point_tail_m", self.facades.point_tail_m)?;
+        pos("response.beam_width_deg", self.response.beam_width_deg)?;
+        pos(
+            "response.range_psf_fwhm_bins",
+            self.response.range_psf_fwhm_bins,
+        )?;
+        let g = self.facades.detail_shadow_grazing_deg;
+        if !(g.is_finite() && (0.0..=90.0).contains(&g)) {
+            return Err(SimError::Config(format!(
+                "world.facades.detail_shadow_grazing_deg = {g}: must be in [0, 90]"
+            )));
+        }
         self.heights.validate()
     }
 }

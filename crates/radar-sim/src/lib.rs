@@ -114,8 +114,9 @@ pub mod world;
 pub mod worldgen;
 
 pub use config::{
-    ArtefactConfig, DistortionTime, FacadeConfig, HeightConfig, Kinematics, RouteConfig,
-    RouteSource, SensorConfig, SimConfig, TrafficConfig, TraversalConfig, WorldConfig, WorldModel,
+    ArtefactConfig, DistortionTime, FacadeConfig, HeightConfig, Kinematics, ResponseConfig,
+    RouteConfig, RouteSource, SensorConfig, SimConfig, TrafficConfig, TraversalConfig, WorldConfig,
+    WorldModel,
 };
 pub use error::{Result, SimError};
 pub use output::{

@@ -112,6 +112,12 @@ pub(crate) struct SensorModel {
     /// World model v3: share of point returns in the multipath tail behind them, and the
     /// tail's per-bin decay factor (share 0: none).
     point_tail: (f32, f32),
+    /// World model v3: point targets take the speckle of their bins (facade details, poles
+    /// and signs are several scatterers per resolution cell, not ideal points).
+    speckled_points: bool,
+    /// World model v3: sine of the grazing angle below which facade details hide each other
+    /// (0: they never do).
+    detail_shadow_sin: f64,
     /// Exponent of the beam-width growth of the illuminated area with range (1: the beam
     /// covers `r dtheta` of a wall, so surfaces fade as `r^(1 - range_exponent)`).
     surface_area_exponent: f64,
@@ -214,6 +220,12 @@ impl SensorModel {
                 world.facades.elevation_fill_range_m
             } else {
                 SURFACE_REFERENCE_RANGE_M
+            },
+            speckled_points: world.world_model >= WorldModel::V3,
+            detail_shadow_sin: if world.world_model >= WorldModel::V3 {
+                world.facades.detail_shadow_grazing_deg.to_radians().sin()
+            } else {
+                0.0
             },
             skyline_gain: world.skyline_gain,
             skyline_full_range: world.skyline_full_range_m,
@@ -732,6 +744,15 @@ impl SensorModel {
                                 })
                             })
                     });
+                let tr = match (self.detail_shadow_sin > 0.0, f.world.point_facing(pi)) {
+                    (true, Some(n)) => {
+                        // v3: a facade detail seen at grazing angle psi along its facade
+                        // shows sin(psi) / sin(psi_0) of itself past the details in front
+                        let facing = -(dir[0] * n[0] + dir[1] * n[1]);
+                        tr * (facing.max(0.0) / self.detail_shadow_sin).min(1.0)
+                    }
+                    _ => tr,
+                };
                 if tr <= 0.0 || blocked {
                     return out;
                 }
@@ -874,12 +895,25 @@ impl SensorModel {
             let end = rays[j_centre * k_rays + k_rays / 2].1 as f64;
             let step = 0.5;
             let scale = self.ground_clutter * self.p_ref;
+            // v3: the ground behind what obstructs the low sight line is in its shadow too
+            // (two-way transmission over the clutter crossed, as for what stands on it)
+            let shadow = self
+                .heights
+                .as_ref()
+                .map_or(0.0, |h| h.ground_obstruction_per_m);
+            let mut depth = 0.0f64;
             let mut r = s.min_range_m;
             while r < end {
                 let rm = r + 0.5 * step;
                 let c = map.at([p[0] + rm * dir[0], p[1] + rm * dir[1]]) as f64;
                 if c > 0.0 {
-                    let pw = (scale * c * ground_range_gain(rm, self.clutter_peak_range)) as f32;
+                    let mut pw = scale * c * ground_range_gain(rm, self.clutter_peak_range);
+                    if shadow > 0.0 {
+                        // the patch's own half step, then what lies in front of it
+                        pw *= (-2.0 * (depth + 0.5 * step * shadow * c)).exp();
+                        depth += step * shadow * c;
+                    }
+                    let pw = pw as f32;
                     let k0 = ((r / s.range_resolution_m) as usize).min(bins);
                     let k1 = (((r + step).min(end) / s.range_resolution_m) as usize).min(bins);
                     for v in &mut ext[k0..k1] {
@@ -967,8 +1001,14 @@ impl SensorModel {
         let (b0, b1) = (rng.gen_range(70.0..92.0f64), rng.gen_range(25.0..45.0f64));
         let mut out = vec![0u8; bins];
         for (k, &x) in speckle.iter().enumerate() {
-            let mut p =
-                ext[k] * x + n_row * noise_mult[k] + pt[k] + self.housing[k] * (0.6 + 0.4 * x);
+            // v3: point targets fluctuate as the rest of the scene (several scatterers per
+            // resolution cell); v1 / v2: steady
+            let (e, steady) = if self.speckled_points {
+                (ext[k] + pt[k], 0.0)
+            } else {
+                (ext[k], pt[k])
+            };
+            let mut p = e * x + n_row * noise_mult[k] + steady + self.housing[k] * (0.6 + 0.4 * x);
             if saturated {
                 let b = b0 + (b1 - b0) * k as f64 / bins as f64;
                 p += self.quant.power_of_byte(b) as f32 * x;

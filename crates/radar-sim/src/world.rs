@@ -149,6 +149,7 @@ pub struct World {
     skyline: Vec<Surface>,
     skyline_grid: Option<SegmentGrid>,
     heights: Option<Heights>,
+    point_facings: Option<Vec<[f32; 2]>>,
 }
 
 /// Heights of a world's structures (world model v3), metres above the ground: one per
@@ -192,6 +193,7 @@ impl World {
             skyline: Vec::new(),
             skyline_grid: None,
             heights: None,
+            point_facings: None,
         }
     }
 
@@ -207,6 +209,22 @@ impl World {
         assert_eq!(heights.points.len(), self.points.len(), "point heights");
         self.heights = Some(heights);
         self
+    }
+
+    /// The same world with the outward unit normal of the facade each point reflector sits
+    /// on (world model v3: facade details; `[0, 0]` for free-standing points), one per
+    /// [`World::points`] entry.
+    pub fn with_point_facings(mut self, facings: Vec<[f32; 2]>) -> Self {
+        assert_eq!(facings.len(), self.points.len(), "point facings");
+        self.point_facings = Some(facings);
+        self
+    }
+
+    /// The outward normal of the facade point reflector `i` sits on, if the world has
+    /// them and the point is on a facade (world model v3).
+    pub fn point_facing(&self, i: usize) -> Option<[f64; 2]> {
+        let n = self.point_facings.as_ref()?[i];
+        (n != [0.0, 0.0]).then(|| [n[0] as f64, n[1] as f64])
     }
 
     /// The structures' heights, if the world has them (world model v3).

@@ -48,6 +48,7 @@ pub fn generate_for_day(
         surfaces: Vec::new(),
         points: Vec::new(),
         point_heights: Vec::new(),
+        point_facings: Vec::new(),
         skyline: Vec::new(),
         skyline_heights: Vec::new(),
         seed,
@@ -73,10 +74,14 @@ pub fn generate_for_day(
         skyline: g.skyline_heights.clone(),
         points: g.point_heights.clone(),
     });
+    let mut facings = std::mem::take(&mut g.point_facings);
+    facings.resize(g.points.len(), [0.0; 2]);
     let mut world = World::from_parts(g.surfaces, g.points, config.grid_cell_m)
         .with_skyline(g.skyline, config.grid_cell_m);
     if let Some(h) = heights {
-        world = world.with_heights(h);
+        // v3: facade details know which way their facade faces (they hide each other
+        // along it at grazing incidence, see FacadeConfig::detail_shadow_grazing_deg)
+        world = world.with_heights(h).with_point_facings(facings);
     }
     if config.ground_clutter <= 0.0 {
         return world;
@@ -192,6 +197,9 @@ struct Generator<'a> {
     skyline_heights: Vec<f32>,
     /// Height of each point reflector, metres (v3: elevated ones; 0 at street level).
     point_heights: Vec<f32>,
+    /// Outward facade normal of each point reflector (facade details; `[0, 0]` for
+    /// free-standing ones); may be shorter than `points` (the rest are free-standing).
+    point_facings: Vec<[f32; 2]>,
     seed: u64,
     /// Parked cars placed: their surface and point index ranges and their centre.
     parked: Vec<ParkedCar>,
@@ -255,6 +263,9 @@ pub fn district_at(p: [f64; 2], scale_m: f64, seed: u64) -> District {
 struct Proposal {
     surfaces: Vec<Surface>,
     points: Vec<PointReflector>,
+    /// Outward unit normal of the facade each point sits on (facade details), `[0, 0]` for
+    /// free-standing points; may be shorter than `points` (the rest are free-standing).
+    point_facings: Vec<[f32; 2]>,
     /// Footprint sample points (outline and interior), metres.
     footprint: Vec<[f64; 2]>,
 }
@@ -326,6 +337,8 @@ impl Proposal {
             let u = t / len;
             let position = [a[0] + u * e[0] + out * n[0], a[1] + u * e[1] + out * n[1]];
             let r = (rng.gen_range(rcs.0.ln()..rcs.1.ln())).exp();
+            self.point_facings.resize(self.points.len(), [0.0; 2]);
+            self.point_facings.push([n[0] as f32, n[1] as f32]);
             self.points.push(PointReflector {
                 position,
                 rcs: r,
@@ -523,6 +536,10 @@ impl Generator<'_> {
         self.surfaces.extend(p.surfaces);
         self.point_heights
             .resize(self.points.len() + p.points.len(), 0.0);
+        let mut facings = p.point_facings;
+        facings.resize(p.points.len(), [0.0; 2]);
+        self.point_facings.resize(self.points.len(), [0.0; 2]);
+        self.point_facings.extend(facings);
         self.points.extend(p.points);
         true
     }
@@ -823,6 +840,12 @@ impl Generator<'_> {
         });
         let mut i = 0;
         self.point_heights.retain(|_| {
+            i += 1;
+            !drop_point[i - 1]
+        });
+        self.point_facings.resize(drop_point.len(), [0.0; 2]);
+        let mut i = 0;
+        self.point_facings.retain(|_| {
             i += 1;
             !drop_point[i - 1]
         });
