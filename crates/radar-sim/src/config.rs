@@ -554,11 +554,13 @@ pub struct FacadeConfig {
     /// Depth over which the point targets' multipath tails decay, metres. Default 1.0.
     pub point_tail_m: f64,
     /// Grazing angle (between the sight line and the facade), degrees, below which the
-    /// facade details hide each other: details protruding (or recessed) by about 0.25 m
-    /// every 1-3 m along a facade leave `s tan(psi) / p` of each one in view when looked
-    /// at along the facade at grazing angle `psi`, so their return falls as
-    /// `sin(psi) / sin(this)` below it (far along a street almost all are hidden; across
-    /// it all are seen). 0 disables. Default 7.0 (`atan(0.25 m / 2 m)`).
+    /// facade details are partly hidden: of a window reveal `d` deep and `w` wide, seen
+    /// along the facade at grazing angle `psi`, only `w tan(psi) / d` of the far side is
+    /// lit (and a sill or pipe protruding `d` every `w` along the facade is as much behind
+    /// the one in front), and a corner reflector's cross-section goes as the square of its
+    /// lit aperture, so the return falls as `(sin(psi) / sin(this))^2` below it: far down
+    /// a street the details fade (the real sensor's far facades are faint, thin lines),
+    /// across it all are seen. 0 disables. Default 12.0 (`atan(0.25 m / 1.2 m)`).
     pub detail_shadow_grazing_deg: f64,
 }
 
@@ -570,7 +572,7 @@ impl Default for FacadeConfig {
             elevation_fill_range_m: 20.0,
             point_tail_fraction: 0.0,
             point_tail_m: 1.0,
-            detail_shadow_grazing_deg: 7.0,
+            detail_shadow_grazing_deg: 12.0,
         }
     }
 }
@@ -614,9 +616,10 @@ pub struct HeightConfig {
     pub clutter_gain: f64,
     /// Range at which the level elevation beam, from `sensor_height_m`, fully meets the
     /// ground, metres: ground clutter rises as `r^3` up to it and falls as `r^-1.5` beyond
-    /// (v1 / v2: 25, a wide beam; the lower edge of a 1.8 deg beam meets the ground 2 m
-    /// below at about 64 m). Default 25.0 (as v1 / v2; 40 brings the mean bytes at 43-86 m
-    /// closer to the real scans but adds medium power beyond 100 m).
+    /// (v1 / v2: 25, a wide beam). Default 64.0: the lower edge of a 1.8 deg beam meets
+    /// the ground 2 m below at about 64 m (with the clutter shadowed by the clutter in
+    /// front of it, this no longer adds medium power beyond 100 m; at 25 m the mean bytes
+    /// at 43-86 m were a further 3-9 points below the real scans').
     pub clutter_peak_range_m: f64,
     /// Share of background buildings taller than the first row (the skyline layer; v2's
     /// `skyline_fraction`, which v3 ignores): with heights, the tall ones are seen only
@@ -683,7 +686,7 @@ impl Default for HeightConfig {
             ground_obstruction_per_m: 0.05,
             paved_half_width_m: 8.0,
             clutter_gain: 4.0,
-            clutter_peak_range_m: 25.0,
+            clutter_peak_range_m: 64.0,
             tall_fraction: 0.08,
         }
     }

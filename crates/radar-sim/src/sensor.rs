@@ -747,9 +747,12 @@ impl SensorModel {
                 let tr = match (self.detail_shadow_sin > 0.0, f.world.point_facing(pi)) {
                     (true, Some(n)) => {
                         // v3: a facade detail seen at grazing angle psi along its facade
-                        // shows sin(psi) / sin(psi_0) of itself past the details in front
+                        // shows sin(psi) / sin(psi_0) of its aperture past the facade and
+                        // the details in front; a corner reflector's cross-section goes
+                        // as the square of its aperture
                         let facing = -(dir[0] * n[0] + dir[1] * n[1]);
-                        tr * (facing.max(0.0) / self.detail_shadow_sin).min(1.0)
+                        let seen = (facing.max(0.0) / self.detail_shadow_sin).min(1.0);
+                        tr * seen * seen
                     }
                     _ => tr,
                 };
