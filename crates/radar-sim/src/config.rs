@@ -625,6 +625,11 @@ pub struct HeightConfig {
     /// `skyline_fraction`, which v3 ignores): with heights, the tall ones are seen only
     /// where they rise over what is in front. Default 0.08.
     pub tall_fraction: f64,
+    /// Depression of the level elevation beam's lower -3 dB edge, degrees (the same edge
+    /// that meets the ground at `clutter_peak_range_m`): parked cars (their roofs
+    /// `sensor_height_m - low_height_m` below the sensor) and their wheels are lit by the
+    /// beam's Gaussian skirt nearby, fully only farther out. 0 disables. Default 1.8.
+    pub beam_edge_deg: f64,
 }
 
 impl HeightConfig {
@@ -688,6 +693,7 @@ impl Default for HeightConfig {
             clutter_gain: 4.0,
             clutter_peak_range_m: 64.0,
             tall_fraction: 0.08,
+            beam_edge_deg: 1.8,
         }
     }
 }

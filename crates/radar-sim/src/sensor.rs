@@ -23,7 +23,7 @@ use crate::config::{ArtefactConfig, HeightConfig, SensorConfig, WorldConfig, Wor
 use crate::noise::{NoiseBank, Quantiser, SpeckleBank};
 use crate::rng;
 use crate::route::Route;
-use crate::traffic::Traffic;
+use crate::traffic::{Traffic, VehicleKind};
 use crate::world::{Material, World};
 
 /// What a scan is synthesised from.
@@ -284,6 +284,20 @@ impl SensorModel {
         ) / SURFACE_REFERENCE_RANGE_M
     }
 
+    /// World model v3: elevation-pattern gain of a target whose top is `drop` metres below
+    /// the sensor at range `r`: the level beam's lower half is Gaussian with its -3 dB edge
+    /// [`HeightConfig::beam_edge_deg`] below the horizon, so low objects close by are seen
+    /// only with the beam's skirt (1 for `drop <= 0`).
+    fn below_beam_gain(&self, r: f64, drop: f64) -> f64 {
+        match &self.heights {
+            Some(hc) if drop > 0.0 && hc.beam_edge_deg > 0.0 => {
+                let x = (drop / r.max(0.1)).atan() / hc.beam_edge_deg.to_radians();
+                (-std::f64::consts::LN_2 * x * x).exp()
+            }
+            _ => 1.0,
+        }
+    }
+
     /// Azimuth (sensor frame, radians) of row `i` (any integer: margins extend the pattern).
     fn azimuth(&self, i: isize) -> f64 {
         let s = &self.sensor;
@@ -392,15 +406,16 @@ impl SensorModel {
         let s = &self.sensor;
         let d = [heading.cos(), heading.sin()];
         let max_range = s.max_range_m();
-        // nearest vehicle along the ray: (t, |cos|, remaining side length, transmission)
-        let mut vehicle: Option<(f64, f64, f64, f64)> = None;
+        // nearest vehicle along the ray: (t, |cos|, remaining side length, transmission,
+        // kind)
+        let mut vehicle: Option<(f64, f64, f64, f64, VehicleKind)> = None;
         for &vi in vehicles {
             let v = &f.traffic.vehicles[vi];
             if let Some(c) = v.outline_at(f.route, t) {
                 for e in 0..4 {
                     if let Some((tt, cos, rem)) = ray_segment(o, d, c[e], c[(e + 1) % 4]) {
                         if tt >= s.min_range_m && vehicle.is_none_or(|(vt, ..)| tt < vt) {
-                            vehicle = Some((tt, cos, rem, v.kind.transmission()));
+                            vehicle = Some((tt, cos, rem, v.kind.transmission(), v.kind));
                         }
                     }
                 }
@@ -421,11 +436,19 @@ impl SensorModel {
             &mut hits,
             &mut end,
         );
-        if let Some((vt, cos, rem, through)) = vehicle {
+        if let Some((vt, cos, rem, through, kind)) = vehicle {
             if tr > 1e-4 && vt < max_range {
                 let m = Material::Metal;
                 let (extent, area) = self.footprint(vt, cos, rem);
+                // v3: a car (not a van or bus) is below the beam nearby, as parked ones
+                let low = match (&self.heights, kind) {
+                    (Some(hc), VehicleKind::Car) => {
+                        self.below_beam_gain(vt, hc.sensor_height_m - hc.low_height_m)
+                    }
+                    _ => 1.0,
+                };
                 let e = tr
+                    * low
                     * area
                     * self.range_power(vt, m.props().reflectivity * m.incidence_gain(cos));
                 hits.push(Hit {
@@ -618,7 +641,15 @@ impl SensorModel {
         f.world.cast(o, d, t0, t1, |h, surf| {
             let props = surf.material.props();
             let (extent, area) = self.footprint(h.t, h.cos_incidence, h.remaining_m);
+            let low = match (&self.heights, surf.material) {
+                // v3: a parked car's body lies below the roof-mounted sensor's beam nearby
+                (Some(hc), Material::Car) => {
+                    self.below_beam_gain(h.t, hc.sensor_height_m - hc.low_height_m)
+                }
+                _ => 1.0,
+            };
             let e = tr
+                * low
                 * area
                 * self.elevation_fill(h.t)
                 * self.range_power(
@@ -728,8 +759,16 @@ impl SensorModel {
                     }
                 } else {
                     let through = f.world.transmission(o, dir, s.min_range_m, dist - 0.3);
-                    match self.ground_optical_depth(f, o, dir, dist) {
+                    let through = match self.ground_optical_depth(f, o, dir, dist) {
                         Some(depth) if through > 0.0 => through * ground_transmission(&depth, dist),
+                        _ => through,
+                    };
+                    // v3: low targets (a parked car's details) below the beam nearby
+                    match (&self.heights, f.world.heights()) {
+                        (Some(hc), Some(wh)) if wh.points[pi] > 0.0 => {
+                            let drop = hc.sensor_height_m - wh.points[pi] as f64;
+                            through * self.below_beam_gain(dist, drop)
+                        }
                         _ => through,
                     }
                 };

@@ -281,6 +281,9 @@ struct Details {
 
 const OCC_CELL: f64 = 1.0;
 
+/// Height of a parked car's details (wheels, number plates, mirrors), metres (v3).
+const CAR_DETAIL_HEIGHT_M: f32 = 0.7;
+
 fn occ_key(p: [f64; 2]) -> (i32, i32) {
     (
         (p[0] / OCC_CELL).floor() as i32,
@@ -802,6 +805,10 @@ impl Generator<'_> {
                 p.box_details(corners, (0.8, 1.8), (0.3, 4.0), rng);
                 let (s0, p0) = (self.surfaces.len(), self.points.len());
                 if self.place(p, ROAD_CLEARANCE_M, true) {
+                    if self.cfg.world_model >= WorldModel::V3 {
+                        // v3: the details of a car (wheels, plates, mirrors) are low
+                        self.point_heights[p0..].fill(CAR_DETAIL_HEIGHT_M);
+                    }
                     self.parked.push(ParkedCar {
                         surfaces: s0..self.surfaces.len(),
                         points: p0..self.points.len(),
