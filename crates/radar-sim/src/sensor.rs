@@ -80,6 +80,9 @@ pub(crate) struct SensorModel {
     daz: f64,
     /// Beam FWHM, radians.
     fwhm: f64,
+    /// Beam FWHM that scales the azimuth sidelobe envelope, radians (v1 / v2: `fwhm`;
+    /// v3: the configured sensor beam, as its main lobe is narrowed by world.response).
+    side_fwhm: f64,
     main_half_rows: usize,
     margin_rows: usize,
     side_level: f64,
@@ -142,6 +145,10 @@ impl SensorModel {
         quant: Quantiser,
         bank: SpeckleBank,
     ) -> Self {
+        // the azimuth sidelobes are the antenna's (v3 measures the point response anew,
+        // world.response, which narrows the main lobe only)
+        let side_fwhm = sensor.beam_width_deg.to_radians();
+        let sensor = &world.effective_sensor(sensor);
         let daz = std::f64::consts::TAU / sensor.azimuths as f64;
         let fwhm = sensor.beam_width_deg.to_radians();
         let main_half_rows = ((1.6 * fwhm) / daz).ceil() as usize;
@@ -256,6 +263,7 @@ impl SensorModel {
             p_ref,
             daz,
             fwhm,
+            side_fwhm,
             main_half_rows,
             margin_rows,
             side_level,
@@ -306,13 +314,14 @@ impl SensorModel {
     }
 
     /// Two-way beam power pattern at angle `d` (radians) off boresight: Gaussian main
-    /// lobe plus a sidelobe envelope falling as `(fwhm / d)^3`, `max` of the two; 1 at
-    /// boresight.
+    /// lobe plus a sidelobe envelope falling as `(side_fwhm / d)^3`, `max` of the two; 1
+    /// at boresight.
     fn pattern(&self, d: f64) -> f64 {
         let x = d / self.fwhm;
         let main = (-4.0 * std::f64::consts::LN_2 * x * x).exp();
         if self.side_level > 0.0 && d.abs() <= self.side_extent && d.abs() >= self.fwhm {
-            main.max(self.side_level / (x * x * x))
+            let xs = d / self.side_fwhm;
+            main.max(self.side_level / (xs * xs * xs))
         } else {
             main
         }

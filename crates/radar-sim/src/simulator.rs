@@ -116,10 +116,20 @@ impl Simulator {
             )));
         }
         let quant = Quantiser::new(config.sensor.bytes_per_decade, config.sensor.max_byte);
-        // v3 replaces the point response by the one measured on the real scans
-        let sensor = config.world.effective_sensor(&config.sensor);
-        let bank = SpeckleBank::new(1 << 20, sensor.range_psf_fwhm_bins, config.seed);
-        let model = SensorModel::new(&sensor, &config.artefacts, &config.world, quant, bank);
+        // v3 replaces the point response by the one measured on the real scans (the
+        // sensor model applies it itself, keeping the antenna's sidelobes)
+        let psf = config
+            .world
+            .effective_sensor(&config.sensor)
+            .range_psf_fwhm_bins;
+        let bank = SpeckleBank::new(1 << 20, psf, config.seed);
+        let model = SensorModel::new(
+            &config.sensor,
+            &config.artefacts,
+            &config.world,
+            quant,
+            bank,
+        );
         Ok(Simulator {
             config,
             route,
