@@ -630,6 +630,14 @@ pub struct HeightConfig {
     /// `sensor_height_m - low_height_m` below the sensor) and their wheels are lit by the
     /// beam's Gaussian skirt nearby, fully only farther out. 0 disables. Default 1.8.
     pub beam_edge_deg: f64,
+    /// Ground clutter density of the paved street (road and pavements, where the clutter
+    /// map is zero), in units of the map's: asphalt, kerbs, drains and markings return a
+    /// little and obstruct nothing (the real scans' weak speckle down the street corridor).
+    /// Default 0.04 (fitted: the weak returns it adds bring the mean bytes at 43-86 m and
+    /// every other raw-byte statistic within 20 % of the real scans on all of
+    /// `structure_spread`'s routes and seeds 1-3; 0.1 lifts the median on the full_seq_1
+    /// route by a quantisation step, +50 %).
+    pub road_clutter: f64,
 }
 
 impl HeightConfig {
@@ -694,6 +702,7 @@ impl Default for HeightConfig {
             clutter_peak_range_m: 64.0,
             tall_fraction: 0.08,
             beam_edge_deg: 1.8,
+            road_clutter: 0.04,
         }
     }
 }

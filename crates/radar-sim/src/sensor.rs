@@ -115,6 +115,8 @@ pub(crate) struct SensorModel {
     /// World model v3: share of point returns in the multipath tail behind them, and the
     /// tail's per-bin decay factor (share 0: none).
     point_tail: (f32, f32),
+    /// World model v3: ground clutter density of the paved street (0: none).
+    road_clutter: f64,
     /// World model v3: point targets take the speckle of their bins (facade details, poles
     /// and signs are several scatterers per resolution cell, not ideal points).
     speckled_points: bool,
@@ -229,6 +231,11 @@ impl SensorModel {
                 SURFACE_REFERENCE_RANGE_M
             },
             speckled_points: world.world_model >= WorldModel::V3,
+            road_clutter: if world.world_model >= WorldModel::V3 {
+                world.heights.road_clutter
+            } else {
+                0.0
+            },
             detail_shadow_sin: if world.world_model >= WorldModel::V3 {
                 world.facades.detail_shadow_grazing_deg.to_radians().sin()
             } else {
@@ -957,9 +964,16 @@ impl SensorModel {
             while r < end {
                 let rm = r + 0.5 * step;
                 let c = map.at([p[0] + rm * dir[0], p[1] + rm * dir[1]]) as f64;
+                // v3: the paved street (clear of the map's clutter) still returns a little
+                // (asphalt, kerbs, drains, markings), without obstructing the sight line
+                let (c, paved) = if c > 0.0 {
+                    (c, false)
+                } else {
+                    (self.road_clutter, true)
+                };
                 if c > 0.0 {
                     let mut pw = scale * c * ground_range_gain(rm, self.clutter_peak_range);
-                    if shadow > 0.0 {
+                    if shadow > 0.0 && !paved {
                         // the patch's own half step, then what lies in front of it
                         pw *= (-2.0 * (depth + 0.5 * step * shadow * c)).exp();
                         depth += step * shadow * c;
