@@ -10,7 +10,10 @@
 //! procedural loop, 300 s) or `full:<seed>` (the full_seq_1 gt route, 22 scans spread over
 //! the whole 9 km), default `tiny:1,loop:1,full:1`. Each sample is 22 scans without traffic
 //! (as `sim_realism`'s tiny-route sample). `SIM_SET=path=value,...` overrides config fields (`;`-separated when a value has commas); `SIM_PNG=<path>` also writes a side-by-side
-//! Cartesian PNG (real, then two scans of each sample, 0.4 m/px, +-163 m).
+//! Cartesian PNG (real, then two scans of each sample, 0.4 m/px, +-163 m; `SIM_PNG_SCANS=3,12`
+//! picks them); `SIM_PSF=1` prints the width of bright peaks along azimuth and range,
+//! `SIM_HIST=1` the bins per scan by byte decile and band, `SIM_PER_SCAN=1` the medium-power
+//! bins beyond 100 m of each scan, `SIM_VERBOSE=1` the full byte and structure tables.
 
 use radar_io::PolarScan;
 use radar_sim::realism::{

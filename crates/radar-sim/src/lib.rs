@@ -51,6 +51,22 @@
 //!   filled far walls with medium power), their details (window reveals, sills, pipes:
 //!   corner reflectors) 20x v2's cross-section, and a wall's lit height grows out to 20 m:
 //!   the grazing-incidence streaks are rows of details, not a grey wall.
+//! - **the real sensor's point response** ([`ResponseConfig`]): bright peaks on the real
+//!   scans are 1.3-1.6 rows wide along azimuth and 8.5-9.4 bins along range at -3 dB
+//!   (`SIM_PSF=1` with the `structure_spread` example); v3 draws them with a 1.27 deg
+//!   two-way beam (the 1.8 deg one-way beam squared; the antenna's sidelobes stay) and a
+//!   9-bin range PSF (1.3-1.5 rows, 8-9 bins; v1 / v2: 2.0 rows, 6.3 bins), and point
+//!   targets (details, poles, signs: several scatterers per cell) fluctuate as the rest;
+//! - **facade details hide each other at grazing incidence** (their facade's normal is
+//!   known): below 12 deg between the sight line and the facade only `tan psi / tan 12`
+//!   of a reveal's corner is lit, and a corner reflector returns as the square of its lit
+//!   aperture ([`FacadeConfig::detail_shadow_grazing_deg`]): far down a street the
+//!   details fade, across it they stay;
+//! - **below the beam**: cars (parked and passing, and their wheels, plates, mirrors) lie
+//!   below the roof-mounted sensor's elevation beam nearby and are lit by its skirt
+//!   ([`HeightConfig::beam_edge_deg`]); ground clutter is shadowed by the clutter in front
+//!   of it, rises to its full level at 64 m, where the beam's lower edge meets the ground,
+//!   and the paved street returns a little ([`HeightConfig::road_clutter`]).
 //!
 //! Results of different models must not be mixed; v1 and v2 give exactly their old scans.
 //!
@@ -67,9 +83,9 @@
 //! | v2, tiny route | 4191, 65 % | 977, 22 % | 460, 9.0 % | 252, 5.9 % |
 //! | v2, loop | 4231, 62 % | 1173, 25 % | 533, 10.1 % | 136, 3.5 % |
 //! | v2, full_seq_1 route | 3302, 57 % | 862, 22 % | 335, 8.9 % | 182, 3.6 % |
-//! | **v3, tiny route** | 3870, 61 % | 1487, 24 % | 676, 9.2 % | 119, 2.2 % |
-//! | **v3, loop** | 3939, 57 % | 2026, 25 % | 1108, 12.4 % | 166, 3.2 % |
-//! | **v3, full_seq_1 route** | 3172, 53 % | 1435, 24 % | 844, 11.8 % | 128, 2.3 % |
+//! | **v3, tiny route** | 4136, 60 % | 1403, 23 % | 575, 8.6 % | 97, 1.8 % |
+//! | **v3, loop** | 3814, 55 % | 1843, 24 % | 815, 11.3 % | 132, 2.5 % |
+//! | **v3, full_seq_1 route** | 3498, 51 % | 1385, 23 % | 763, 11.2 % | 119, 1.9 % |
 //!
 //! | >= 60 | 2-25 m | 25-50 m | 50-100 m | 100-163 m |
 //! |---|---|---|---|---|
@@ -78,18 +94,37 @@
 //! | v2, tiny route | 18196, 80 % | 11837, 53 % | 8782, 34 % | 6262, 24 % |
 //! | v2, loop | 15840, 77 % | 12204, 52 % | 10420, 32 % | 3999, 18 % |
 //! | v2, full_seq_1 route | 14543, 77 % | 10658, 56 % | 9022, 37 % | 5030, 23 % |
-//! | **v3, tiny route** | 17041, 81 % | 11640, 53 % | 6881, 32 % | 2281, 13.5 % |
-//! | **v3, loop** | 14869, 77 % | 12203, 51 % | 8428, 30 % | 2860, 12.6 % |
-//! | **v3, full_seq_1 route** | 14173, 77 % | 12120, 56 % | 8192, 38 % | 2359, 14.6 % |
+//! | **v3, tiny route** | 16353, 77 % | 8596, 46 % | 6272, 28 % | 1828, 11.8 % |
+//! | **v3, loop** | 13502, 73 % | 8908, 46 % | 7210, 27 % | 2109, 11.2 % |
+//! | **v3, full_seq_1 route** | 13604, 72 % | 8567, 48 % | 7559, 32 % | 1989, 12.1 % |
 //!
-//! The worst band is off by +46 % (tiny route), +65 % (loop), +58 % (full_seq_1) in v3
-//! against +262 %, +131 %, +191 % in v2. v3 is within issue 18's +-30 % in most cells; still
-//! open: medium power beyond 100 m (+30 to +65 % bins, +37 to +59 % of azimuths: far
-//! facade details and poles, each drawn over more rows than the real sensor's), bright
-//! returns at 25-50 m on too many azimuths (+24 to +28 %), and on tiny's route too few
-//! bright bins at 50-100 m (-40 %). Over seeds 2 and 3 (tiny's route, the loop) and seed 2
-//! (full_seq_1) the worst band ranges +56 to +132 % (v2: +94 to +277 %), always the bins
-//! at >= 60 beyond 100 m.
+//! The worst cell of v3 per drive (`structure_spread -- v3 tiny:S,loop:S,full:S` for
+//! seeds S = 1, 2, 3; 16 cells each), before -> after issue 18's second v3 step (the
+//! point response, detail shadowing, below-beam cars, ground clutter):
+//!
+//! | seed | tiny route | loop | full_seq_1 route | cells outside +-30 % |
+//! |---|---|---|---|---|
+//! | 1 | +46 -> -49 % | +65 -> -28 % | +58 -> -32 % | 13 -> 5 of 48 |
+//! | 2 | +92 -> -41 % | +56 -> -50 % | +132 -> +81 % | 15 -> 11 of 48 |
+//! | 3 | +106 -> +45 % | +111 -> +36 % | +104 -> +53 % | 17 -> 9 of 48 |
+//!
+//! (v2: +262, +131, +191 % at seed 1.) The loop at seed 1 is within 30 % in every cell.
+//! Over the 9 drives, medium power (>= 60) beyond 100 m is now within 30 % on 5 (bins,
+//! +5 to +81 %; before none, +32 to +132 %) and 6 (azimuths), medium power at 25-50 m on
+//! all 9 (before 4), bright (>= 90) bins at 25-50 m on 6 (before 3) and their azimuth
+//! share on 7 (+8 to +51 %, before +18 to +63 %), bright bins inside 25 m on 8. Still
+//! open (25 of 144 cells, before 45): bright bins at 50-100 m too few (-32 to -50 % on 4
+//! drives, within 30 % on 5; before on 7): the real street's bright returns there are
+//! longer along range than v3's facade details, which now fade down the street; medium
+//! power beyond 100 m on the full_seq_1 route at seeds 2-3 (+81, +53 % bins) and seed 1
+//! (+32 % azimuths), tiny's route and the loop at seed 3 (+45, +36 % bins); bright
+//! returns at 25-100 m on the full_seq_1 route at seeds 2-3 (+46 to +66 % azimuths, +35
+//! and +46 % bins at 25-50 m) and the loop at seed 3 (+32 % bins); bright returns beyond
+//! 100 m on tiny's route at seed 1 (-39 % bins, -31 % azimuths), the loop at seed 2
+//! (-31 % bins), +31 % azimuths on the full_seq_1 route at seed 2 and the loop at seed 3;
+//! tiny's route at seed 2: medium azimuths at 50-100 m -32 %, bright bins inside 25 m
+//! +31 %. The worst raw-byte statistic per drive (median, p90, p99, zeros, band means,
+//! far background) is -19 to +13 % (before: -31 to +17 %).
 
 //! Conventions (DESIGN.md section 2): sensor frame x forward, y right; yaw positive turns x
 //! towards y (a right turn); the scan frame is the sensor pose at the scan mid-time
