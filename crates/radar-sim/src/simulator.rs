@@ -285,3 +285,79 @@ impl Simulator {
             .collect()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{ArtefactConfig, SensorConfig, TrafficConfig, WorldModel};
+    use crate::route::{RouteKind, TrajectorySample};
+    use crate::world::{Heights, PointReflector};
+
+    /// Peak byte around (`row`, `bin`) of scan 1 of a standing sensor seeing one facade
+    /// detail at 40 m straight to the right, its facade's outward normal `normal`.
+    fn detail_peak(model: WorldModel, normal: [f32; 2]) -> u8 {
+        let samples = (0..=100)
+            .map(|k| TrajectorySample {
+                t: k as f64 * 0.05,
+                x: 0.0,
+                y: 0.0,
+                yaw: 0.0,
+                s: 0.0,
+            })
+            .collect();
+        let route = Route::from_samples(0, samples, RouteKind::Samples).unwrap();
+        let points = vec![PointReflector {
+            position: [0.0, 40.0],
+            rcs: 1.0,
+            elevated: false,
+        }];
+        let mut world = World::from_parts(vec![], points, 4.0);
+        if model >= WorldModel::V3 {
+            world = world
+                .with_heights(Heights {
+                    surfaces: vec![],
+                    skyline: vec![],
+                    points: vec![0.0],
+                })
+                .with_point_facings(vec![normal]);
+        }
+        let mut config = SimConfig {
+            duration_s: Some(2.0),
+            sensor: SensorConfig {
+                bins: 1200,
+                ..SensorConfig::default()
+            },
+            artefacts: ArtefactConfig::clean(),
+            traffic: TrafficConfig {
+                vehicles_in_range: 0.0,
+                ..TrafficConfig::default()
+            },
+            ..SimConfig::default()
+        };
+        config.world.world_model = model;
+        let sim = Simulator::from_parts(config, route, world, Traffic::default()).unwrap();
+        let scan = sim.scan(1).scan;
+        // bearing +90 deg (y is to the right): row 100 of 400
+        let bin = (40.0 / scan.range_resolution) as usize;
+        (95..105)
+            .flat_map(|i| scan.row(i)[bin - 20..bin + 20].to_vec())
+            .max()
+            .unwrap()
+    }
+
+    #[test]
+    fn v3_facade_details_fade_at_grazing_incidence() {
+        // seen along its facade at 6 deg grazing: (sin 6 / sin 12)^2 = 0.253 of the power
+        // seen across it, -12 bytes at 20.3 bytes per decade (same rows, same speckle)
+        let g = 6f32.to_radians();
+        let across = detail_peak(WorldModel::V3, [0.0, -1.0]);
+        let along = detail_peak(WorldModel::V3, [g.cos(), -g.sin()]);
+        let d = across as i32 - along as i32;
+        assert!((10..=14).contains(&d), "across {across}, along {along}");
+        // from behind its facade: nothing
+        let behind = detail_peak(WorldModel::V3, [0.0, 1.0]);
+        assert!(behind < 40, "behind {behind}");
+        // v2 has no facings: the same detail returns alike from any side
+        assert!(detail_peak(WorldModel::V2, [0.0, 1.0]) > 80);
+    }
+}

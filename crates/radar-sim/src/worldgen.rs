@@ -987,4 +987,45 @@ mod tests {
             }
         }
     }
+
+    #[test]
+    fn v3_facade_details_know_their_facade_and_car_details_are_low() {
+        let route = Route::procedural_loop(&RouteConfig::default(), 5, 0, 1).unwrap();
+        let v2 = generate(&WorldConfig::default(), &route, 9);
+        assert!((0..v2.points().len()).all(|i| v2.point_facing(i).is_none()));
+        let cfg = WorldConfig {
+            world_model: WorldModel::V3,
+            ..WorldConfig::default()
+        };
+        let w = generate(&cfg, &route, 9);
+        let h = w.heights().unwrap();
+        let (mut facing, mut low) = (0, 0);
+        for (i, p) in w.points().iter().enumerate() {
+            if let Some(n) = w.point_facing(i) {
+                facing += 1;
+                assert!((n[0].hypot(n[1]) - 1.0).abs() < 1e-4, "normal {n:?}");
+                assert!(!p.elevated);
+            }
+            if h.points[i] == CAR_DETAIL_HEIGHT_M {
+                low += 1;
+                assert!(w.point_facing(i).is_some(), "a car detail sits on the car");
+            }
+        }
+        // most points are facade (and car) details; poles, signs, trunks and elevated
+        // targets have no facade
+        assert!(
+            facing > w.points().len() / 2,
+            "{facing} of {}",
+            w.points().len()
+        );
+        assert!(facing < w.points().len());
+        assert!(low > 10, "{low} car details");
+        // a day with other parked cars keeps the facings aligned with the points
+        let day = generate_for_day(&cfg, &route, 9, 10, 0.5);
+        assert!(day.points().len() < w.points().len());
+        let facing_day = (0..day.points().len())
+            .filter(|&i| day.point_facing(i).is_some())
+            .count();
+        assert!(facing_day < facing);
+    }
 }
