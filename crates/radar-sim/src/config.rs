@@ -479,6 +479,50 @@ pub struct WorldConfig {
     /// v3: how facades and other surfaces return with incidence angle, and their details.
     /// Ignored by v1 and v2.
     pub facades: FacadeConfig,
+    /// v3: the sensor's point response (azimuth beam and range resolution) as measured on
+    /// the real scans, in place of [`SensorConfig::beam_width_deg`] and
+    /// [`SensorConfig::range_psf_fwhm_bins`]. Ignored by v1 and v2.
+    pub response: ResponseConfig,
+}
+
+/// World model v3: the point response of the real CTS350-X, measured on the real tiny
+/// scans (`SIM_PSF=1 cargo run --release -p radar-sim --example structure_spread`: bright
+/// isolated peaks are 1.3-1.6 rows wide at -3 dB and 2.4-3.1 at -10 dB along azimuth, and
+/// 8.5-9.4 bins at -3 dB, 15-19 at -10 dB along range, at 10-160 m; v1 / v2's 1.8 deg and
+/// 6 bins give 2.0 / 3.7-4.0 rows and 6.3 / 12 bins). A point target lit at byte 60 or 90
+/// then covers as many rows and bins as on the real sensor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ResponseConfig {
+    /// Two-way azimuth beam width (power FWHM), degrees. Default 1.27: the datasheet's
+    /// 1.8 deg is the one-way beam; sending and receiving through it squares the pattern,
+    /// narrowing a Gaussian's FWHM by `sqrt(2)`.
+    pub beam_width_deg: f64,
+    /// Range point-spread function (power FWHM), bins (also the speckle's correlation
+    /// length along range). Default 9.0 (0.39 m: the range window's main lobe).
+    pub range_psf_fwhm_bins: f64,
+}
+
+impl Default for ResponseConfig {
+    fn default() -> Self {
+        ResponseConfig {
+            beam_width_deg: 1.27,
+            range_psf_fwhm_bins: 9.0,
+        }
+    }
+}
+
+impl WorldConfig {
+    /// The sensor as the world model sees it: v3 with [`ResponseConfig`]'s point
+    /// response, v1 / v2 `sensor` unchanged.
+    pub fn effective_sensor(&self, sensor: &SensorConfig) -> SensorConfig {
+        let mut s = sensor.clone();
+        if self.world_model >= WorldModel::V3 {
+            s.beam_width_deg = self.response.beam_width_deg;
+            s.range_psf_fwhm_bins = self.response.range_psf_fwhm_bins;
+        }
+        s
+    }
 }
 
 /// World model v3: surface backscatter against incidence angle and the facade details that
@@ -509,6 +553,15 @@ pub struct FacadeConfig {
     pub point_tail_fraction: f64,
     /// Depth over which the point targets' multipath tails decay, metres. Default 1.0.
     pub point_tail_m: f64,
+    /// Grazing angle (between the sight line and the facade), degrees, below which the
+    /// facade details are partly hidden: of a window reveal `d` deep and `w` wide, seen
+    /// along the facade at grazing angle `psi`, only `w tan(psi) / d` of the far side is
+    /// lit (and a sill or pipe protruding `d` every `w` along the facade is as much behind
+    /// the one in front), and a corner reflector's cross-section goes as the square of its
+    /// lit aperture, so the return falls as `(sin(psi) / sin(this))^2` below it: far down
+    /// a street the details fade (the real sensor's far facades are faint, thin lines),
+    /// across it all are seen. 0 disables. Default 12.0 (`atan(0.25 m / 1.2 m)`).
+    pub detail_shadow_grazing_deg: f64,
 }
 
 impl Default for FacadeConfig {
@@ -519,6 +572,7 @@ impl Default for FacadeConfig {
             elevation_fill_range_m: 20.0,
             point_tail_fraction: 0.0,
             point_tail_m: 1.0,
+            detail_shadow_grazing_deg: 12.0,
         }
     }
 }
@@ -562,14 +616,28 @@ pub struct HeightConfig {
     pub clutter_gain: f64,
     /// Range at which the level elevation beam, from `sensor_height_m`, fully meets the
     /// ground, metres: ground clutter rises as `r^3` up to it and falls as `r^-1.5` beyond
-    /// (v1 / v2: 25, a wide beam; the lower edge of a 1.8 deg beam meets the ground 2 m
-    /// below at about 64 m). Default 25.0 (as v1 / v2; 40 brings the mean bytes at 43-86 m
-    /// closer to the real scans but adds medium power beyond 100 m).
+    /// (v1 / v2: 25, a wide beam). Default 64.0: the lower edge of a 1.8 deg beam meets
+    /// the ground 2 m below at about 64 m (with the clutter shadowed by the clutter in
+    /// front of it, this no longer adds medium power beyond 100 m; at 25 m the mean bytes
+    /// at 43-86 m were a further 3-9 points below the real scans').
     pub clutter_peak_range_m: f64,
     /// Share of background buildings taller than the first row (the skyline layer; v2's
     /// `skyline_fraction`, which v3 ignores): with heights, the tall ones are seen only
     /// where they rise over what is in front. Default 0.08.
     pub tall_fraction: f64,
+    /// Depression of the level elevation beam's lower -3 dB edge, degrees (the same edge
+    /// that meets the ground at `clutter_peak_range_m`): parked cars (their roofs
+    /// `sensor_height_m - low_height_m` below the sensor) and their wheels are lit by the
+    /// beam's Gaussian skirt nearby, fully only farther out. 0 disables. Default 1.8.
+    pub beam_edge_deg: f64,
+    /// Ground clutter density of the paved street (road and pavements, where the clutter
+    /// map is zero), in units of the map's: asphalt, kerbs, drains and markings return a
+    /// little and obstruct nothing (the real scans' weak speckle down the street corridor).
+    /// Default 0.04 (fitted: the weak returns it adds bring the mean bytes at 43-86 m and
+    /// every other raw-byte statistic within 20 % of the real scans on all of
+    /// `structure_spread`'s routes and seeds 1-3; 0.1 lifts the median on the full_seq_1
+    /// route by a quantisation step, +50 %).
+    pub road_clutter: f64,
 }
 
 impl HeightConfig {
@@ -631,8 +699,10 @@ impl Default for HeightConfig {
             ground_obstruction_per_m: 0.05,
             paved_half_width_m: 8.0,
             clutter_gain: 4.0,
-            clutter_peak_range_m: 25.0,
+            clutter_peak_range_m: 64.0,
             tall_fraction: 0.08,
+            beam_edge_deg: 1.8,
+            road_clutter: 0.04,
         }
     }
 }
@@ -692,6 +762,7 @@ impl Default for WorldConfig {
             district_scale_m: 350.0,
             heights: HeightConfig::default(),
             facades: FacadeConfig::default(),
+            response: ResponseConfig::default(),
         }
     }
 }
@@ -755,6 +826,17 @@ impl WorldConfig {
             self.facades.point_tail_fraction,
         )?;
         pos("facades.point_tail_m", self.facades.point_tail_m)?;
+        pos("response.beam_width_deg", self.response.beam_width_deg)?;
+        pos(
+            "response.range_psf_fwhm_bins",
+            self.response.range_psf_fwhm_bins,
+        )?;
+        let g = self.facades.detail_shadow_grazing_deg;
+        if !(g.is_finite() && (0.0..=90.0).contains(&g)) {
+            return Err(SimError::Config(format!(
+                "world.facades.detail_shadow_grazing_deg = {g}: must be in [0, 90]"
+            )));
+        }
         self.heights.validate()
     }
 }

@@ -23,7 +23,7 @@ use crate::config::{ArtefactConfig, HeightConfig, SensorConfig, WorldConfig, Wor
 use crate::noise::{NoiseBank, Quantiser, SpeckleBank};
 use crate::rng;
 use crate::route::Route;
-use crate::traffic::Traffic;
+use crate::traffic::{Traffic, VehicleKind};
 use crate::world::{Material, World};
 
 /// What a scan is synthesised from.
@@ -80,6 +80,9 @@ pub(crate) struct SensorModel {
     daz: f64,
     /// Beam FWHM, radians.
     fwhm: f64,
+    /// Beam FWHM that scales the azimuth sidelobe envelope, radians (v1 / v2: `fwhm`;
+    /// v3: the configured sensor beam, as its main lobe is narrowed by world.response).
+    side_fwhm: f64,
     main_half_rows: usize,
     margin_rows: usize,
     side_level: f64,
@@ -112,6 +115,14 @@ pub(crate) struct SensorModel {
     /// World model v3: share of point returns in the multipath tail behind them, and the
     /// tail's per-bin decay factor (share 0: none).
     point_tail: (f32, f32),
+    /// World model v3: ground clutter density of the paved street (0: none).
+    road_clutter: f64,
+    /// World model v3: point targets take the speckle of their bins (facade details, poles
+    /// and signs are several scatterers per resolution cell, not ideal points).
+    speckled_points: bool,
+    /// World model v3: sine of the grazing angle below which facade details hide each other
+    /// (0: they never do).
+    detail_shadow_sin: f64,
     /// Exponent of the beam-width growth of the illuminated area with range (1: the beam
     /// covers `r dtheta` of a wall, so surfaces fade as `r^(1 - range_exponent)`).
     surface_area_exponent: f64,
@@ -136,6 +147,10 @@ impl SensorModel {
         quant: Quantiser,
         bank: SpeckleBank,
     ) -> Self {
+        // the azimuth sidelobes are the antenna's (v3 measures the point response anew,
+        // world.response, which narrows the main lobe only)
+        let side_fwhm = sensor.beam_width_deg.to_radians();
+        let sensor = &world.effective_sensor(sensor);
         let daz = std::f64::consts::TAU / sensor.azimuths as f64;
         let fwhm = sensor.beam_width_deg.to_radians();
         let main_half_rows = ((1.6 * fwhm) / daz).ceil() as usize;
@@ -215,6 +230,17 @@ impl SensorModel {
             } else {
                 SURFACE_REFERENCE_RANGE_M
             },
+            speckled_points: world.world_model >= WorldModel::V3,
+            road_clutter: if world.world_model >= WorldModel::V3 {
+                world.heights.road_clutter
+            } else {
+                0.0
+            },
+            detail_shadow_sin: if world.world_model >= WorldModel::V3 {
+                world.facades.detail_shadow_grazing_deg.to_radians().sin()
+            } else {
+                0.0
+            },
             skyline_gain: world.skyline_gain,
             skyline_full_range: world.skyline_full_range_m,
             clutter_peak_range: if world.world_model >= WorldModel::V3 {
@@ -244,6 +270,7 @@ impl SensorModel {
             p_ref,
             daz,
             fwhm,
+            side_fwhm,
             main_half_rows,
             margin_rows,
             side_level,
@@ -272,6 +299,20 @@ impl SensorModel {
         ) / SURFACE_REFERENCE_RANGE_M
     }
 
+    /// World model v3: elevation-pattern gain of a target whose top is `drop` metres below
+    /// the sensor at range `r`: the level beam's lower half is Gaussian with its -3 dB edge
+    /// [`HeightConfig::beam_edge_deg`] below the horizon, so low objects close by are seen
+    /// only with the beam's skirt (1 for `drop <= 0`).
+    fn below_beam_gain(&self, r: f64, drop: f64) -> f64 {
+        match &self.heights {
+            Some(hc) if drop > 0.0 && hc.beam_edge_deg > 0.0 => {
+                let x = (drop / r.max(0.1)).atan() / hc.beam_edge_deg.to_radians();
+                (-std::f64::consts::LN_2 * x * x).exp()
+            }
+            _ => 1.0,
+        }
+    }
+
     /// Azimuth (sensor frame, radians) of row `i` (any integer: margins extend the pattern).
     fn azimuth(&self, i: isize) -> f64 {
         let s = &self.sensor;
@@ -280,13 +321,14 @@ impl SensorModel {
     }
 
     /// Two-way beam power pattern at angle `d` (radians) off boresight: Gaussian main
-    /// lobe plus a sidelobe envelope falling as `(fwhm / d)^3`, `max` of the two; 1 at
-    /// boresight.
+    /// lobe plus a sidelobe envelope falling as `(side_fwhm / d)^3`, `max` of the two; 1
+    /// at boresight.
     fn pattern(&self, d: f64) -> f64 {
         let x = d / self.fwhm;
         let main = (-4.0 * std::f64::consts::LN_2 * x * x).exp();
         if self.side_level > 0.0 && d.abs() <= self.side_extent && d.abs() >= self.fwhm {
-            main.max(self.side_level / (x * x * x))
+            let xs = d / self.side_fwhm;
+            main.max(self.side_level / (xs * xs * xs))
         } else {
             main
         }
@@ -380,15 +422,16 @@ impl SensorModel {
         let s = &self.sensor;
         let d = [heading.cos(), heading.sin()];
         let max_range = s.max_range_m();
-        // nearest vehicle along the ray: (t, |cos|, remaining side length, transmission)
-        let mut vehicle: Option<(f64, f64, f64, f64)> = None;
+        // nearest vehicle along the ray: (t, |cos|, remaining side length, transmission,
+        // kind)
+        let mut vehicle: Option<(f64, f64, f64, f64, VehicleKind)> = None;
         for &vi in vehicles {
             let v = &f.traffic.vehicles[vi];
             if let Some(c) = v.outline_at(f.route, t) {
                 for e in 0..4 {
                     if let Some((tt, cos, rem)) = ray_segment(o, d, c[e], c[(e + 1) % 4]) {
                         if tt >= s.min_range_m && vehicle.is_none_or(|(vt, ..)| tt < vt) {
-                            vehicle = Some((tt, cos, rem, v.kind.transmission()));
+                            vehicle = Some((tt, cos, rem, v.kind.transmission(), v.kind));
                         }
                     }
                 }
@@ -409,11 +452,19 @@ impl SensorModel {
             &mut hits,
             &mut end,
         );
-        if let Some((vt, cos, rem, through)) = vehicle {
+        if let Some((vt, cos, rem, through, kind)) = vehicle {
             if tr > 1e-4 && vt < max_range {
                 let m = Material::Metal;
                 let (extent, area) = self.footprint(vt, cos, rem);
+                // v3: a car (not a van or bus) is below the beam nearby, as parked ones
+                let low = match (&self.heights, kind) {
+                    (Some(hc), VehicleKind::Car) => {
+                        self.below_beam_gain(vt, hc.sensor_height_m - hc.low_height_m)
+                    }
+                    _ => 1.0,
+                };
                 let e = tr
+                    * low
                     * area
                     * self.range_power(vt, m.props().reflectivity * m.incidence_gain(cos));
                 hits.push(Hit {
@@ -606,7 +657,15 @@ impl SensorModel {
         f.world.cast(o, d, t0, t1, |h, surf| {
             let props = surf.material.props();
             let (extent, area) = self.footprint(h.t, h.cos_incidence, h.remaining_m);
+            let low = match (&self.heights, surf.material) {
+                // v3: a parked car's body lies below the roof-mounted sensor's beam nearby
+                (Some(hc), Material::Car) => {
+                    self.below_beam_gain(h.t, hc.sensor_height_m - hc.low_height_m)
+                }
+                _ => 1.0,
+            };
             let e = tr
+                * low
                 * area
                 * self.elevation_fill(h.t)
                 * self.range_power(
@@ -716,8 +775,16 @@ impl SensorModel {
                     }
                 } else {
                     let through = f.world.transmission(o, dir, s.min_range_m, dist - 0.3);
-                    match self.ground_optical_depth(f, o, dir, dist) {
+                    let through = match self.ground_optical_depth(f, o, dir, dist) {
                         Some(depth) if through > 0.0 => through * ground_transmission(&depth, dist),
+                        _ => through,
+                    };
+                    // v3: low targets (a parked car's details) below the beam nearby
+                    match (&self.heights, f.world.heights()) {
+                        (Some(hc), Some(wh)) if wh.points[pi] > 0.0 => {
+                            let drop = hc.sensor_height_m - wh.points[pi] as f64;
+                            through * self.below_beam_gain(dist, drop)
+                        }
                         _ => through,
                     }
                 };
@@ -732,6 +799,18 @@ impl SensorModel {
                                 })
                             })
                     });
+                let tr = match (self.detail_shadow_sin > 0.0, f.world.point_facing(pi)) {
+                    (true, Some(n)) => {
+                        // v3: a facade detail seen at grazing angle psi along its facade
+                        // shows sin(psi) / sin(psi_0) of its aperture past the facade and
+                        // the details in front; a corner reflector's cross-section goes
+                        // as the square of its aperture
+                        let facing = -(dir[0] * n[0] + dir[1] * n[1]);
+                        let seen = (facing.max(0.0) / self.detail_shadow_sin).min(1.0);
+                        tr * seen * seen
+                    }
+                    _ => tr,
+                };
                 if tr <= 0.0 || blocked {
                     return out;
                 }
@@ -874,12 +953,32 @@ impl SensorModel {
             let end = rays[j_centre * k_rays + k_rays / 2].1 as f64;
             let step = 0.5;
             let scale = self.ground_clutter * self.p_ref;
+            // v3: the ground behind what obstructs the low sight line is in its shadow too
+            // (two-way transmission over the clutter crossed, as for what stands on it)
+            let shadow = self
+                .heights
+                .as_ref()
+                .map_or(0.0, |h| h.ground_obstruction_per_m);
+            let mut depth = 0.0f64;
             let mut r = s.min_range_m;
             while r < end {
                 let rm = r + 0.5 * step;
                 let c = map.at([p[0] + rm * dir[0], p[1] + rm * dir[1]]) as f64;
+                // v3: the paved street (clear of the map's clutter) still returns a little
+                // (asphalt, kerbs, drains, markings), without obstructing the sight line
+                let (c, paved) = if c > 0.0 {
+                    (c, false)
+                } else {
+                    (self.road_clutter, true)
+                };
                 if c > 0.0 {
-                    let pw = (scale * c * ground_range_gain(rm, self.clutter_peak_range)) as f32;
+                    let mut pw = scale * c * ground_range_gain(rm, self.clutter_peak_range);
+                    if shadow > 0.0 && !paved {
+                        // the patch's own half step, then what lies in front of it
+                        pw *= (-2.0 * (depth + 0.5 * step * shadow * c)).exp();
+                        depth += step * shadow * c;
+                    }
+                    let pw = pw as f32;
                     let k0 = ((r / s.range_resolution_m) as usize).min(bins);
                     let k1 = (((r + step).min(end) / s.range_resolution_m) as usize).min(bins);
                     for v in &mut ext[k0..k1] {
@@ -967,8 +1066,14 @@ impl SensorModel {
         let (b0, b1) = (rng.gen_range(70.0..92.0f64), rng.gen_range(25.0..45.0f64));
         let mut out = vec![0u8; bins];
         for (k, &x) in speckle.iter().enumerate() {
-            let mut p =
-                ext[k] * x + n_row * noise_mult[k] + pt[k] + self.housing[k] * (0.6 + 0.4 * x);
+            // v3: point targets fluctuate as the rest of the scene (several scatterers per
+            // resolution cell); v1 / v2: steady
+            let (e, steady) = if self.speckled_points {
+                (ext[k] + pt[k], 0.0)
+            } else {
+                (ext[k], pt[k])
+            };
+            let mut p = e * x + n_row * noise_mult[k] + steady + self.housing[k] * (0.6 + 0.4 * x);
             if saturated {
                 let b = b0 + (b1 - b0) * k as f64 / bins as f64;
                 p += self.quant.power_of_byte(b) as f32 * x;

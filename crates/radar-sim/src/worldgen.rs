@@ -48,6 +48,7 @@ pub fn generate_for_day(
         surfaces: Vec::new(),
         points: Vec::new(),
         point_heights: Vec::new(),
+        point_facings: Vec::new(),
         skyline: Vec::new(),
         skyline_heights: Vec::new(),
         seed,
@@ -73,10 +74,14 @@ pub fn generate_for_day(
         skyline: g.skyline_heights.clone(),
         points: g.point_heights.clone(),
     });
+    let mut facings = std::mem::take(&mut g.point_facings);
+    facings.resize(g.points.len(), [0.0; 2]);
     let mut world = World::from_parts(g.surfaces, g.points, config.grid_cell_m)
         .with_skyline(g.skyline, config.grid_cell_m);
     if let Some(h) = heights {
-        world = world.with_heights(h);
+        // v3: facade details know which way their facade faces (they hide each other
+        // along it at grazing incidence, see FacadeConfig::detail_shadow_grazing_deg)
+        world = world.with_heights(h).with_point_facings(facings);
     }
     if config.ground_clutter <= 0.0 {
         return world;
@@ -192,6 +197,9 @@ struct Generator<'a> {
     skyline_heights: Vec<f32>,
     /// Height of each point reflector, metres (v3: elevated ones; 0 at street level).
     point_heights: Vec<f32>,
+    /// Outward facade normal of each point reflector (facade details; `[0, 0]` for
+    /// free-standing ones); may be shorter than `points` (the rest are free-standing).
+    point_facings: Vec<[f32; 2]>,
     seed: u64,
     /// Parked cars placed: their surface and point index ranges and their centre.
     parked: Vec<ParkedCar>,
@@ -255,6 +263,9 @@ pub fn district_at(p: [f64; 2], scale_m: f64, seed: u64) -> District {
 struct Proposal {
     surfaces: Vec<Surface>,
     points: Vec<PointReflector>,
+    /// Outward unit normal of the facade each point sits on (facade details), `[0, 0]` for
+    /// free-standing points; may be shorter than `points` (the rest are free-standing).
+    point_facings: Vec<[f32; 2]>,
     /// Footprint sample points (outline and interior), metres.
     footprint: Vec<[f64; 2]>,
 }
@@ -269,6 +280,9 @@ struct Details {
 }
 
 const OCC_CELL: f64 = 1.0;
+
+/// Height of a parked car's details (wheels, number plates, mirrors), metres (v3).
+const CAR_DETAIL_HEIGHT_M: f32 = 0.7;
 
 fn occ_key(p: [f64; 2]) -> (i32, i32) {
     (
@@ -326,6 +340,8 @@ impl Proposal {
             let u = t / len;
             let position = [a[0] + u * e[0] + out * n[0], a[1] + u * e[1] + out * n[1]];
             let r = (rng.gen_range(rcs.0.ln()..rcs.1.ln())).exp();
+            self.point_facings.resize(self.points.len(), [0.0; 2]);
+            self.point_facings.push([n[0] as f32, n[1] as f32]);
             self.points.push(PointReflector {
                 position,
                 rcs: r,
@@ -523,6 +539,10 @@ impl Generator<'_> {
         self.surfaces.extend(p.surfaces);
         self.point_heights
             .resize(self.points.len() + p.points.len(), 0.0);
+        let mut facings = p.point_facings;
+        facings.resize(p.points.len(), [0.0; 2]);
+        self.point_facings.resize(self.points.len(), [0.0; 2]);
+        self.point_facings.extend(facings);
         self.points.extend(p.points);
         true
     }
@@ -785,6 +805,10 @@ impl Generator<'_> {
                 p.box_details(corners, (0.8, 1.8), (0.3, 4.0), rng);
                 let (s0, p0) = (self.surfaces.len(), self.points.len());
                 if self.place(p, ROAD_CLEARANCE_M, true) {
+                    if self.cfg.world_model >= WorldModel::V3 {
+                        // v3: the details of a car (wheels, plates, mirrors) are low
+                        self.point_heights[p0..].fill(CAR_DETAIL_HEIGHT_M);
+                    }
                     self.parked.push(ParkedCar {
                         surfaces: s0..self.surfaces.len(),
                         points: p0..self.points.len(),
@@ -823,6 +847,12 @@ impl Generator<'_> {
         });
         let mut i = 0;
         self.point_heights.retain(|_| {
+            i += 1;
+            !drop_point[i - 1]
+        });
+        self.point_facings.resize(drop_point.len(), [0.0; 2]);
+        let mut i = 0;
+        self.point_facings.retain(|_| {
             i += 1;
             !drop_point[i - 1]
         });
@@ -956,5 +986,46 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn v3_facade_details_know_their_facade_and_car_details_are_low() {
+        let route = Route::procedural_loop(&RouteConfig::default(), 5, 0, 1).unwrap();
+        let v2 = generate(&WorldConfig::default(), &route, 9);
+        assert!((0..v2.points().len()).all(|i| v2.point_facing(i).is_none()));
+        let cfg = WorldConfig {
+            world_model: WorldModel::V3,
+            ..WorldConfig::default()
+        };
+        let w = generate(&cfg, &route, 9);
+        let h = w.heights().unwrap();
+        let (mut facing, mut low) = (0, 0);
+        for (i, p) in w.points().iter().enumerate() {
+            if let Some(n) = w.point_facing(i) {
+                facing += 1;
+                assert!((n[0].hypot(n[1]) - 1.0).abs() < 1e-4, "normal {n:?}");
+                assert!(!p.elevated);
+            }
+            if h.points[i] == CAR_DETAIL_HEIGHT_M {
+                low += 1;
+                assert!(w.point_facing(i).is_some(), "a car detail sits on the car");
+            }
+        }
+        // most points are facade (and car) details; poles, signs, trunks and elevated
+        // targets have no facade
+        assert!(
+            facing > w.points().len() / 2,
+            "{facing} of {}",
+            w.points().len()
+        );
+        assert!(facing < w.points().len());
+        assert!(low > 10, "{low} car details");
+        // a day with other parked cars keeps the facings aligned with the points
+        let day = generate_for_day(&cfg, &route, 9, 10, 0.5);
+        assert!(day.points().len() < w.points().len());
+        let facing_day = (0..day.points().len())
+            .filter(|&i| day.point_facing(i).is_some())
+            .count();
+        assert!(facing_day < facing);
     }
 }
