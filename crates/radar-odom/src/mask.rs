@@ -73,7 +73,7 @@ pub struct ClassicalMaskConfig {
     /// bins along range (ties: the nearer), i.e. each return's peak, not its range tail
     /// (default 0: off). Every return trails a tail outwards (mean byte profile around
     /// isolated bright peaks, 16-40 bins beyond the peak against as far before it: 3-7
-    /// higher on the real tiny scans, 14-16 on the simulator's world model v2), so the k
+    /// higher on the real tiny scans, 14-23 on the simulator's world model v2), so the k
     /// strongest bins sit outwards of the reflector, and by an amount that changes with the bearing between the two scans
     /// of a match: a forward and, with lopsided structure, a yaw bias. With 20 (0.9 m) on
     /// 16 simulated drives never tuned on (README "Traffic robustness"), drift at 20
