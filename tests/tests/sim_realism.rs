@@ -12,8 +12,8 @@
 
 use radar_io::PolarScan;
 use radar_sim::realism::{
-    comparison_table, side_by_side_png, structure_table, ScanStatistics, StructureStatistics,
-    BANDS, STRUCTURE_BANDS_M, STRUCTURE_THRESHOLDS,
+    comparison_table, range_tail_excess, side_by_side_png, structure_table, ScanStatistics,
+    StructureStatistics, BANDS, STRUCTURE_BANDS_M, STRUCTURE_THRESHOLDS,
 };
 use radar_sim::{RouteSource, WorldModel};
 use radar_sim::{SimConfig, Simulator};
@@ -163,6 +163,39 @@ fn simulated_structure_matches_real_streets() {
         }
     }
     assert!(off.is_empty(), "structure off: {off:#?}");
+}
+
+/// The range tail of bright returns at 10-50 m (mean byte excess 16-40 bins beyond a peak
+/// over as far before it): v3's within 3 bytes of the real tiny scans' (+3.9) on the loop
+/// and on tiny's route; v2's (0.4 m volume tail) was +13 to +17, which biased scan matchers
+/// more than the real sensor does (README "Traffic robustness").
+#[test]
+fn v3_range_tails_match_the_real_sensor() {
+    let Some(real) = real_tiny() else {
+        return;
+    };
+    let tail = |scans: &[PolarScan]| range_tail_excess(scans, 10.0, 50.0).expect("bright peaks");
+    let r = tail(&real);
+    for (name, model, sample) in [
+        ("v2 loop", WorldModel::V2, loop_sample(WorldModel::V2)),
+        ("v3 loop", WorldModel::V3, loop_sample(WorldModel::V3)),
+        (
+            "v3 tiny route",
+            WorldModel::V3,
+            tiny_route_sample(WorldModel::V3),
+        ),
+    ] {
+        let s = tail(&sample);
+        eprintln!("range tail at 10-50 m: real {r:+.1} bytes, {name} {s:+.1}");
+        if model == WorldModel::V3 {
+            assert!((s - r).abs() < 3.0, "{name}: {s:+.1} against real {r:+.1}");
+        } else {
+            assert!(
+                s > r + 6.0,
+                "{name} {s:+.1}: the estimator no longer tells v2 apart"
+            );
+        }
+    }
 }
 
 #[test]

@@ -17,7 +17,7 @@
 
 use radar_io::PolarScan;
 use radar_sim::realism::{
-    ScanStatistics, StructureStatistics, STRUCTURE_BANDS_M, STRUCTURE_THRESHOLDS,
+    range_tail_excess, ScanStatistics, StructureStatistics, STRUCTURE_BANDS_M, STRUCTURE_THRESHOLDS,
 };
 use radar_sim::{RouteSource, SimConfig, Simulator, WorldModel};
 use std::path::PathBuf;
@@ -214,7 +214,8 @@ const SPREAD_BANDS_M: [(f64, f64); 3] = [(10.0, 50.0), (50.0, 100.0), (100.0, 16
 /// The spread of bright peaks (`SIM_PSF=1`): per range band, the number of peaks per scan
 /// (local maxima of 100-130 bytes over 5 rows x 31 bins) and their mean extent through the
 /// peak at -3 dB (peak - 6 bytes) and -10 dB (peak - 20 bytes), along azimuth (rows) and
-/// range (bins): the beam and range response the scans show, speckle included.
+/// range (bins): the beam and range response the scans show, speckle included; and the
+/// range tail, the mean byte excess 16-40 bins beyond the peak over as far before it.
 fn spread_line(name: &str, scans: &[PolarScan]) -> String {
     let nb = SPREAD_BANDS_M.len();
     let mut n = vec![0f64; nb];
@@ -274,12 +275,12 @@ fn spread_line(name: &str, scans: &[PolarScan]) -> String {
         }
     }
     let mut line = format!(
-        "{name:<14} peaks/scan, rows -3/-10 dB, bins -3/-10 dB (-10 dB before/after the peak):"
+        "{name:<14} peaks/scan, rows -3/-10 dB, bins -3/-10 dB (-10 dB before/after the peak), tail:"
     );
     for b in 0..nb {
         let c = n[b].max(1.0);
         line.push_str(&format!(
-            "  {:.0}-{:.0} m: {:.0}, {:.1}/{:.1}, {:.1}/{:.1} ({:.1}/{:.1})",
+            "  {:.0}-{:.0} m: {:.0}, {:.1}/{:.1}, {:.1}/{:.1} ({:.1}/{:.1}), {:+.1}",
             SPREAD_BANDS_M[b].0,
             SPREAD_BANDS_M[b].1,
             n[b] / scans.len() as f64,
@@ -288,7 +289,8 @@ fn spread_line(name: &str, scans: &[PolarScan]) -> String {
             sum[b][2] / c,
             sum[b][3] / c,
             sum[b][5] / c,
-            sum[b][7] / c
+            sum[b][7] / c,
+            range_tail_excess(scans, SPREAD_BANDS_M[b].0, SPREAD_BANDS_M[b].1).unwrap_or(f64::NAN)
         ));
     }
     line

@@ -501,6 +501,12 @@ pub struct ResponseConfig {
     /// Range point-spread function (power FWHM), bins (also the speckle's correlation
     /// length along range). Default 9.0 (0.39 m: the range window's main lobe).
     pub range_psf_fwhm_bins: f64,
+    /// Depth over which returns from structure behind a surface decay, metres: v3's value
+    /// of `artefacts.volume_tail_m` (which still disables the tail at 0). Default 0.1:
+    /// the mean byte excess 16-40 bins beyond a bright peak over as far before it, at
+    /// 10-50 m, is +3.9 on the real tiny scans, +14.7 to +18.3 with v2's 0.4 m and +4.5 to
+    /// +5.9 with 0.1 m (`SIM_PSF=1` of the `structure_spread` example).
+    pub volume_tail_m: f64,
 }
 
 impl Default for ResponseConfig {
@@ -508,6 +514,7 @@ impl Default for ResponseConfig {
         ResponseConfig {
             beam_width_deg: 1.27,
             range_psf_fwhm_bins: 9.0,
+            volume_tail_m: 0.1,
         }
     }
 }
@@ -831,6 +838,7 @@ impl WorldConfig {
             "response.range_psf_fwhm_bins",
             self.response.range_psf_fwhm_bins,
         )?;
+        nonneg("response.volume_tail_m", self.response.volume_tail_m)?;
         let g = self.facades.detail_shadow_grazing_deg;
         if !(g.is_finite() && (0.0..=90.0).contains(&g)) {
             return Err(SimError::Config(format!(

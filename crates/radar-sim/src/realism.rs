@@ -196,6 +196,43 @@ pub fn side_by_side_png(
     radar_io::polar::write_atomically(path, &out)
 }
 
+/// The range tail of bright returns: over the bright peaks of `scans` between `min_range_m`
+/// and `max_range_m` (bytes 100-130, the maximum over 5 azimuths x 31 bins), the mean byte
+/// excess 16-40 bins beyond the peak over the same distances before it. A reflector's
+/// return trails outwards (volume behind a surface, the range window), so the k strongest
+/// bins of an azimuth sit outwards of it; scan matchers are biased by it (the dense
+/// odometry's `peak_window_bins`). `None` without peaks.
+pub fn range_tail_excess(scans: &[PolarScan], min_range_m: f64, max_range_m: f64) -> Option<f64> {
+    let (mut n, mut sum) = (0usize, 0f64);
+    for s in scans {
+        let (rows, bins) = (s.rows() as isize, s.bins);
+        let at = |i: isize, k: usize| s.power[(i.rem_euclid(rows) as usize) * bins + k];
+        for i in 0..rows {
+            for k in 40..bins.saturating_sub(40) {
+                let r = (k as f64 + 0.5) * s.range_resolution;
+                let p = at(i, k);
+                if r < min_range_m || r >= max_range_m || !(100..=130).contains(&p) {
+                    continue;
+                }
+                let is_max = (-2..=2isize).all(|di| {
+                    (k - 15..=k + 15).all(|kk| {
+                        let q = at(i + di, kk);
+                        q < p || (q == p && (di, kk as isize) >= (0, k as isize))
+                    })
+                });
+                if is_max {
+                    let excess: f64 = (16..=40)
+                        .map(|d| at(i, k + d) as f64 - at(i, k - d) as f64)
+                        .sum();
+                    sum += excess / 25.0;
+                    n += 1;
+                }
+            }
+        }
+    }
+    (n > 0).then(|| sum / n as f64)
+}
+
 /// Range bands of the structure statistics, metres: `[start, end)` (issue 18).
 pub const STRUCTURE_BANDS_M: [(f64, f64); 4] =
     [(2.0, 25.0), (25.0, 50.0), (50.0, 100.0), (100.0, 163.0)];

@@ -201,8 +201,13 @@ impl SensorModel {
         } else {
             0.0
         };
-        let tail_decay = if artefacts.volume_tail_m > 0.0 {
-            (-sensor.range_resolution_m / artefacts.volume_tail_m).exp() as f32
+        let volume_tail_m = if world.world_model >= WorldModel::V3 {
+            world.response.volume_tail_m
+        } else {
+            artefacts.volume_tail_m
+        };
+        let tail_decay = if artefacts.volume_tail_m > 0.0 && volume_tail_m > 0.0 {
+            (-sensor.range_resolution_m / volume_tail_m).exp() as f32
         } else {
             0.0
         };
