@@ -83,9 +83,9 @@
 //! | v2, tiny route | 4191, 65 % | 977, 22 % | 460, 9.0 % | 252, 5.9 % |
 //! | v2, loop | 4231, 62 % | 1173, 25 % | 533, 10.1 % | 136, 3.5 % |
 //! | v2, full_seq_1 route | 3302, 57 % | 862, 22 % | 335, 8.9 % | 182, 3.6 % |
-//! | **v3, tiny route** | 4136, 60 % | 1403, 23 % | 575, 8.6 % | 97, 1.8 % |
-//! | **v3, loop** | 3814, 55 % | 1843, 24 % | 815, 11.3 % | 132, 2.5 % |
-//! | **v3, full_seq_1 route** | 3498, 51 % | 1385, 23 % | 763, 11.2 % | 119, 1.9 % |
+//! | **v3, tiny route** | 4127, 61 % | 1410, 23 % | 577, 8.7 % | 98, 1.8 % |
+//! | **v3, loop** | 3797, 55 % | 1845, 24 % | 816, 11.4 % | 134, 2.5 % |
+//! | **v3, full_seq_1 route** | 3484, 52 % | 1398, 23 % | 765, 11.3 % | 119, 1.9 % |
 //!
 //! | >= 60 | 2-25 m | 25-50 m | 50-100 m | 100-163 m |
 //! |---|---|---|---|---|
@@ -94,9 +94,9 @@
 //! | v2, tiny route | 18196, 80 % | 11837, 53 % | 8782, 34 % | 6262, 24 % |
 //! | v2, loop | 15840, 77 % | 12204, 52 % | 10420, 32 % | 3999, 18 % |
 //! | v2, full_seq_1 route | 14543, 77 % | 10658, 56 % | 9022, 37 % | 5030, 23 % |
-//! | **v3, tiny route** | 16353, 77 % | 8596, 46 % | 6272, 28 % | 1828, 11.8 % |
-//! | **v3, loop** | 13502, 73 % | 8908, 46 % | 7210, 27 % | 2109, 11.2 % |
-//! | **v3, full_seq_1 route** | 13604, 72 % | 8567, 48 % | 7559, 32 % | 1989, 12.1 % |
+//! | **v3, tiny route** | 14149, 77 % | 8214, 46 % | 6201, 28 % | 1835, 11.9 % |
+//! | **v3, loop** | 11843, 73 % | 8559, 46 % | 7092, 27 % | 2097, 11.3 % |
+//! | **v3, full_seq_1 route** | 11820, 72 % | 8169, 48 % | 7485, 32 % | 1997, 12.2 % |
 //!
 //! The worst cell of v3 per drive (`structure_spread -- v3 tiny:S,loop:S,full:S` for
 //! seeds S = 1, 2, 3; 16 cells each), before -> after issue 18's second v3 step (the
@@ -109,6 +109,11 @@
 //! | 3 | +106 -> +45 % | +111 -> +36 % | +104 -> +53 % | 17 -> 9 of 48 |
 //!
 //! (v2: +262, +131, +191 % at seed 1.) The loop at seed 1 is within 30 % in every cell.
+//! The third step, the measured volume tail (0.1 m, `ResponseConfig::volume_tail_m`; the
+//! tables above are after it), mostly lowers medium power inside 25 m (tiny's route 16353
+//! -> 14149 bins per scan, real 12912); worst cells after it: seed 1 -49 / -27 / +33 %,
+//! seed 2 -41 / -50 / +80 %, seed 3 +43 / +34 / +53 %; 24 of 144 cells outside 30 %. The
+//! counts below are before it.
 //! Over the 9 drives, medium power (>= 60) beyond 100 m is now within 30 % on 5 (bins,
 //! +5 to +81 %; before none, +32 to +132 %) and 6 (azimuths), medium power at 25-50 m on
 //! all 9 (before 4), bright (>= 90) bins at 25-50 m on 6 (before 3) and their azimuth
