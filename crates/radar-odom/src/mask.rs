@@ -71,18 +71,20 @@ pub struct ClassicalMaskConfig {
     pub cfar: Option<CfarConfig>,
     /// Of the kept bins, keep only those that are the strongest kept bin within this many
     /// bins along range (ties: the nearer), i.e. each return's peak, not its range tail
-    /// (default 0: off). Every return trails a tail outwards (mean byte profile around
-    /// isolated bright peaks, 16-40 bins beyond the peak against as far before it: 3-7
-    /// higher on the real tiny scans, 14-23 on the simulator's world model v2), so the k
-    /// strongest bins sit outwards of the reflector, and by an amount that changes with the bearing between the two scans
-    /// of a match: a forward and, with lopsided structure, a yaw bias. With 20 (0.9 m) on
+    /// (default 0: off). Every return trails a tail outwards (mean byte excess 16-40 bins
+    /// beyond bright peaks over as far before them, `radar_sim::realism::range_tail_excess`:
+    /// +3.9 on the real tiny scans, +13 to +17 on the simulator's world model v2, +4 to +6
+    /// on v3), so the k strongest bins sit outwards of the reflector, by an amount that
+    /// changes with the bearing between the two scans of a match: a forward and, with
+    /// lopsided structure, a yaw bias. With 20 (0.9 m) on
     /// 16 simulated drives never tuned on (README "Traffic robustness"), drift at 20
     /// vehicles 3.89 -> 1.12, 2.45 -> 1.02, 2.50 -> 1.21, 1.08 -> 0.80 %, and 14 of the 16
     /// drives better; but two quiet drives worse (0.26 -> 0.51, 0.43 -> 0.64 %) and the
     /// real tiny pairs' worst error 0.158 -> 0.398 m (median 0.092 -> 0.089): the real
-    /// tail is a third of the simulator's and the real scenes lose structure the sparse
-    /// peaks do not carry (k = 30 without peaks also gives 0.264 m), so it stays opt-in,
-    /// for drives in dense traffic.
+    /// tail is weaker than v2's and the real scenes lose structure the sparse peaks do not
+    /// carry (k = 30 without peaks also gives 0.264 m), so it stays opt-in, for drives in
+    /// dense traffic. On v3 (the real tail) the gain in traffic is smaller but stays (three
+    /// drives at 20 vehicles: 0.90 -> 0.69, 1.80 -> 1.52, 1.37 -> 0.65 %).
     pub peak_window_bins: usize,
 }
 
