@@ -728,13 +728,13 @@ pub enum WorldModel {
     /// residential, open space), a skyline of taller buildings seen over the first row,
     /// point targets (signs, lamp posts, masts) by range. The default until the test
     /// suite's simulated figures are re-measured on v3.
-    #[default]
     V2,
     /// Issue 18 continued: v2's districts with heights ([`HeightConfig`]: the skyline and
     /// elevated targets are seen only above the sight line over what is in front; the low
     /// sight line is obstructed across open ground) and facades whose flat parts fade at
     /// grazing incidence while their details return ([`FacadeConfig`]). Opt-in
     /// (`world.world_model = "v3"`): closer to the real scans' structure, not yet the default.
+    #[default]
     V3,
 }
 
@@ -762,7 +762,7 @@ impl Default for WorldConfig {
             background_density: 6.0,
             ground_clutter: 0.0005,
             grid_cell_m: 4.0,
-            world_model: WorldModel::V2,
+            world_model: WorldModel::V3,
             skyline_fraction: 0.25,
             skyline_gain: 0.7,
             skyline_full_range_m: 60.0,

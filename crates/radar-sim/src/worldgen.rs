@@ -991,7 +991,12 @@ mod tests {
     #[test]
     fn v3_facade_details_know_their_facade_and_car_details_are_low() {
         let route = Route::procedural_loop(&RouteConfig::default(), 5, 0, 1).unwrap();
-        let v2 = generate(&WorldConfig::default(), &route, 9);
+        // v2 (the default before v3) knows no facades
+        let v2_cfg = WorldConfig {
+            world_model: WorldModel::V2,
+            ..WorldConfig::default()
+        };
+        let v2 = generate(&v2_cfg, &route, 9);
         assert!((0..v2.points().len()).all(|i| v2.point_facing(i).is_none()));
         let cfg = WorldConfig {
             world_model: WorldModel::V3,
