@@ -4,8 +4,8 @@
 
 use radar_io::{PolarScan, Pose2};
 use radar_sim::{
-    ArtefactConfig, PointReflector, Route, RouteKind, SensorConfig, SimConfig, Simulator, Traffic,
-    TrafficConfig, TrajectorySample, World,
+    ArtefactConfig, PointReflector, ResponseConfig, Route, RouteKind, SensorConfig, SimConfig,
+    Simulator, Traffic, TrafficConfig, TrajectorySample, World, WorldConfig, WorldModel,
 };
 use std::f64::consts::TAU;
 
@@ -37,7 +37,25 @@ fn arc_route(speed: f64, yaw_rate: f64, seconds: f64) -> Route {
     Route::from_samples(START_US, samples, RouteKind::Samples).unwrap()
 }
 
+/// The simulator on the default world model with steady point targets (see
+/// [`simulator_on`]).
 fn simulator(route: Route, poles: &[[f64; 2]], seconds: f64) -> Simulator {
+    simulator_on(route, poles, seconds, WorldModel::default(), false, 1)
+}
+
+/// A world of lone poles on world model `model`. Without `point_speckle`, v3 draws point
+/// targets steady as v1 / v2 do: with it the speckle across v3's 9-bin range response
+/// moves a pole's measured peak by 0.135 m rms, 3 bins (unbiased: mean -0.001 m over 208
+/// scan pairs, see `a_speckled_v3_pole_is_unbiased`), which would hide the sub-bin checks
+/// here; steady, v3's errors are within 0.034 m (v2: 0.016 m).
+fn simulator_on(
+    route: Route,
+    poles: &[[f64; 2]],
+    seconds: f64,
+    model: WorldModel,
+    point_speckle: bool,
+    seed: u64,
+) -> Simulator {
     let world = World::from_parts(
         vec![],
         poles
@@ -61,6 +79,15 @@ fn simulator(route: Route, poles: &[[f64; 2]], seconds: f64) -> Simulator {
             vehicles_in_range: 0.0,
             ..TrafficConfig::default()
         },
+        world: WorldConfig {
+            world_model: model,
+            response: ResponseConfig {
+                point_speckle,
+                ..ResponseConfig::default()
+            },
+            ..WorldConfig::default()
+        },
+        seed,
         ..SimConfig::default()
     };
     Simulator::from_parts(config, route, world, Traffic::default()).unwrap()
@@ -238,4 +265,71 @@ fn yaw_is_positive_for_a_right_turn_and_the_scene_rotates_left() {
     let sim = simulator(arc_route(8.0, 0.4, 2.0), &[[20.0, 5.0]], 2.0);
     let gt = sim.relative_pose(3);
     assert!(gt.pose.rotation.angle() > 0.09 && gt.pose.translation.vector.y > 0.0);
+}
+
+#[test]
+fn a_static_reflector_lands_where_gt_predicts_on_every_world_model() {
+    // the rendering differs between world models (beam, range response, heights), the
+    // ground truth must not
+    for model in [WorldModel::V1, WorldModel::V2, WorldModel::V3] {
+        let sim = simulator_on(
+            arc_route(9.0, 0.35, 4.0),
+            &[[30.0, 0.0]],
+            4.0,
+            model,
+            false,
+            1,
+        );
+        for k in 2..sim.len() {
+            let (dr, da) = check_pair(&sim, k);
+            eprintln!(
+                "{model:?} scan {k}: range error {dr:+.4} m, azimuth error {:+.4} deg",
+                da.to_degrees()
+            );
+        }
+    }
+}
+
+#[test]
+fn a_speckled_v3_pole_is_unbiased() {
+    // v3's point targets fluctuate (several scatterers per cell): one scan's peak moves
+    // by a good part of the 9-bin range response, but not on average
+    let res = SensorConfig::default().range_resolution_m;
+    let mut errors = vec![];
+    for seed in 1..=16u64 {
+        let sim = simulator_on(
+            arc_route(9.0, 0.35, 4.0),
+            &[[30.0, 0.0]],
+            4.0,
+            WorldModel::V3,
+            true,
+            seed,
+        );
+        for k in 2..sim.len() {
+            errors.push(predict(&sim, k, true));
+        }
+    }
+    let n = errors.len() as f64;
+    let mean = errors.iter().map(|e| e.0).sum::<f64>() / n;
+    let sd = (errors.iter().map(|e| (e.0 - mean).powi(2)).sum::<f64>() / n).sqrt();
+    let mean_az = errors.iter().map(|e| e.1).sum::<f64>() / n;
+    let sd_az = (errors.iter().map(|e| (e.1 - mean_az).powi(2)).sum::<f64>() / n).sqrt();
+    eprintln!(
+        "{n} pairs: range error {mean:+.4} m mean, {sd:.4} m rms; azimuth {:+.4} deg mean, {:.4} deg rms",
+        mean_az.to_degrees(),
+        sd_az.to_degrees()
+    );
+    // the speckle is real (so the steady checks above are needed) ...
+    assert!(sd > res, "range error rms {sd:.4} m");
+    // ... and unbiased: the mean of n pairs is within 3 standard errors and half a bin
+    assert!(
+        mean.abs() < 3.0 * sd / n.sqrt(),
+        "mean range error {mean:+.4} m"
+    );
+    assert!(mean.abs() < 0.5 * res, "mean range error {mean:+.4} m");
+    assert!(
+        mean_az.abs() < 3.0 * sd_az / n.sqrt() && mean_az.abs() < 0.1f64.to_radians(),
+        "mean azimuth error {:+.4} deg",
+        mean_az.to_degrees()
+    );
 }

@@ -507,6 +507,13 @@ pub struct ResponseConfig {
     /// 10-50 m, is +3.9 on the real tiny scans, +14.7 to +18.3 with v2's 0.4 m and +4.5 to
     /// +5.9 with 0.1 m (`SIM_PSF=1` of the `structure_spread` example).
     pub volume_tail_m: f64,
+    /// Whether point targets (facade details, poles, signs) fluctuate as the rest of the
+    /// scene: several scatterers per resolution cell interfere, so the speckle of their
+    /// bins multiplies their range response. Default true. `false` draws them steady (one
+    /// scatterer, as in v1 / v2): the geometry tests measure a lone pole's peak to a
+    /// fraction of a bin, which the speckle across v3's 9-bin range response moves by
+    /// 0.135 m rms, unbiased (`tests/tests/sim_geometry.rs`).
+    pub point_speckle: bool,
 }
 
 impl Default for ResponseConfig {
@@ -515,6 +522,7 @@ impl Default for ResponseConfig {
             beam_width_deg: 1.27,
             range_psf_fwhm_bins: 9.0,
             volume_tail_m: 0.1,
+            point_speckle: true,
         }
     }
 }

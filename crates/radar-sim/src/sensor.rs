@@ -235,7 +235,7 @@ impl SensorModel {
             } else {
                 SURFACE_REFERENCE_RANGE_M
             },
-            speckled_points: world.world_model >= WorldModel::V3,
+            speckled_points: world.world_model >= WorldModel::V3 && world.response.point_speckle,
             road_clutter: if world.world_model >= WorldModel::V3 {
                 world.heights.road_clutter
             } else {
