@@ -2,12 +2,13 @@
 //! moving vehicles, seed 2121): with the near field kept (returns from 2 m, the old
 //! default) the forward motion is underestimated (vehicles moving with us pull the
 //! correlation towards zero relative motion); the default near-field cut (6 m) halves that
-//! bias, and the co-moving return mask on top of it shrinks it further.
+//! bias, and the co-moving return mask on top of it shrinks it further. On world model v2,
+//! where the bias is large, and with looser bars on v3 (the default: a sixth of the bias).
 
 use std::collections::HashMap;
 
 use radar_odom::{DenseOdometry, DenseOdometryConfig};
-use radar_sim::{SimConfig, Simulator, TrafficConfig};
+use radar_sim::{SimConfig, Simulator, TrafficConfig, WorldConfig, WorldModel};
 
 /// (mean, rms) of the forward (x) error per frame against the simulator's gt, metres.
 fn forward_error(
@@ -36,8 +37,9 @@ fn forward_error(
     (mean, rms)
 }
 
-#[test]
-fn co_moving_mask_removes_most_of_the_forward_bias_in_heavy_traffic() {
+/// (bias, rms) with the near field kept (2 m, no slant projection: the defaults before the
+/// traffic work), with the default odometry and with the co-moving mask on top.
+fn defences(model: WorldModel) -> [(f64, f64); 3] {
     let sim = Simulator::new(SimConfig {
         seed: 2121,
         duration_s: Some(40.0),
@@ -45,11 +47,14 @@ fn co_moving_mask_removes_most_of_the_forward_bias_in_heavy_traffic() {
             vehicles_in_range: 20.0,
             ..TrafficConfig::default()
         },
+        world: WorldConfig {
+            world_model: model,
+            ..WorldConfig::default()
+        },
         ..SimConfig::default()
     })
     .expect("simulator");
     let scans = sim.scans_parallel(0..sim.len());
-    // the near field to 2 m and no slant projection: the defaults before the traffic work
     let near = DenseOdometryConfig {
         min_range_m: 2.0,
         slant_height_m: 0.0,
@@ -61,10 +66,23 @@ fn co_moving_mask_removes_most_of_the_forward_bias_in_heavy_traffic() {
     config.co_moving.enabled = true;
     let (masked_bias, masked_rms) = forward_error(&scans, &sim, config);
     println!(
-        "forward error per frame: near field kept bias {near_bias:+.3} m, rms {near_rms:.3} m; \
-         default bias {bias:+.3} m, rms {rms:.3} m; co-moving mask bias {masked_bias:+.3} m, \
-         rms {masked_rms:.3} m"
+        "{model:?}: forward error per frame: near field kept bias {near_bias:+.3} m, rms \
+         {near_rms:.3} m; default bias {bias:+.3} m, rms {rms:.3} m; co-moving mask bias \
+         {masked_bias:+.3} m, rms {masked_rms:.3} m"
     );
+    [
+        (near_bias, near_rms),
+        (bias, rms),
+        (masked_bias, masked_rms),
+    ]
+}
+
+#[test]
+fn co_moving_mask_removes_most_of_the_forward_bias_in_heavy_traffic() {
+    // pinned to world model v2, where the traffic's bias is large: on v3's worlds the same
+    // drive shows a sixth of it (near field kept: -0.036 m bias, 0.128 m rms per frame on v3
+    // against -0.234 m, 0.640 m on v2; the v3 test below)
+    let [(near_bias, near_rms), (bias, rms), (masked_bias, masked_rms)] = defences(WorldModel::V2);
     // the traffic's bias is there with the near field kept, the default's near-field cut
     // removes most of it, and the mask on top removes more
     assert!(
@@ -73,6 +91,21 @@ fn co_moving_mask_removes_most_of_the_forward_bias_in_heavy_traffic() {
     );
     assert!(bias.abs() < 0.5 * near_bias.abs(), "{bias} vs {near_bias}");
     assert!(rms < 0.7 * near_rms, "{rms} vs {near_rms}");
+    assert!(masked_bias.abs() < bias.abs(), "{masked_bias} vs {bias}");
+    assert!(masked_rms < rms, "{masked_rms} vs {rms}");
+}
+
+#[test]
+fn on_v3_the_smaller_traffic_bias_still_shrinks_with_each_defence() {
+    // measured at seed 2121: near field kept -0.036 m bias, 0.128 m rms; default -0.019 m,
+    // 0.097 m; co-moving mask -0.008 m, 0.080 m
+    let [(near_bias, near_rms), (bias, rms), (masked_bias, masked_rms)] = defences(WorldModel::V3);
+    assert!(
+        near_bias < -0.02,
+        "the drive shows the traffic's bias: {near_bias}"
+    );
+    assert!(bias.abs() < 0.7 * near_bias.abs(), "{bias} vs {near_bias}");
+    assert!(rms < 0.85 * near_rms, "{rms} vs {near_rms}");
     assert!(masked_bias.abs() < bias.abs(), "{masked_bias} vs {bias}");
     assert!(masked_rms < rms, "{masked_rms} vs {rms}");
 }
