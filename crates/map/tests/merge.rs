@@ -4,24 +4,47 @@
 //! re-optimisation makes the merged graph consistent (its chi2 drops) and brings the map's
 //! keyframes closer to the simulator's world truth than the map alone or the merge without
 //! it. (With equal traffic on both days the gain is within the noise either way: measured in
-//! the README.)
+//! the README.) The busy-day test runs on world model v2, whose traffic bends the map more
+//! than v3's; on v3 (the default) only the merge's consistency and shape are checked.
 
 use std::collections::HashMap;
 
 use radar_io::{PolarScan, Pose2, TimestampUs};
 use radar_map::{LocalisationConfig, Map, MergeConfig, OptimiseConfig};
-use radar_sim::{SimConfig, Simulator, TraversalConfig};
+use radar_sim::{SimConfig, Simulator, TraversalConfig, WorldConfig, WorldModel};
 use radar_slam::SlamConfig;
 
 const WORLD: u64 = 2024;
 
 fn traversal(seed: u64, seconds: f64, offset_m: f64, reverse: bool, traffic: f64) -> Simulator {
+    traversal_on(
+        seed,
+        seconds,
+        offset_m,
+        reverse,
+        traffic,
+        WorldModel::default(),
+    )
+}
+
+fn traversal_on(
+    seed: u64,
+    seconds: f64,
+    offset_m: f64,
+    reverse: bool,
+    traffic: f64,
+    model: WorldModel,
+) -> Simulator {
     Simulator::new(SimConfig {
         traversal: TraversalConfig {
             world_seed: Some(WORLD),
             start_offset_m: offset_m,
             reverse,
             ..TraversalConfig::default()
+        },
+        world: WorldConfig {
+            world_model: model,
+            ..WorldConfig::default()
         },
         ..SimConfig::quick(seconds, seed, traffic)
     })
@@ -86,8 +109,27 @@ fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len() as f64
 }
 
-#[test]
-fn reoptimising_merged_sessions_reduces_the_error_against_the_world() {
+/// Mean keyframe errors (m) of a busy day-1 map merged with a quiet day 2 on `model`.
+struct BusyQuiet {
+    /// Against the world in the map frame: day-1 map alone, its day-1 keyframes after
+    /// re-optimising the merge, the whole merge before and after.
+    one_session: f64,
+    day1_after: f64,
+    merged_before: f64,
+    merged_after: f64,
+    /// After the best rigid alignment: day-1 map alone, the merge before and after.
+    shape_one: f64,
+    shape_before: f64,
+    shape_after: f64,
+    initial_chi2: f64,
+    final_chi2: f64,
+    rejected: usize,
+}
+
+fn busy_map_merged_with_a_quiet_day(model: WorldModel) -> BusyQuiet {
+    let traversal = |seed, seconds, offset_m, reverse, traffic| {
+        traversal_on(seed, seconds, offset_m, reverse, traffic, model)
+    };
     let config = SlamConfig::default();
     // mapped on a busy day: 12 vehicles bias the odometry (DESIGN 2b: returns of moving
     // traffic pull the registration), so the map is bent
@@ -149,22 +191,79 @@ fn reoptimising_merged_sessions_reduces_the_error_against_the_world() {
         mean(&e_after),
         mean(&e_after[..n1]),
     );
+    BusyQuiet {
+        one_session: mean(&one_session),
+        day1_after: mean(&e_after[..n1]),
+        merged_before: mean(&e_before),
+        merged_after: mean(&e_after),
+        shape_one,
+        shape_before,
+        shape_after,
+        initial_chi2: report.initial_chi2,
+        final_chi2: report.final_chi2,
+        rejected: report.rejected,
+    }
+}
+
+#[test]
+fn reoptimising_merged_sessions_reduces_the_error_against_the_world() {
+    // pinned to world model v2: its busy day bends the day-1 map (0.707 m mean keyframe
+    // error against the world) for the quiet day to straighten (0.592 m after). On v3 the
+    // traffic biases the odometry much less (tests/tests/co_moving.rs), the day-1 map is
+    // already at 0.328 m and re-optimising leaves its keyframes at 0.362 m (the shape still
+    // improves: the v3 test below)
+    let r = busy_map_merged_with_a_quiet_day(WorldModel::V2);
     // the merged graph is consistent after, not before
-    assert!(report.final_chi2 < 0.6 * report.initial_chi2, "{report:?}");
-    assert_eq!(report.rejected, 0, "{report:?}");
+    assert!(
+        r.final_chi2 < 0.6 * r.initial_chi2,
+        "chi2 {} -> {}",
+        r.initial_chi2,
+        r.final_chi2
+    );
+    assert_eq!(r.rejected, 0);
     // and closer to the world: the day-1 keyframes (moved by the quiet day's odometry) and
     // the map's shape as a whole
     assert!(
-        mean(&e_after[..n1]) < 0.85 * mean(&one_session),
+        r.day1_after < 0.85 * r.one_session,
         "day-1 keyframes {:.3} m after, {:.3} m before",
-        mean(&e_after[..n1]),
-        mean(&one_session)
+        r.day1_after,
+        r.one_session
     );
     assert!(
-        shape_after < 0.85 * shape_before && shape_after < 0.85 * shape_one,
-        "shape {shape_after:.3} m after, {shape_before:.3} m before"
+        r.shape_after < 0.85 * r.shape_before && r.shape_after < 0.85 * r.shape_one,
+        "shape {:.3} m after, {:.3} m before",
+        r.shape_after,
+        r.shape_before
     );
-    assert!(mean(&e_after) < mean(&e_before));
+    assert!(r.merged_after < r.merged_before);
+}
+
+#[test]
+fn on_v3_reoptimising_the_merge_makes_it_consistent_and_straightens_its_shape() {
+    // measured: chi2 15.8 -> 6.3, shape 0.158 m alone, 0.176 m merged, 0.118 m re-optimised;
+    // in the map frame the keyframes end 0.423 m off (0.407 m merged, 0.328 m day 1 alone):
+    // v3's busy day bends the map too little for the gauge-fixed errors to gain
+    let r = busy_map_merged_with_a_quiet_day(WorldModel::V3);
+    assert!(
+        r.final_chi2 < 0.6 * r.initial_chi2,
+        "chi2 {} -> {}",
+        r.initial_chi2,
+        r.final_chi2
+    );
+    assert_eq!(r.rejected, 0);
+    assert!(
+        r.shape_after < 0.85 * r.shape_before && r.shape_after < 0.85 * r.shape_one,
+        "shape {:.3} m after, {:.3} m before, {:.3} m alone",
+        r.shape_after,
+        r.shape_before,
+        r.shape_one
+    );
+    assert!(
+        r.day1_after < 1.5 * r.one_session,
+        "{:.3} vs {:.3} m",
+        r.day1_after,
+        r.one_session
+    );
 }
 
 #[test]
@@ -201,8 +300,10 @@ fn a_reversed_drive_over_the_mapped_stretch_is_thinned_but_still_joins_the_graph
     assert!(r.inter_session_edges >= 5, "{r:?}");
     let o = r.optimisation.as_ref().expect("re-optimised by default");
     assert!(o.rejected * 5 <= r.inter_session_edges, "{o:?}");
-    // no tearing (a wrong closure moves keyframes by tens of metres): measured 0.82 m with
-    // the odometry's near field from 2 m, 1.54 m from 6 m (its default since the traffic
-    // work, better in traffic, within -0.15..+0.05 % drift without)
-    assert!(o.max_moved_m < 2.0, "{o:?}");
+    // no tearing (a wrong closure moves keyframes by tens of metres): measured on world
+    // model v2 0.82 m with the odometry's near field from 2 m, 1.54 m from 6 m (its default
+    // since the traffic work, better in traffic, within -0.15..+0.05 % drift without); on
+    // v3 (the default) 2.43 m (initial chi2 253 against v2's 161; 2 edges rejected of
+    // 21, v2: of 22)
+    assert!(o.max_moved_m < 4.0, "{o:?}");
 }
