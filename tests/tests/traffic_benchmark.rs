@@ -24,7 +24,7 @@
 //! - `TRAFFIC_KISS=0`: do not run KISS-ICP even when it is installed.
 //! - `TRAFFIC_KEEP=<dir>`: where KISS-ICP's dataset folders go (default a temporary folder).
 //! - `TRAFFIC_WORLD`: simulator world models, comma-separated (`v1`, `v2`, `v3`; default
-//!   the simulator's default, v2), each drive run on each (issue 18: how the world model
+//!   the simulator's default, v3), each drive run on each (issue 18: how the world model
 //!   changes the traffic sensitivity).
 
 use std::path::{Path, PathBuf};

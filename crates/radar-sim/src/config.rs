@@ -455,8 +455,8 @@ pub struct WorldConfig {
     pub ground_clutter: f64,
     /// Side length of the ray-casting grid cells, metres. Default 4.0.
     pub grid_cell_m: f64,
-    /// Which world model generates the world. Default [`WorldModel::V2`]; `v1` reproduces
-    /// the worlds (and scans) of earlier releases with the same seed; `v3` is opt-in. Stored in
+    /// Which world model generates the world. Default [`WorldModel::V3`]; `v1` and `v2`
+    /// reproduce the worlds (and scans) of earlier releases with the same seed. Stored in
     /// `sim.json` so results from different world models are never mixed.
     pub world_model: WorldModel,
     /// v2: fraction of background buildings whose upper storeys rise above the first row
@@ -734,14 +734,13 @@ pub enum WorldModel {
     V1,
     /// Issue 18: districts along the route (dense centre with long continuous facades,
     /// residential, open space), a skyline of taller buildings seen over the first row,
-    /// point targets (signs, lamp posts, masts) by range. The default until the test
-    /// suite's simulated figures are re-measured on v3.
+    /// point targets (signs, lamp posts, masts) by range. The default before v3.
     V2,
     /// Issue 18 continued: v2's districts with heights ([`HeightConfig`]: the skyline and
     /// elevated targets are seen only above the sight line over what is in front; the low
     /// sight line is obstructed across open ground) and facades whose flat parts fade at
-    /// grazing incidence while their details return ([`FacadeConfig`]). Opt-in
-    /// (`world.world_model = "v3"`): closer to the real scans' structure, not yet the default.
+    /// grazing incidence while their details return ([`FacadeConfig`]). The default: closer
+    /// to the real scans' structure.
     #[default]
     V3,
 }

@@ -34,9 +34,8 @@
 //! the generator: `v1` (one frontage mix everywhere, nothing seen beyond the first row),
 //! `v2` (districts along the route: dense centre with long continuous terraces,
 //! residential, open space; a skyline of taller buildings seen over the first row;
-//! elevated point targets; heavier-tailed signs; fewer parked cars; the default) or `v3`
-//! (opt-in, `world.world_model = "v3"`, until the suite's simulated figures are re-measured
-//! on it): v2's districts with
+//! elevated point targets; heavier-tailed signs; fewer parked cars; the default before v3)
+//! or `v3` (the default): v2's districts with
 //!
 //! - **heights** ([`HeightConfig`]): every opaque ground-level surface has a height, and a
 //!   skyline wall or elevated target is seen only where it rises above the sight line over
@@ -56,7 +55,8 @@
 //!   (`SIM_PSF=1` with the `structure_spread` example); v3 draws them with a 1.27 deg
 //!   two-way beam (the 1.8 deg one-way beam squared; the antenna's sidelobes stay) and a
 //!   9-bin range PSF (1.3-1.5 rows, 8-9 bins; v1 / v2: 2.0 rows, 6.3 bins), and point
-//!   targets (details, poles, signs: several scatterers per cell) fluctuate as the rest;
+//!   targets (details, poles, signs: several scatterers per cell) fluctuate as the rest
+//!   (`response.point_speckle = false` draws them steady, for the geometry tests);
 //! - **facade details hide each other at grazing incidence** (their facade's normal is
 //!   known): below 12 deg between the sight line and the facade only `tan psi / tan 12`
 //!   of a reveal's corner is lit, and a corner reflector returns as the square of its lit
