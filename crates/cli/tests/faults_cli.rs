@@ -586,8 +586,10 @@ fn a_kidnap_onto_a_place_seen_before_is_relocalised_through_loop_closure() {
     // candidate at all over the whole run (`slam.loop_candidates` 0 against 5 on v2, none
     // at the 0.97 cosine bar; the proximity candidates cannot help across a 132 m kidnap),
     // so nothing relocalises it (ATE 263 m, v2: 0.76 m), with v3's point targets drawn
-    // steady too. An open question of the place embedding on v3's worlds, not of the
-    // kidnap handling this test is about.
+    // steady too. Not the embedding itself: over every lap-2 scan against every lap-1 scan
+    // of this drive, pairs under 3 m apart reach 0.97 as often on v3 (30 of 102; v2 29)
+    // and pairs over 30 m apart stay below it (best 0.925; v2 0.912). Open: why the run's
+    // keyframe queries find none on v3 (not the kidnap handling this test is about).
     config.world.world_model = radar_sim::WorldModel::V2;
     radar_sim::simulate(&config, &dir).unwrap();
     let (a, b) = (150, 360);
