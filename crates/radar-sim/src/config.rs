@@ -455,8 +455,8 @@ pub struct WorldConfig {
     pub ground_clutter: f64,
     /// Side length of the ray-casting grid cells, metres. Default 4.0.
     pub grid_cell_m: f64,
-    /// Which world model generates the world. Default [`WorldModel::V2`]; `v1` reproduces
-    /// the worlds (and scans) of earlier releases with the same seed; `v3` is opt-in. Stored in
+    /// Which world model generates the world. Default [`WorldModel::V3`]; `v1` and `v2`
+    /// reproduce the worlds (and scans) of earlier releases with the same seed. Stored in
     /// `sim.json` so results from different world models are never mixed.
     pub world_model: WorldModel,
     /// v2: fraction of background buildings whose upper storeys rise above the first row
@@ -507,6 +507,13 @@ pub struct ResponseConfig {
     /// 10-50 m, is +3.9 on the real tiny scans, +14.7 to +18.3 with v2's 0.4 m and +4.5 to
     /// +5.9 with 0.1 m (`SIM_PSF=1` of the `structure_spread` example).
     pub volume_tail_m: f64,
+    /// Whether point targets (facade details, poles, signs) fluctuate as the rest of the
+    /// scene: several scatterers per resolution cell interfere, so the speckle of their
+    /// bins multiplies their range response. Default true. `false` draws them steady (one
+    /// scatterer, as in v1 / v2): the geometry tests measure a lone pole's peak to a
+    /// fraction of a bin, which the speckle across v3's 9-bin range response moves by
+    /// 0.135 m rms, unbiased (`tests/tests/sim_geometry.rs`).
+    pub point_speckle: bool,
 }
 
 impl Default for ResponseConfig {
@@ -515,6 +522,7 @@ impl Default for ResponseConfig {
             beam_width_deg: 1.27,
             range_psf_fwhm_bins: 9.0,
             volume_tail_m: 0.1,
+            point_speckle: true,
         }
     }
 }
@@ -726,15 +734,14 @@ pub enum WorldModel {
     V1,
     /// Issue 18: districts along the route (dense centre with long continuous facades,
     /// residential, open space), a skyline of taller buildings seen over the first row,
-    /// point targets (signs, lamp posts, masts) by range. The default until the test
-    /// suite's simulated figures are re-measured on v3.
-    #[default]
+    /// point targets (signs, lamp posts, masts) by range. The default before v3.
     V2,
     /// Issue 18 continued: v2's districts with heights ([`HeightConfig`]: the skyline and
     /// elevated targets are seen only above the sight line over what is in front; the low
     /// sight line is obstructed across open ground) and facades whose flat parts fade at
-    /// grazing incidence while their details return ([`FacadeConfig`]). Opt-in
-    /// (`world.world_model = "v3"`): closer to the real scans' structure, not yet the default.
+    /// grazing incidence while their details return ([`FacadeConfig`]). The default: closer
+    /// to the real scans' structure.
+    #[default]
     V3,
 }
 
@@ -762,7 +769,7 @@ impl Default for WorldConfig {
             background_density: 6.0,
             ground_clutter: 0.0005,
             grid_cell_m: 4.0,
-            world_model: WorldModel::V2,
+            world_model: WorldModel::V3,
             skyline_fraction: 0.25,
             skyline_gain: 0.7,
             skyline_full_range_m: 60.0,
