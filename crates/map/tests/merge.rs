@@ -213,37 +213,20 @@ fn reoptimising_merged_sessions_reduces_the_error_against_the_world() {
     // already at 0.328 m and re-optimising leaves its keyframes at 0.362 m (the shape still
     // improves: the v3 test below)
     let r = busy_map_merged_with_a_quiet_day(WorldModel::V2);
-    // the merged graph is consistent after, not before
-    assert!(
-        r.final_chi2 < 0.6 * r.initial_chi2,
-        "chi2 {} -> {}",
-        r.initial_chi2,
-        r.final_chi2
-    );
-    assert_eq!(r.rejected, 0);
-    // and closer to the world: the day-1 keyframes (moved by the quiet day's odometry) and
-    // the map's shape as a whole
+    assert_consistent_and_straighter(&r);
+    // and closer to the world: the day-1 keyframes (moved by the quiet day's odometry)
     assert!(
         r.day1_after < 0.85 * r.one_session,
         "day-1 keyframes {:.3} m after, {:.3} m before",
         r.day1_after,
         r.one_session
     );
-    assert!(
-        r.shape_after < 0.85 * r.shape_before && r.shape_after < 0.85 * r.shape_one,
-        "shape {:.3} m after, {:.3} m before",
-        r.shape_after,
-        r.shape_before
-    );
     assert!(r.merged_after < r.merged_before);
 }
 
-#[test]
-fn on_v3_reoptimising_the_merge_makes_it_consistent_and_straightens_its_shape() {
-    // measured: chi2 15.8 -> 6.3, shape 0.158 m alone, 0.176 m merged, 0.118 m re-optimised;
-    // in the map frame the keyframes end 0.423 m off (0.407 m merged, 0.328 m day 1 alone):
-    // v3's busy day bends the map too little for the gauge-fixed errors to gain
-    let r = busy_map_merged_with_a_quiet_day(WorldModel::V3);
+/// The re-optimised merge is consistent (chi2 well down, no closure rejected) and its shape
+/// (best-aligned keyframe error) straighter than both the merge and day 1 alone.
+fn assert_consistent_and_straighter(r: &BusyQuiet) {
     assert!(
         r.final_chi2 < 0.6 * r.initial_chi2,
         "chi2 {} -> {}",
@@ -258,6 +241,15 @@ fn on_v3_reoptimising_the_merge_makes_it_consistent_and_straightens_its_shape() 
         r.shape_before,
         r.shape_one
     );
+}
+
+#[test]
+fn on_v3_reoptimising_the_merge_makes_it_consistent_and_straightens_its_shape() {
+    // measured: chi2 15.8 -> 6.3, shape 0.158 m alone, 0.176 m merged, 0.118 m re-optimised;
+    // in the map frame the keyframes end 0.423 m off (0.407 m merged, 0.328 m day 1 alone):
+    // v3's busy day bends the map too little for the gauge-fixed errors to gain
+    let r = busy_map_merged_with_a_quiet_day(WorldModel::V3);
+    assert_consistent_and_straighter(&r);
     assert!(
         r.day1_after < 1.5 * r.one_session,
         "{:.3} vs {:.3} m",
