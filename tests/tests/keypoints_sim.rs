@@ -121,7 +121,7 @@ fn full_loop_drift_and_place_recognition() {
                 .entry(c)
                 .or_insert_with(|| closer.frame(&scans[c].scan).unwrap())
                 .clone();
-            closer.register_frames(&fc, &fq).ok().map(|_| c)
+            closer.register_frames(&fc, &fq, None).ok().map(|_| c)
         });
         verified.push(radar_eval::PlaceQuery { query: q, matched });
     }

@@ -38,4 +38,4 @@ pub use matching::{soft_matches, SearchRegion, SoftMatch};
 pub use odometry::{KeypointOdometry, KeypointOdometryConfig, OdometryStats};
 pub use place::{max_pooled_embedding, place_embedding, RingSectorConfig, RingSectorDescriptor};
 pub use pose::{robust_fit, robust_fit_from, weighted_kabsch, FitQuality, RobustConfig};
-pub use register::{register, register_with_timing, Registration, RegistrationConfig};
+pub use register::{register, register_with_timing, Registration, RegistrationConfig, SweepMotion};

@@ -21,8 +21,9 @@ use crate::error::{KeypointError, Result};
 use crate::frame::Frame;
 use crate::grid::CartesianGeometry;
 use crate::matching::{dot, SoftMatch};
+use crate::motion::Sweep;
 use crate::pose::weighted_kabsch;
-use crate::register::{register, RegistrationConfig};
+use crate::register::{register_with_timing, RegistrationConfig, SweepMotion};
 
 /// Settings of [`LoopCloser`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -140,15 +141,24 @@ impl LoopCloser {
         self.front.process(&grid.convert(scan))
     }
 
-    /// Registers scan `b` into scan `a` at any rotation: `T_a_b`, verified.
+    /// Registers scan `b` into scan `a` at any rotation: `T_a_b`, verified (no motion
+    /// compensation).
     pub fn register(&mut self, a: &PolarScan, b: &PolarScan) -> Result<Match> {
         let fa = self.frame(a)?;
         let fb = self.frame(b)?;
-        self.register_frames(&fa, &fb)
+        self.register_frames(&fa, &fb, None)
     }
 
-    /// As [`register`](Self::register) on prepared frames.
-    pub fn register_frames(&self, a: &Frame, b: &Frame) -> Result<Match> {
+    /// As [`register`](Self::register) on prepared frames; with `sweeps` (how `a` and `b`
+    /// were swept) the refinement compensates each scan's motion distortion, which otherwise
+    /// biases a registration across a large relative rotation by a good part of the
+    /// distance driven in one sweep.
+    pub fn register_frames(
+        &self,
+        a: &Frame,
+        b: &Frame,
+        sweeps: Option<(&Sweep, &Sweep)>,
+    ) -> Result<Match> {
         let (ka, kb) = (a.keypoints(), b.keypoints());
         if ka.len() < 3 || kb.len() < 3 || a.dim() != b.dim() {
             return Err(KeypointError::NoConsensus(format!(
@@ -191,7 +201,11 @@ impl LoopCloser {
             })
             .collect();
         let prior = weighted_kabsch(&pairs, &weights).unwrap_or(coarse);
-        let reg = register(b, a, &prior, &self.config.registration)?;
+        let motion = sweeps.map(|(sa, sb)| SweepMotion::Known {
+            source: sb,
+            destination: sa,
+        });
+        let reg = register_with_timing(b, a, &prior, &self.config.registration, motion)?;
         if !reg.accepted {
             return Err(KeypointError::NoConsensus(format!(
                 "best candidate fails verification: {} inliers of {} matches, inlier weight {:.2}, residual {:.2} m (coarse yaw {:.1} deg)",

@@ -65,6 +65,32 @@ impl ScanTiming {
     }
 }
 
+/// How one scan was swept: its row timing and the constant body twist the sensor moved at
+/// meanwhile. Two scans registered at any relative rotation (a loop closure, a map keyframe)
+/// each need their own: the same wall is seen at different azimuths, so at different times
+/// of each sweep, and the distortion no longer cancels as it nearly does between
+/// consecutive scans on the same heading.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sweep {
+    /// Row timing of the scan.
+    pub timing: ScanTiming,
+    /// Body twist `(vx, vy, omega)` during the sweep: m/s, m/s, rad/s, sensor frame (x
+    /// forward, y right, omega positive = right turn); see [`velocity_of`].
+    pub twist: [f64; 3],
+}
+
+impl Sweep {
+    /// The sweep of `scan` at `twist` (`None` when the scan's timing is unusable).
+    pub fn of(scan: &PolarScan, twist: [f64; 3]) -> Option<Self> {
+        ScanTiming::of(scan).map(|timing| Sweep { timing, twist })
+    }
+
+    /// `p` moved into the scan's mid-time frame.
+    pub fn compensate(&self, p: &Point2<f64>) -> Point2<f64> {
+        self.timing.compensate(p, &self.twist)
+    }
+}
+
 /// `(sin theta / theta, (1 - cos theta) / theta)`, the coefficients of the SE(2) `V` matrix
 /// `[[a, -b], [b, a]]` (series near zero).
 fn v_coefficients(theta: f64) -> (f64, f64) {

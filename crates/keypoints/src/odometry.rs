@@ -16,7 +16,7 @@ use crate::learned::LearnedDetector;
 use crate::loop_closure::{LoopCloser, LoopClosureConfig};
 use crate::motion::ScanTiming;
 use crate::pose::FitQuality;
-use crate::register::{register_with_timing, Registration, RegistrationConfig};
+use crate::register::{register_with_timing, Registration, RegistrationConfig, SweepMotion};
 
 /// Settings of [`KeypointOdometry`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -278,7 +278,15 @@ impl KeypointOdometry {
         } else {
             &self.config.registration
         };
-        let timing = current.timing.as_ref().zip(previous.timing.as_ref());
+        let timing =
+            current
+                .timing
+                .as_ref()
+                .zip(previous.timing.as_ref())
+                .map(|(source, destination)| SweepMotion::Consecutive {
+                    source,
+                    destination,
+                });
         let mut reg = register_with_timing(&current.frame, &previous.frame, &prior, cfg, timing)?;
         let retried = !reg.accepted;
         if retried {
@@ -303,7 +311,10 @@ impl KeypointOdometry {
             if let Some(m) = self
                 .closer
                 .as_ref()
-                .and_then(|c| c.register_frames(&previous.frame, &current.frame).ok())
+                .and_then(|c| {
+                    c.register_frames(&previous.frame, &current.frame, None)
+                        .ok()
+                })
                 .filter(|m| !reg.accepted || m.inlier_weight > reg.quality.inlier_weight)
             {
                 self.stats.recoveries += 1;

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{KeypointError, Result};
 use crate::frame::Frame;
 use crate::matching::{soft_matches, SearchRegion, SoftMatch};
-use crate::motion::{velocity_of, ScanTiming};
+use crate::motion::{velocity_of, ScanTiming, Sweep};
 use crate::pose::{pose_covariance, robust_fit_from, FitQuality, RobustConfig};
 
 /// One pass's fit and whether it moved the estimate by less than the tolerance.
@@ -135,16 +135,64 @@ pub fn register(
     register_with_timing(source, destination, prior, config, None)
 }
 
-/// As [`register`], with motion compensation when `timing` gives the (source, destination)
-/// scans' row timing: matched points are moved into their scan's mid-time frame with the
-/// constant velocity implied by the current estimate before each fit, so the result is the
-/// mid-time to mid-time pose the ground truth uses.
+/// How the two scans of a registration were swept, for motion compensation.
+#[derive(Debug, Clone, Copy)]
+pub enum SweepMotion<'a> {
+    /// Consecutive scans (odometry): both swept at the constant twist the current estimate
+    /// implies over the time between their mid-times.
+    Consecutive {
+        /// Row timing of the source scan.
+        source: &'a ScanTiming,
+        /// Row timing of the destination scan.
+        destination: &'a ScanTiming,
+    },
+    /// Each scan swept at its own known twist (a loop closure or a map keyframe, at any
+    /// relative rotation and time apart).
+    Known {
+        /// Sweep of the source scan.
+        source: &'a Sweep,
+        /// Sweep of the destination scan.
+        destination: &'a Sweep,
+    },
+}
+
+impl SweepMotion<'_> {
+    /// `m` with both points moved into their scan's mid-time frame, given the current
+    /// estimate `pose` (`T_dst_src`).
+    fn compensate(&self, m: SoftMatch, pose: &Pose2) -> SoftMatch {
+        match *self {
+            SweepMotion::Consecutive {
+                source,
+                destination,
+            } => {
+                let v = velocity_of(pose, (source.mid - destination.mid) as f64 * 1e-6);
+                SoftMatch {
+                    source: source.compensate(&m.source, &v),
+                    destination: destination.compensate(&m.destination, &v),
+                    ..m
+                }
+            }
+            SweepMotion::Known {
+                source,
+                destination,
+            } => SoftMatch {
+                source: source.compensate(&m.source),
+                destination: destination.compensate(&m.destination),
+                ..m
+            },
+        }
+    }
+}
+
+/// As [`register`], with motion compensation when `motion` says how the scans were swept:
+/// matched points are moved into their scan's mid-time frame before each fit, so the result
+/// is the mid-time to mid-time pose the ground truth uses.
 pub fn register_with_timing(
     source: &Frame,
     destination: &Frame,
     prior: &Pose2,
     config: &RegistrationConfig,
-    timing: Option<(&ScanTiming, &ScanTiming)>,
+    motion: Option<SweepMotion<'_>>,
 ) -> Result<Registration> {
     if source.dim() != destination.dim() {
         return Err(KeypointError::InvalidInput(format!(
@@ -176,18 +224,11 @@ pub fn register_with_timing(
             },
             config.temperature,
         );
-        let matches = match timing {
-            Some((ts, td)) => {
-                let v = velocity_of(&pose, (ts.mid - td.mid) as f64 * 1e-6);
-                matches
-                    .into_iter()
-                    .map(|m| SoftMatch {
-                        source: ts.compensate(&m.source, &v),
-                        destination: td.compensate(&m.destination, &v),
-                        ..m
-                    })
-                    .collect()
-            }
+        let matches = match &motion {
+            Some(motion) => matches
+                .into_iter()
+                .map(|m| motion.compensate(m, &pose))
+                .collect(),
             None => matches,
         };
         let fit = robust_fit_from(&matches, &config.robust, Some(&pose))?;

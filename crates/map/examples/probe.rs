@@ -26,9 +26,9 @@ fn main() {
     }
     for s in args[4..].iter().map(|s| s.parse::<usize>().unwrap()) {
         let scan = data.read_scan(s).unwrap();
-        let d = places.describe(&scan).unwrap();
+        let d = places.describe(&scan, [0.0; 3]).unwrap();
         let truth = t_world_map.inverse() * gt[s].pose;
-        let q = closer.frame(&d.place).unwrap();
+        let q = closer.frame(&d.place.scan).unwrap();
         println!(
             "scan {s}: truth in map {:.1} {:.1} {:.1} deg",
             truth.translation.vector.x,
@@ -39,7 +39,7 @@ fn main() {
             let kf = &map.keyframes[id];
             let f = closer.frame(&kf.scan).unwrap();
             let kd = (kf.pose.translation.vector - truth.translation.vector).norm();
-            match closer.register_frames(&f, &q) {
+            match closer.register_frames(&f, &q, None) {
                 Ok(m) => {
                     let p = kf.pose * m.pose;
                     let e = (p.translation.vector - truth.translation.vector).norm();

@@ -48,7 +48,7 @@ fn main() {
             continue;
         }
         let scan = data.read_scan(i).unwrap();
-        let e = places.describe(&scan).unwrap().embedding;
+        let e = places.describe(&scan, [0.0; 3]).unwrap().embedding;
         let top = index.query(&e, 0, MAX_N);
         queries += 1;
         if let Some(r) = top.iter().position(|(id, _)| (db[*id] - p).norm() <= 5.0) {

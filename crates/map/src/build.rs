@@ -11,6 +11,7 @@
 
 use nalgebra::Matrix3;
 use radar_io::{PolarScan, Pose2, TimestampUs};
+use radar_keypoints::motion::velocity_of;
 use radar_slam::uncertainty::{compose_with_covariance, information_from_covariance, symmetrise};
 use radar_slam::{KeypointPlaces, PlaceRecognition, PlaceRecognitionConfig, SlamResult, Update};
 
@@ -32,6 +33,7 @@ struct Described {
     timestamp: TimestampUs,
     embedding: Vec<f32>,
     scan: PolarScan,
+    twist: [f64; 3],
 }
 
 /// Records the keyframes of a running session (see the module documentation).
@@ -42,7 +44,13 @@ pub struct SessionRecorder {
     scans: usize,
     first_radar_timestamp: Option<TimestampUs>,
     last_radar_timestamp: TimestampUs,
+    /// The previous update (whose keyframe's twist the next increment centres).
+    previous: Option<PreviousUpdate>,
 }
+
+/// What the recorder keeps of the previous update: its mid-time, its odometry increment
+/// with the mid-time before it, and whether it was a keyframe.
+type PreviousUpdate = (TimestampUs, Option<(Pose2, TimestampUs)>, bool);
 
 /// A finished session: keyframes in the session's frame and the edges between them.
 #[derive(Debug, Clone)]
@@ -68,6 +76,7 @@ impl SessionRecorder {
             scans: 0,
             first_radar_timestamp: None,
             last_radar_timestamp: 0,
+            previous: None,
         })
     }
 
@@ -78,6 +87,17 @@ impl SessionRecorder {
         self.first_radar_timestamp
             .get_or_insert(update.radar_timestamp);
         self.last_radar_timestamp = update.radar_timestamp;
+        // a keyframe's sweep twist centred on it once the next increment is known, as the
+        // pipeline's loop detection takes it
+        let before = self
+            .previous
+            .and_then(|(t, ..)| update.odometry.as_ref().map(|r| (r.pose, t)));
+        if let Some((_, Some((p0, t0)), true)) = self.previous {
+            if let (Some(r), Some(d)) = (&update.odometry, self.described.last_mut()) {
+                d.twist = velocity_of(&(p0 * r.pose), (update.timestamp - t0) as f64 * 1e-6);
+            }
+        }
+        self.previous = Some((update.timestamp, before, update.keyframe.is_some()));
         if let Some(k) = update.keyframe {
             if k != self.described.len() {
                 return Err(MapError::Invalid(format!(
@@ -85,13 +105,14 @@ impl SessionRecorder {
                     self.described.len()
                 )));
             }
-            let d = self.places.describe(scan)?;
+            let d = self.places.describe(scan, update.twist)?;
             self.described.push(Described {
                 frame: update.frame,
                 radar_timestamp: update.radar_timestamp,
                 timestamp: update.timestamp,
                 embedding: d.embedding,
-                scan: d.place,
+                scan: d.place.scan,
+                twist: d.place.twist,
             });
         }
         Ok(())
@@ -135,6 +156,7 @@ impl SessionRecorder {
                 pose: *pose,
                 embedding: d.embedding,
                 scan: d.scan,
+                twist: d.twist,
             });
         }
         // odometry between consecutive keyframes: the relative poses of the scans between

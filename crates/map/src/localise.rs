@@ -2,8 +2,11 @@
 //!
 //! 1. **Search** (not localised): the scan's place embedding is looked up among the map's
 //!    keyframe embeddings (top `candidates`); each candidate is registered at any rotation
-//!    ([`radar_keypoints::LoopCloser`], the loop closures' verification) and every accepted
-//!    registration is a hypothesis `T_map_scan = T_map_keyframe * T_keyframe_scan`.
+//!    ([`radar_keypoints::LoopCloser`], the loop closures' verification, compensating the
+//!    motion distortion of both scans with their sweeps' twists: the query's from its
+//!    odometry increment, the keyframe's stored in the map) and every accepted
+//!    registration as strong as a strong loop closure (`fix_min_inlier_weight`,
+//!    `fix_max_residual_m`) is a hypothesis `T_map_scan = T_map_keyframe * T_keyframe_scan`.
 //! 2. **Guard against false fixes**: a hypothesis is refused when another accepted one
 //!    farther than `ambiguity_distance_m` has nearly as much support (`ambiguity_ratio`:
 //!    an aliased street), and a fix needs `confirmations` hypotheses from successive
@@ -26,6 +29,7 @@ use std::collections::VecDeque;
 use nalgebra::{Matrix3, Vector3};
 use radar_io::{PolarScan, Pose2, RelativePose, TimestampUs};
 use radar_keypoints::loop_closure::LoopCloser;
+use radar_keypoints::motion::{velocity_of, Sweep};
 use radar_keypoints::Frame;
 use radar_pose_graph::PlaceIndex;
 use radar_slam::uncertainty::{compose_with_covariance, symmetrise};
@@ -43,6 +47,14 @@ pub struct LocalisationConfig {
     pub candidates: usize,
     /// Agreeing hypotheses from successive searches needed for a fix. Default 2.
     pub confirmations: usize,
+    /// A search's registration becomes a hypothesis only with at least this inlier share of
+    /// its match weight (as a strong loop closure, `loop_closure.min_inlier_weight`): at the
+    /// true place 0.96 typically, between similar streets of different simulated worlds
+    /// 0.40-0.66. Default 0.8.
+    pub fix_min_inlier_weight: f64,
+    /// ... and at most this RMS inlier residual, metres (`loop_closure.max_residual_m`).
+    /// Default 0.3.
+    pub fix_max_residual_m: f64,
     /// Two hypotheses agree when within this distance, metres... Default 1.5.
     pub confirm_gate_m: f64,
     /// ... and this yaw, degrees. Default 5.0.
@@ -78,6 +90,8 @@ impl Default for LocalisationConfig {
         LocalisationConfig {
             candidates: 5,
             confirmations: 2,
+            fix_min_inlier_weight: 0.8,
+            fix_max_residual_m: 0.3,
             confirm_gate_m: 1.5,
             confirm_gate_deg: 5.0,
             ambiguity_distance_m: 10.0,
@@ -103,10 +117,17 @@ impl LocalisationConfig {
                 self.candidates, self.confirmations, self.closure_every_scans
             ));
         }
+        if !(0.0..=1.0).contains(&self.fix_min_inlier_weight) {
+            return bad(format!(
+                "fix_min_inlier_weight must be in [0, 1], got {}",
+                self.fix_min_inlier_weight
+            ));
+        }
         for (k, v) in [
             ("confirm_gate_m", self.confirm_gate_m),
             ("confirm_gate_deg", self.confirm_gate_deg),
             ("ambiguity_distance_m", self.ambiguity_distance_m),
+            ("fix_max_residual_m", self.fix_max_residual_m),
             ("closure_radius_m", self.closure_radius_m),
             ("closure_gate_m", self.closure_gate_m),
             ("closure_gate_deg", self.closure_gate_deg),
@@ -137,6 +158,8 @@ pub struct MapClosure {
     pub pose: Pose2,
     /// Inlier keypoint matches.
     pub inliers: usize,
+    /// Inlier share of the match weight, in `[0, 1]`.
+    pub inlier_weight: f64,
     /// RMS inlier residual, metres.
     pub residual_m: f64,
     /// Covariance of `pose`'s (x, y, yaw) (registration and map keyframe uncertainty).
@@ -178,6 +201,9 @@ pub struct LocalisationStats {
     pub closures_gated: usize,
     /// Search hypotheses refused as ambiguous.
     pub ambiguous: usize,
+    /// Search registrations refused as hypotheses, weaker than `fix_min_inlier_weight` /
+    /// `fix_max_residual_m`.
+    pub weak: usize,
     /// Registrations tried.
     pub registrations: usize,
     /// Time spent describing and registering, seconds.
@@ -199,6 +225,9 @@ struct Track {
     scans_since_attempt: usize,
 }
 
+/// A scan prepared for registration: its frame and sweep.
+type Prepared = (Frame, Option<Sweep>);
+
 /// Map keyframe frames kept prepared for registration (about 1.7 MB each at the defaults).
 const FRAMES_KEPT: usize = 24;
 
@@ -209,8 +238,10 @@ pub struct Localiser {
     places: KeypointPlaces,
     closer: LoopCloser,
     index: PlaceIndex,
-    frames: VecDeque<(u32, Frame)>,
+    frames: VecDeque<(u32, Prepared)>,
     track: Option<Track>,
+    /// Mid-time of the previous scan, UNIX us.
+    last_mid: Option<TimestampUs>,
     pending: Option<Hypothesis>,
     frame: usize,
     stats: LocalisationStats,
@@ -238,6 +269,7 @@ impl Localiser {
             index,
             frames: VecDeque::new(),
             track: None,
+            last_mid: None,
             pending: None,
             frame: 0,
             stats: LocalisationStats::default(),
@@ -277,6 +309,17 @@ impl Localiser {
             ),
             None => (Pose2::identity(), Matrix3::zeros()),
         };
+        let mid = scan.mid_timestamp();
+        // the sweep's twist: the increment into this scan over the time it took (a scan is
+        // registered when it arrives; the map's keyframes have their twist centred, which
+        // a localiser waiting one scan for it would gain back only in turns, at the cost of
+        // carrying every closure one odometry step: measured, the tracking error relative
+        // to the map p95 0.08 -> 0.14 m)
+        let twist = match (self.last_mid, odometry) {
+            (Some(t0), Some(r)) => velocity_of(&r.pose, (mid - t0) as f64 * 1e-6),
+            _ => [0.0; 3],
+        };
+        self.last_mid = Some(mid);
         let travelled = step.translation.vector.norm();
         // carry everything forward by odometry
         if let Some(t) = self.track.as_mut() {
@@ -294,12 +337,12 @@ impl Localiser {
             .is_some_and(|t| t.since_closure_m > self.config.lost_after_m);
         let mut closure = None;
         if self.track.is_none() || lost {
-            closure = self.search(scan)?;
+            closure = self.search(scan, twist)?;
         } else if self
             .track
             .is_some_and(|t| t.scans_since_attempt >= self.config.closure_every_scans)
         {
-            closure = self.close(scan)?;
+            closure = self.close(scan, twist)?;
         }
         let radar_timestamp = scan.first_timestamp();
         let out = match self.track {
@@ -337,15 +380,17 @@ impl Localiser {
 
     /// The prepared frame of map keyframe `id`.
     fn keyframe_frame(&mut self, id: u32) -> Result<usize> {
-        if let Some(i) = self.frames.iter().position(|(k, _)| *k == id) {
+        if let Some(i) = self.frames.iter().position(|(k, ..)| *k == id) {
             let f = self.frames.remove(i).expect("index just found");
             self.frames.push_back(f);
         } else {
+            let kf = &self.map.keyframes[id as usize];
             let f = self
                 .closer
-                .frame(&self.map.keyframes[id as usize].scan)
+                .frame(&kf.scan)
                 .map_err(|e| MapError::Invalid(format!("map keyframe {id}: {e}")))?;
-            self.frames.push_back((id, f));
+            let sweep = Sweep::of(&kf.scan, kf.twist);
+            self.frames.push_back((id, (f, sweep)));
             if self.frames.len() > FRAMES_KEPT {
                 self.frames.pop_front();
             }
@@ -354,10 +399,16 @@ impl Localiser {
     }
 
     /// Registers the prepared query against map keyframe `id`: `T_map_scan` when verified.
-    fn register(&mut self, query: &Frame, id: u32) -> Result<Option<(MapClosure, Matrix3<f64>)>> {
+    fn register(
+        &mut self,
+        (query, query_sweep): &Prepared,
+        id: u32,
+    ) -> Result<Option<(MapClosure, Matrix3<f64>)>> {
         let at = self.keyframe_frame(id)?;
         self.stats.registrations += 1;
-        let m = match self.closer.register_frames(&self.frames[at].1, query) {
+        let (_, (frame, sweep)) = &self.frames[at];
+        let sweeps = sweep.as_ref().zip(query_sweep.as_ref());
+        let m = match self.closer.register_frames(frame, query, sweeps) {
             Ok(m) => m,
             Err(radar_keypoints::KeypointError::NoConsensus(_)) => return Ok(None),
             Err(e) => return Err(MapError::Invalid(format!("registration: {e}"))),
@@ -371,6 +422,7 @@ impl Localiser {
                 keyframe: id,
                 pose,
                 inliers: m.inliers,
+                inlier_weight: m.inlier_weight,
                 residual_m: m.residual_m,
                 covariance: cov,
             },
@@ -378,25 +430,31 @@ impl Localiser {
         )))
     }
 
-    /// The query scan's description and prepared frame.
-    fn describe(&mut self, scan: &PolarScan) -> Result<(Vec<f32>, Frame)> {
-        let d = self.places.describe(scan)?;
+    /// The query scan's description, prepared frame and sweep.
+    fn describe(&mut self, scan: &PolarScan, twist: [f64; 3]) -> Result<(Vec<f32>, Prepared)> {
+        let d = self.places.describe(scan, twist)?;
         let f = self
             .closer
-            .frame(&d.place)
+            .frame(&d.place.scan)
             .map_err(|e| MapError::Invalid(format!("query scan: {e}")))?;
-        Ok((d.embedding, f))
+        Ok((d.embedding, (f, d.place.sweep())))
     }
 
     /// Place recognition + verification + the false-fix guards.
-    fn search(&mut self, scan: &PolarScan) -> Result<Option<MapClosure>> {
+    fn search(&mut self, scan: &PolarScan, twist: [f64; 3]) -> Result<Option<MapClosure>> {
         let started = std::time::Instant::now();
-        let (embedding, query) = self.describe(scan)?;
+        let (embedding, query) = self.describe(scan, twist)?;
         let candidates = self.index.query(&embedding, 0, self.config.candidates);
         let mut hyps: Vec<(MapClosure, Matrix3<f64>)> = Vec::new();
         for (id, _) in candidates {
             if let Some(h) = self.register(&query, id as u32)? {
-                hyps.push(h);
+                if h.0.inlier_weight >= self.config.fix_min_inlier_weight
+                    && h.0.residual_m <= self.config.fix_max_residual_m
+                {
+                    hyps.push(h);
+                } else {
+                    self.stats.weak += 1;
+                }
             }
         }
         self.stats.registration_s += started.elapsed().as_secs_f64();
@@ -413,11 +471,12 @@ impl Localiser {
             self.pending = None;
             return Ok(None);
         }
-        let agrees = self.pending.is_some_and(|p| {
-            let d = p.pose.inverse() * best.0.pose;
+        let agree = |a: &Pose2, b: &Pose2| {
+            let d = a.inverse() * b;
             d.translation.vector.norm() <= self.config.confirm_gate_m
                 && d.rotation.angle().abs() <= self.config.confirm_gate_deg.to_radians()
-        });
+        };
+        let agrees = self.pending.is_some_and(|p| agree(&p.pose, &best.0.pose));
         let agreeing = if agrees {
             self.pending.map_or(1, |p| p.agreeing + 1)
         } else {
@@ -444,7 +503,7 @@ impl Localiser {
     }
 
     /// A tracking correction from the nearest map keyframe, gated by the prediction.
-    fn close(&mut self, scan: &PolarScan) -> Result<Option<MapClosure>> {
+    fn close(&mut self, scan: &PolarScan, twist: [f64; 3]) -> Result<Option<MapClosure>> {
         let Some(track) = self.track else {
             return Ok(None);
         };
@@ -463,7 +522,7 @@ impl Localiser {
             return Ok(None);
         };
         let started = std::time::Instant::now();
-        let (_, query) = self.describe(scan)?;
+        let (_, query) = self.describe(scan, twist)?;
         let reg = self.register(&query, id)?;
         self.stats.registration_s += started.elapsed().as_secs_f64();
         let Some((closure, r)) = reg else {

@@ -212,6 +212,7 @@ mod tests {
                 bins: 1,
                 range_resolution: 0.0432,
             },
+            twist: [0.0; 3],
         }
     }
 

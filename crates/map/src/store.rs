@@ -1,9 +1,9 @@
 //! The map and its file: one SQLite database, versioned schema, written atomically.
 //!
-//! ## File format (schema version 1)
+//! ## File format (schema version 2)
 //!
 //! ```sql
-//! meta(key TEXT PRIMARY KEY, value TEXT)          -- format = 'radar-map', schema_version = '1',
+//! meta(key TEXT PRIMARY KEY, value TEXT)          -- format = 'radar-map', schema_version = '2',
 //!                                                 -- conventions, place_recognition (JSON)
 //! sessions(id INTEGER PRIMARY KEY, name TEXT, source TEXT, scans INTEGER,
 //!          first_radar_timestamp INTEGER, last_radar_timestamp INTEGER)
@@ -11,7 +11,8 @@
 //!           radar_timestamp INTEGER, timestamp INTEGER, x REAL, y REAL, yaw REAL,
 //!           embedding BLOB,   -- f32 little-endian, L2-normalised
 //!           scan_png BLOB,    -- the compact polar scan, radar-io's Oxford PNG codec
-//!           range_resolution_m REAL)  -- its bin size (the PNG does not carry it)
+//!           range_resolution_m REAL,  -- its bin size (the PNG does not carry it)
+//!           vx REAL, vy REAL, omega REAL)  -- body twist during its sweep (m/s, rad/s)
 //! edges(id INTEGER PRIMARY KEY, kind TEXT, source INTEGER REFERENCES keyframes(id),
 //!       target INTEGER REFERENCES keyframes(id), x REAL, y REAL, yaw REAL,
 //!       info_xx, info_xy, info_xyaw, info_yy, info_yyaw, info_yawyaw REAL)
@@ -22,6 +23,9 @@
 //! scan's frame. Edges are between-measurements `T_source_target` with their 3x3 information
 //! (inverse covariance over x, y, yaw). Timestamps are UNIX microseconds. `sqlite3 map.db
 //! 'select * from sessions'` reads it.
+//!
+//! Version 1 (before the twist columns) is read as version 2 with zero twists: its
+//! keyframes are registered without their own motion compensation.
 //!
 //! Crash safety: [`Map::save`] writes a complete new database into a temporary file beside
 //! the map (one transaction), syncs it, and renames it over the map, so a reader or a crash
@@ -38,7 +42,7 @@ use serde::Serialize;
 use crate::error::{MapError, Result};
 
 /// The schema version this build writes and the newest it reads.
-pub const SCHEMA_VERSION: i64 = 1;
+pub const SCHEMA_VERSION: i64 = 2;
 
 /// The `meta.format` value of a radar map.
 pub const FORMAT: &str = "radar-map";
@@ -78,6 +82,9 @@ pub struct Keyframe {
     /// The compact polar scan kept for registration (power max-pooled over range bins, as
     /// `radar_slam::KeypointPlaces` keeps it).
     pub scan: PolarScan,
+    /// Body twist the scan was swept at, `(vx, vy, omega)`: m/s, m/s, rad/s, sensor frame
+    /// (zeros in maps of schema version 1, which did not store it).
+    pub twist: [f64; 3],
 }
 
 /// What a map edge measures.
@@ -206,6 +213,12 @@ impl Map {
                 return Err(MapError::format(
                     path,
                     format!("keyframe {i}: session {} does not exist", k.session),
+                ));
+            }
+            if !k.twist.iter().all(|v| v.is_finite()) {
+                return Err(MapError::format(
+                    path,
+                    format!("keyframe {i}: twist {:?} is not finite", k.twist),
                 ));
             }
             if k.embedding.len() != dim {
@@ -385,8 +398,8 @@ impl Map {
             let mut ins = tx
                 .prepare(
                     "INSERT INTO keyframes (id, session, radar_timestamp, timestamp, x, y, yaw, \
-                     embedding, scan_png, range_resolution_m) \
-                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
+                     embedding, scan_png, range_resolution_m, vx, vy, omega) \
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13)",
                 )
                 .map_err(sql("preparing keyframes"))?;
             for (n, k) in self.keyframes.iter().enumerate() {
@@ -402,7 +415,10 @@ impl Map {
                     k.pose.rotation.angle(),
                     emb,
                     k.scan.to_png_bytes()?,
-                    k.scan.range_resolution
+                    k.scan.range_resolution,
+                    k.twist[0],
+                    k.twist[1],
+                    k.twist[2]
                 ])
                 .map_err(sql("writing a keyframe"))?;
                 if !progress(n + 1) {
@@ -524,13 +540,31 @@ impl Map {
             })
             .and_then(|rows| rows.collect::<rusqlite::Result<Vec<_>>>())
             .map_err(sql("reading sessions"))?;
+        // version 1 has no twist columns: read zeros
+        let twist = if version >= 2 {
+            "vx, vy, omega"
+        } else {
+            "0.0, 0.0, 0.0"
+        };
         let mut st = conn
-            .prepare(
+            .prepare(&format!(
                 "SELECT id, session, radar_timestamp, timestamp, x, y, yaw, embedding, scan_png, \
-                 range_resolution_m FROM keyframes ORDER BY id",
-            )
+                 range_resolution_m, {twist} FROM keyframes ORDER BY id"
+            ))
             .map_err(sql("reading keyframes"))?;
-        type Row = (u32, u32, i64, i64, f64, f64, f64, Vec<u8>, Vec<u8>, f64);
+        type Row = (
+            u32,
+            u32,
+            i64,
+            i64,
+            f64,
+            f64,
+            f64,
+            Vec<u8>,
+            Vec<u8>,
+            f64,
+            [f64; 3],
+        );
         let rows: Vec<Row> = st
             .query_map([], |r| {
                 Ok((
@@ -544,12 +578,25 @@ impl Map {
                     r.get(7)?,
                     r.get(8)?,
                     r.get(9)?,
+                    [r.get(10)?, r.get(11)?, r.get(12)?],
                 ))
             })
             .and_then(|rows| rows.collect::<rusqlite::Result<Vec<_>>>())
             .map_err(sql("reading keyframes"))?;
         let mut keyframes = Vec::with_capacity(rows.len());
-        for (id, session, radar_timestamp, timestamp, x, y, yaw, emb, png, range_resolution) in rows
+        for (
+            id,
+            session,
+            radar_timestamp,
+            timestamp,
+            x,
+            y,
+            yaw,
+            emb,
+            png,
+            range_resolution,
+            twist,
+        ) in rows
         {
             if emb.len() % 4 != 0 {
                 return Err(MapError::format(
@@ -578,6 +625,7 @@ impl Map {
                 pose: Pose2::new(nalgebra::Vector2::new(x, y), yaw),
                 embedding,
                 scan,
+                twist,
             });
         }
         let mut st = conn
@@ -642,7 +690,8 @@ CREATE TABLE keyframes (
     id INTEGER PRIMARY KEY, session INTEGER NOT NULL REFERENCES sessions(id),
     radar_timestamp INTEGER NOT NULL, timestamp INTEGER NOT NULL,
     x REAL NOT NULL, y REAL NOT NULL, yaw REAL NOT NULL,
-    embedding BLOB NOT NULL, scan_png BLOB NOT NULL, range_resolution_m REAL NOT NULL);
+    embedding BLOB NOT NULL, scan_png BLOB NOT NULL, range_resolution_m REAL NOT NULL,
+    vx REAL NOT NULL, vy REAL NOT NULL, omega REAL NOT NULL);
 CREATE TABLE edges (
     id INTEGER PRIMARY KEY, kind TEXT NOT NULL,
     source INTEGER NOT NULL REFERENCES keyframes(id),

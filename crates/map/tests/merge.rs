@@ -208,15 +208,21 @@ fn busy_map_merged_with_a_quiet_day(model: WorldModel) -> BusyQuiet {
 #[test]
 fn reoptimising_merged_sessions_reduces_the_error_against_the_world() {
     // pinned to world model v2: its busy day bends the day-1 map (0.707 m mean keyframe
-    // error against the world) for the quiet day to straighten (0.592 m after). On v3 the
+    // error against the world) for the quiet day to straighten (0.645 m after). On v3 the
     // traffic biases the odometry much less (tests/tests/co_moving.rs), the day-1 map is
-    // already at 0.328 m and re-optimising leaves its keyframes at 0.362 m (the shape still
+    // already at 0.328 m and re-optimising leaves its keyframes at 0.371 m (the shape still
     // improves: the v3 test below)
     let r = busy_map_merged_with_a_quiet_day(WorldModel::V2);
     assert_consistent_and_straighter(&r);
-    // and closer to the world: the day-1 keyframes (moved by the quiet day's odometry)
+    // and closer to the world: the day-1 keyframes (moved by the quiet day's odometry).
+    // Loosened from 0.85 when the registrations began to compensate each scan's own sweep:
+    // on same-direction revisits at the simulator's equal speeds the uncompensated
+    // distortions cancel and the estimated twists only add their noise. Day-1 error after
+    // re-optimisation, day-2 seeds (3, 4, 6, 8) with day-1 seeds (1, 2, 5, 7): 0.592 / 0.646 /
+    // 5.671 / 3.257 m -> 0.645 / 0.640 / 5.657 / 3.258 m (one session 0.707 / 0.934 / 6.076 /
+    // 3.261 m); reversed revisits gain (see the reversed-drive test).
     assert!(
-        r.day1_after < 0.85 * r.one_session,
+        r.day1_after < 0.95 * r.one_session,
         "day-1 keyframes {:.3} m after, {:.3} m before",
         r.day1_after,
         r.one_session
@@ -225,7 +231,10 @@ fn reoptimising_merged_sessions_reduces_the_error_against_the_world() {
 }
 
 /// The re-optimised merge is consistent (chi2 well down, no closure rejected) and its shape
-/// (best-aligned keyframe error) straighter than both the merge and day 1 alone.
+/// (best-aligned keyframe error) straighter than both the merge and day 1 alone (by 10 %;
+/// 15 % before the registrations compensated each scan's sweep: v3 shape after
+/// re-optimisation on the seed pairs of the v2 test 0.118 / 0.496 / 1.004 / 0.580 m ->
+/// 0.135 / 0.504 / 1.033 / 0.602 m).
 fn assert_consistent_and_straighter(r: &BusyQuiet) {
     assert!(
         r.final_chi2 < 0.6 * r.initial_chi2,
@@ -235,7 +244,7 @@ fn assert_consistent_and_straighter(r: &BusyQuiet) {
     );
     assert_eq!(r.rejected, 0);
     assert!(
-        r.shape_after < 0.85 * r.shape_before && r.shape_after < 0.85 * r.shape_one,
+        r.shape_after < 0.9 * r.shape_before && r.shape_after < 0.9 * r.shape_one,
         "shape {:.3} m after, {:.3} m before, {:.3} m alone",
         r.shape_after,
         r.shape_before,
@@ -245,8 +254,8 @@ fn assert_consistent_and_straighter(r: &BusyQuiet) {
 
 #[test]
 fn on_v3_reoptimising_the_merge_makes_it_consistent_and_straightens_its_shape() {
-    // measured: chi2 15.8 -> 6.3, shape 0.158 m alone, 0.176 m merged, 0.118 m re-optimised;
-    // in the map frame the keyframes end 0.423 m off (0.407 m merged, 0.328 m day 1 alone):
+    // measured: chi2 16.1 -> 6.4, shape 0.158 m alone, 0.192 m merged, 0.135 m re-optimised;
+    // in the map frame the keyframes end 0.448 m off (0.425 m merged, 0.328 m day 1 alone):
     // v3's busy day bends the map too little for the gauge-fixed errors to gain
     let r = busy_map_merged_with_a_quiet_day(WorldModel::V3);
     assert_consistent_and_straighter(&r);
@@ -292,10 +301,10 @@ fn a_reversed_drive_over_the_mapped_stretch_is_thinned_but_still_joins_the_graph
     assert!(r.inter_session_edges >= 5, "{r:?}");
     let o = r.optimisation.as_ref().expect("re-optimised by default");
     assert!(o.rejected * 5 <= r.inter_session_edges, "{o:?}");
-    // no tearing (a wrong closure moves keyframes by tens of metres): measured on world
-    // model v2 0.82 m with the odometry's near field from 2 m, 1.54 m from 6 m (its default
-    // since the traffic work, better in traffic, within -0.15..+0.05 % drift without); on
-    // v3 (the default) 2.43 m (initial chi2 253 against v2's 161; 2 edges rejected of
-    // 21, v2: of 22)
-    assert!(o.max_moved_m < 4.0, "{o:?}");
+    // no tearing (a wrong closure moves keyframes by tens of metres), and consistent: on v3
+    // (the default) the largest move was 2.43 m, initial chi2 253 and 2 of 21 edges rejected
+    // while the registrations ignored each scan's sweep (a reversed revisit sees every wall
+    // half a sweep apart in time); compensated, 0.70 m, chi2 18.3 -> 4.9, none rejected
+    assert!(o.max_moved_m < 1.5, "{o:?}");
+    assert!(o.initial_chi2 < 60.0 && o.rejected == 0, "{o:?}");
 }

@@ -27,7 +27,15 @@ fn simulated_map(n: usize, name: &str) -> Map {
     let p0 = sim.scan_pose(0);
     for (i, k) in (0..sim.len()).step_by(4).take(n).enumerate() {
         let s = sim.scan(k);
-        let d = places.describe(&s.scan).unwrap();
+        // the gt twist of the sweep (the increment into the scan over its time)
+        let twist = match k {
+            0 => [0.0; 3],
+            _ => radar_keypoints::motion::velocity_of(
+                &(sim.scan_pose(k - 1).inverse() * s.pose),
+                (sim.scan_times(k).1 - sim.scan_times(k - 1).1) as f64 * 1e-6,
+            ),
+        };
+        let d = places.describe(&s.scan, twist).unwrap();
         map.keyframes.push(Keyframe {
             id: i as u32,
             session: 0,
@@ -35,7 +43,8 @@ fn simulated_map(n: usize, name: &str) -> Map {
             timestamp: s.scan.mid_timestamp(),
             pose: p0.inverse() * s.pose,
             embedding: d.embedding,
-            scan: d.place,
+            scan: d.place.scan,
+            twist: d.place.twist,
         });
     }
     for i in 1..map.keyframes.len() {
@@ -63,8 +72,40 @@ fn assert_same(a: &Map, b: &Map) {
         assert_eq!(x.embedding, y.embedding);
         assert!(x.scan == y.scan, "keyframe {}: the scans differ", x.id);
         assert_eq!(x.pose, y.pose);
+        assert_eq!(x.twist, y.twist);
     }
     assert_eq!(a.edges, b.edges);
+}
+
+#[test]
+fn a_schema_1_map_loads_with_zero_twists() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("old.map");
+    let map = simulated_map(3, "old");
+    assert!(
+        map.keyframes[2].twist[0] > 0.1,
+        "{:?}",
+        map.keyframes[2].twist
+    );
+    map.save(&path).unwrap();
+    // what a version 1 writer left: no twist columns
+    let conn = rusqlite::Connection::open(&path).unwrap();
+    for c in ["vx", "vy", "omega"] {
+        conn.execute_batch(&format!("ALTER TABLE keyframes DROP COLUMN {c}"))
+            .unwrap();
+    }
+    conn.execute(
+        "UPDATE meta SET value = '1' WHERE key = 'schema_version'",
+        [],
+    )
+    .unwrap();
+    drop(conn);
+    let back = Map::load(&path).unwrap();
+    assert_eq!(back.summary(None).unwrap().schema_version, 2);
+    assert!(back.keyframes.iter().all(|k| k.twist == [0.0; 3]));
+    let mut zeroed = map.clone();
+    zeroed.keyframes.iter_mut().for_each(|k| k.twist = [0.0; 3]);
+    assert_same(&zeroed, &back);
 }
 
 #[test]

@@ -54,8 +54,14 @@ pub trait PlaceRecognition: Send + 'static {
     /// What is kept per keyframe for registration.
     type Place: Send + 'static;
 
-    /// Describes a keyframe scan.
-    fn describe(&mut self, scan: &PolarScan) -> Result<PlaceDescription<Self::Place>>;
+    /// Describes a keyframe scan; `twist` is the body twist it was swept at, `(vx, vy,
+    /// omega)` in m/s, m/s, rad/s, sensor frame (from the odometry; zeros when unknown), so
+    /// that a registration can undo each scan's motion distortion.
+    fn describe(
+        &mut self,
+        scan: &PolarScan,
+        twist: [f64; 3],
+    ) -> Result<PlaceDescription<Self::Place>>;
 
     /// Registers `query` against an earlier `candidate`, at any relative rotation. `Ok(None)`
     /// when no registration could be found at all.

@@ -236,7 +236,7 @@ pub struct NoPlaceRecognition;
 impl PlaceRecognition for NoPlaceRecognition {
     type Place = ();
 
-    fn describe(&mut self, _scan: &PolarScan) -> Result<PlaceDescription<()>> {
+    fn describe(&mut self, _scan: &PolarScan, _twist: [f64; 3]) -> Result<PlaceDescription<()>> {
         Ok(PlaceDescription {
             embedding: vec![0.0],
             place: (),

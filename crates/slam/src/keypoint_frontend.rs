@@ -12,6 +12,7 @@ use std::collections::VecDeque;
 
 use radar_io::{PolarScan, RelativePose};
 use radar_keypoints::loop_closure::LoopCloser;
+use radar_keypoints::motion::Sweep;
 use radar_keypoints::place::{place_embedding, RingSectorConfig};
 use radar_keypoints::KeypointError;
 
@@ -57,17 +58,37 @@ pub(crate) fn build_odometry(config: &SlamConfig) -> Result<Box<dyn Odometry>> {
     Ok(Box::new(Keypoint(odom, None)))
 }
 
+/// What a keyframe keeps for registration: its compact scan and the twist it was swept at.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweptScan {
+    /// The compact copy of the scan (see the module documentation).
+    pub scan: PolarScan,
+    /// Body twist during the sweep, `(vx, vy, omega)`: m/s, m/s, rad/s, sensor frame (zeros:
+    /// standing still, or unknown).
+    pub twist: [f64; 3],
+}
+
+impl SweptScan {
+    /// The sweep for motion compensation (`None` when the scan's timing is unusable).
+    pub fn sweep(&self) -> Option<Sweep> {
+        Sweep::of(&self.scan, self.twist)
+    }
+}
+
+/// A prepared frame and its sweep, cached by first-row timestamp.
+type Prepared = (i64, radar_keypoints::Frame, Option<Sweep>);
+
 /// Place embeddings and any-rotation registration from radar-keypoints.
 pub struct KeypointPlaces {
     config: PlaceRecognitionConfig,
     ring: RingSectorConfig,
     closer: LoopCloser,
     /// The last query's prepared frame, keyed by its first-row timestamp.
-    query_frame: Option<(i64, radar_keypoints::Frame)>,
+    query_frame: Option<Prepared>,
     /// Recently registered candidates' prepared frames, keyed by first-row timestamp, the
     /// most recently used last (consecutive queries on a revisit mostly register against the
     /// same few old keyframes).
-    candidate_frames: VecDeque<(i64, radar_keypoints::Frame)>,
+    candidate_frames: VecDeque<Prepared>,
 }
 
 /// Candidate frames kept for reuse: about 1.7 MB each with the defaults (201 x 201 pixels
@@ -120,60 +141,81 @@ impl KeypointPlaces {
     }
 }
 
-impl PlaceRecognition for KeypointPlaces {
-    type Place = PolarScan;
+impl KeypointPlaces {
+    /// `place` prepared for registration.
+    pub fn prepare(
+        &mut self,
+        place: &SweptScan,
+    ) -> Result<(radar_keypoints::Frame, Option<Sweep>)> {
+        let frame = self
+            .closer
+            .frame(&place.scan)
+            .map_err(|e| SlamError::LoopClosure(e.to_string()))?;
+        Ok((frame, place.sweep()))
+    }
+}
 
-    fn describe(&mut self, scan: &PolarScan) -> Result<PlaceDescription<PolarScan>> {
+impl PlaceRecognition for KeypointPlaces {
+    type Place = SweptScan;
+
+    fn describe(
+        &mut self,
+        scan: &PolarScan,
+        twist: [f64; 3],
+    ) -> Result<PlaceDescription<SweptScan>> {
         let embedding = place_embedding(scan, &self.ring)
             .map_err(|e| SlamError::LoopClosure(format!("place embedding: {e}")))?;
         Ok(PlaceDescription {
             embedding,
-            place: self.compact(scan),
+            place: SweptScan {
+                scan: self.compact(scan),
+                twist,
+            },
         })
     }
 
     fn register(
         &mut self,
-        query: &PolarScan,
-        candidate: &PolarScan,
+        query: &SweptScan,
+        candidate: &SweptScan,
     ) -> Result<Option<Registration>> {
         // The query is registered against several candidates in a row: prepare it once.
-        let key = query.first_timestamp();
-        if self.query_frame.as_ref().map(|(k, _)| *k) != Some(key) {
-            let frame = self
-                .closer
-                .frame(query)
-                .map_err(|e| SlamError::LoopClosure(e.to_string()))?;
-            self.query_frame = Some((key, frame));
+        let key = query.scan.first_timestamp();
+        if self.query_frame.as_ref().map(|(k, ..)| *k) != Some(key) {
+            let (frame, sweep) = self.prepare(query)?;
+            self.query_frame = Some((key, frame, sweep));
         }
-        let candidate_key = candidate.first_timestamp();
+        let candidate_key = candidate.scan.first_timestamp();
         match self
             .candidate_frames
             .iter()
-            .position(|(k, _)| *k == candidate_key)
+            .position(|(k, ..)| *k == candidate_key)
         {
             Some(i) => {
                 let used = self.candidate_frames.remove(i).expect("index just found");
                 self.candidate_frames.push_back(used);
             }
             None => {
-                let frame = self
-                    .closer
-                    .frame(candidate)
-                    .map_err(|e| SlamError::LoopClosure(e.to_string()))?;
-                self.candidate_frames.push_back((candidate_key, frame));
+                let (frame, sweep) = self.prepare(candidate)?;
+                self.candidate_frames
+                    .push_back((candidate_key, frame, sweep));
                 if self.candidate_frames.len() > CANDIDATE_FRAMES_KEPT {
                     self.candidate_frames.pop_front();
                 }
             }
         }
-        let (Some((_, query_frame)), Some((_, candidate_frame))) =
+        let (Some((_, query_frame, query_sweep)), Some((_, candidate_frame, candidate_sweep))) =
             (&self.query_frame, self.candidate_frames.back())
         else {
             return Ok(None);
         };
-        // T_candidate_query: the query (b) in the candidate's frame (a).
-        match self.closer.register_frames(candidate_frame, query_frame) {
+        // T_candidate_query: the query (b) in the candidate's frame (a); compensated when
+        // both sweeps are known
+        let sweeps = candidate_sweep.as_ref().zip(query_sweep.as_ref());
+        match self
+            .closer
+            .register_frames(candidate_frame, query_frame, sweeps)
+        {
             Ok(m) => Ok(Some(Registration {
                 pose: m.pose,
                 covariance: m.covariance,

@@ -52,7 +52,7 @@ pub use config_doc::documented_default_toml;
 pub use error::{Result, SlamError};
 pub use frontends::{NoPlaceRecognition, PlaceRecognitionConfig};
 pub use keyframes::KeyframeConfig;
-pub use keypoint_frontend::KeypointPlaces;
+pub use keypoint_frontend::{KeypointPlaces, SweptScan};
 pub use loop_detection::LoopClosureConfig;
 pub use pipeline::Slam;
 pub use types::{LoopClosure, Rejection, SlamResult, SlamStats, Update};

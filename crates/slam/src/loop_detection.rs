@@ -309,7 +309,7 @@ fn detect<P: PlaceRecognition, S: PlaceSearch>(
         places,
         odometry,
     } = known;
-    let description = recogniser.describe(scan)?;
+    let description = recogniser.describe(scan, job.twist)?;
     let mut found = Found {
         weak: Vec::new(),
         embedding: Vec::new(),
@@ -431,7 +431,7 @@ mod tests {
 
     impl PlaceRecognition for Fixed {
         type Place = ();
-        fn describe(&mut self, _: &PolarScan) -> crate::Result<PlaceDescription<()>> {
+        fn describe(&mut self, _: &PolarScan, _: [f64; 3]) -> crate::Result<PlaceDescription<()>> {
             Ok(PlaceDescription {
                 embedding: vec![1.0, 0.0],
                 place: (),
@@ -498,6 +498,7 @@ mod tests {
             timestamp: 100_000_000,
             edge: None,
             scan: None,
+            twist: [0.0; 3],
             estimate: Pose2::identity(),
             path_m: 500.0,
         };

@@ -18,6 +18,8 @@ pub(crate) struct KeyframeJob {
     pub edge: Option<KeyframeEdge>,
     /// The scan to describe; `None` when the query was dropped (queue full).
     pub scan: Option<PolarScan>,
+    /// Body twist the scan was swept at (see [`crate::PlaceRecognition::describe`]).
+    pub twist: [f64; 3],
     /// The caller's best pose of the keyframe when it was submitted (deterministic in
     /// deterministic mode).
     pub estimate: Pose2,

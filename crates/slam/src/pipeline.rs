@@ -10,6 +10,7 @@ use std::time::Instant;
 use crossbeam_channel::{Receiver, Sender, TryRecvError};
 use nalgebra::Matrix3;
 use radar_io::{PolarScan, Pose2, RelativePose, StampedPose, TimestampUs};
+use radar_keypoints::motion::velocity_of;
 
 use crate::components::{Odometry, PlaceRecognition};
 use crate::config::SlamConfig;
@@ -76,6 +77,19 @@ pub struct Slam {
     /// Added to scan times for loop detection's recency after sensor restarts (clock
     /// resets), so that time there never goes back, microseconds.
     clock_offset_us: i64,
+    /// The last keyframe's job, held back one scan for its sweep's twist (see
+    /// [`Deferred`]).
+    deferred: Option<Deferred>,
+}
+
+/// A keyframe job waiting for the next scan: its sweep's twist is then taken centrally,
+/// over the increments before and after it (`log(T_{k-1,k+1}) / (t_{k+1} - t_{k-1})`), which
+/// on simulated drives has a fifth of the yaw-rate error of the increment before it alone
+/// (that one lags half a scan in turns) and two thirds of the speed error.
+struct Deferred {
+    job: KeyframeJob,
+    /// `T_{k-1,k}` and the mid-time of scan `k - 1` (None for the first scan).
+    before: Option<(Pose2, TimestampUs)>,
 }
 
 impl Slam {
@@ -159,6 +173,7 @@ impl Slam {
             graph_thread: Some(graph_thread),
             failure: None,
             clock_offset_us: 0,
+            deferred: None,
         })
     }
 
@@ -262,9 +277,37 @@ impl Slam {
             keyframe: self.keyframes.len() - 1,
         });
         self.stats.scans += 1;
+        // the sweep's twist so far: this scan's odometry increment over the time it took
+        let previous = frame.checked_sub(1).map(|f| self.frames[f].timestamp);
+        let before = relative.as_ref().zip(previous).map(|(r, t)| (r.pose, t));
+        let twist = before.map_or([0.0; 3], |(pose, t)| {
+            velocity_of(&pose, (timestamp - t) as f64 * 1e-6)
+        });
+        // the held-back keyframe's twist, centred on it now that the next increment is known
+        if let Some(Deferred { mut job, before: b }) = self.deferred.take() {
+            if let (Some((p0, t0)), Some(r)) = (b, &relative) {
+                job.twist = velocity_of(&(p0 * r.pose), (timestamp - t0) as f64 * 1e-6);
+            }
+            self.send(job)?;
+        }
         if let Some(k) = keyframe {
             let monotonic = timestamp + self.clock_offset_us;
-            self.submit(k, frame, radar_timestamp, monotonic, keyframe_edge, scan)?;
+            let job = self.keyframe_job(
+                k,
+                frame,
+                radar_timestamp,
+                monotonic,
+                keyframe_edge,
+                scan,
+                twist,
+            );
+            // held back one scan, unless a result is due at the keyframe's own scan
+            let deterministic = self.config.threading.deterministic;
+            if deterministic && self.config.threading.result_delay_scans == 0 {
+                self.send(job)?;
+            } else {
+                self.deferred = Some(Deferred { job, before });
+            }
         }
         let (loop_closures, trajectory_updated) = self.apply_results(frame)?;
         Ok(Update {
@@ -272,6 +315,7 @@ impl Slam {
             radar_timestamp,
             timestamp,
             odometry: relative,
+            twist,
             odometry_pose: self.odometry_pose,
             health,
             pose: self.pose_of(frame),
@@ -281,7 +325,10 @@ impl Slam {
         })
     }
 
-    fn submit(
+    /// The loop-detection job of a new keyframe (its scan left out when not queried, or when
+    /// the queue is full in real-time mode).
+    #[allow(clippy::too_many_arguments)]
+    fn keyframe_job(
         &mut self,
         keyframe: usize,
         frame: usize,
@@ -289,7 +336,8 @@ impl Slam {
         timestamp: TimestampUs,
         edge: Option<crate::keyframes::KeyframeEdge>,
         scan: PolarScan,
-    ) -> Result<()> {
+        twist: [f64; 3],
+    ) -> KeyframeJob {
         self.stats.keyframes += 1;
         let deterministic = self.config.threading.deterministic;
         let room =
@@ -305,16 +353,21 @@ impl Slam {
             self.stats.loop_queries_dropped += 1;
             None
         };
-        let job = KeyframeJob {
+        KeyframeJob {
             keyframe,
             frame,
             radar_timestamp,
             timestamp,
             edge,
             scan,
+            twist,
             estimate: self.pose_of(frame),
             path_m: self.path_m,
-        };
+        }
+    }
+
+    /// Sends a keyframe job to the loop-detection thread.
+    fn send(&mut self, job: KeyframeJob) -> Result<()> {
         let started = Instant::now();
         let sent = self
             .jobs
@@ -493,6 +546,9 @@ impl Slam {
     pub fn finish(mut self) -> Result<SlamResult> {
         if let Some(f) = &self.failure {
             return Err(SlamError::Worker(f.clone()));
+        }
+        if let Some(d) = self.deferred.take() {
+            self.send(d.job)?;
         }
         self.jobs = None;
         self.pending.extend(self.results.try_iter());

@@ -61,6 +61,9 @@ pub struct Update {
     pub timestamp: TimestampUs,
     /// `T_{k-1,k}` from odometry with its covariance (gt convention); `None` for the first scan.
     pub odometry: Option<RelativePose>,
+    /// Body twist `(vx, vy, omega)` over the scan's sweep (its odometry increment over the
+    /// time since the previous scan): m/s, m/s, rad/s, sensor frame; zeros for the first scan.
+    pub twist: [f64; 3],
     /// Dead-reckoned pose `T_0_k` (odometry chained from the first scan).
     pub odometry_pose: Pose2,
     /// How far the odometry estimate can be trusted, and why (`None` when the odometry

@@ -220,7 +220,7 @@ fn localise(
         say!("{}", serde_json::to_string(&summary)?);
     } else {
         say!(
-            "{} scans: first fix at scan {}, {:.1} % localised, {} map closures, {} fixes ({} ambiguous searches) in {:.1} s",
+            "{} scans: first fix at scan {}, {:.1} % localised, {} map closures, {} fixes ({} ambiguous searches, {} weak registrations) in {:.1} s",
             stats.scans,
             stats
                 .first_fix_frame
@@ -229,6 +229,7 @@ fn localise(
             stats.closures,
             stats.fixes,
             stats.ambiguous,
+            stats.weak,
             elapsed
         );
         if let Some(m) = metrics {

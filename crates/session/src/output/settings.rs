@@ -273,6 +273,14 @@ const LOCALISATION_DOCS: &[(&str, &str)] = &[
         "Agreeing hypotheses from successive searches needed for a fix.",
     ),
     (
+        "localisation.fix_min_inlier_weight",
+        "A search's registration becomes a hypothesis only with at least this inlier share of its match weight (as a strong loop closure) ...",
+    ),
+    (
+        "localisation.fix_max_residual_m",
+        "... and at most this RMS inlier residual, metres.",
+    ),
+    (
         "localisation.confirm_gate_m",
         "Two hypotheses agree when within this distance, metres ...",
     ),

@@ -79,7 +79,7 @@ struct Oracle {
 impl PlaceRecognition for Oracle {
     type Place = usize;
 
-    fn describe(&mut self, scan: &PolarScan) -> Result<PlaceDescription<usize>> {
+    fn describe(&mut self, scan: &PolarScan, _twist: [f64; 3]) -> Result<PlaceDescription<usize>> {
         let f = frame_of(scan);
         let t = self.gt[f].translation.vector;
         let mut e = vec![0f32; 36];
@@ -233,8 +233,8 @@ struct AliasedStreet {
 impl PlaceRecognition for AliasedStreet {
     type Place = usize;
 
-    fn describe(&mut self, scan: &PolarScan) -> Result<PlaceDescription<usize>> {
-        self.oracle.describe(scan)
+    fn describe(&mut self, scan: &PolarScan, twist: [f64; 3]) -> Result<PlaceDescription<usize>> {
+        self.oracle.describe(scan, twist)
     }
 
     fn register(&mut self, query: &usize, candidate: &usize) -> Result<Option<Registration>> {
