@@ -33,13 +33,22 @@ pub struct SoftMatch {
 
 /// Where to look for each source point in the destination map.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum SearchRegion {
+pub enum SearchRegion<'a> {
     /// The whole destination map (Algorithm 1 as published).
     Everywhere,
     /// A disc of this radius (metres) around `prior * source_point`, `prior` = `T_dst_src`.
     Around {
         /// Predicted `T_dst_src`.
         prior: Pose2,
+        /// Disc radius, metres.
+        radius_m: f64,
+    },
+    /// A disc of this radius around each source point's own predicted destination location
+    /// (metres, destination frame; one per source keypoint), e.g. where each scan's motion
+    /// distortion moves it.
+    Predicted {
+        /// Predicted destination location of each source keypoint.
+        centres: &'a [Point2<f64>],
         /// Disc radius, metres.
         radius_m: f64,
     },
@@ -52,9 +61,16 @@ pub enum SearchRegion {
 pub fn soft_matches(
     source: &Keypoints,
     destination: &Frame,
-    region: SearchRegion,
+    region: SearchRegion<'_>,
     temperature: f32,
 ) -> Vec<SoftMatch> {
+    if let SearchRegion::Predicted { centres, .. } = region {
+        assert_eq!(
+            centres.len(),
+            source.len(),
+            "one predicted centre per source keypoint"
+        );
+    }
     let g = *destination.geometry();
     let w = g.width_px as i64;
     let d = destination.dim();
@@ -75,6 +91,10 @@ pub fn soft_matches(
                     SearchRegion::Around { prior, radius_m } => {
                         let r = radius_m / g.resolution_m;
                         (Some(g.metric_to_pixel(&(prior * p))), r * r)
+                    }
+                    SearchRegion::Predicted { centres, radius_m } => {
+                        let r = radius_m / g.resolution_m;
+                        (Some(g.metric_to_pixel(&centres[k])), r * r)
                     }
                 };
                 // Similarities over the region, row by row (each row of the disc is one

@@ -89,6 +89,14 @@ impl Sweep {
     pub fn compensate(&self, p: &Point2<f64>) -> Point2<f64> {
         self.timing.compensate(p, &self.twist)
     }
+
+    /// Where the scan shows a point that is at `q` in its mid-time frame: the inverse of
+    /// [`compensate`](Self::compensate) (the row's time taken at `q`'s azimuth, then once
+    /// more at the azimuth found).
+    pub fn distort(&self, q: &Point2<f64>) -> Point2<f64> {
+        let at = |p: &Point2<f64>| pose_after(&self.twist, self.timing.offset_s(p)).inverse() * q;
+        at(&at(q))
+    }
 }
 
 /// `(sin theta / theta, (1 - cos theta) / theta)`, the coefficients of the SE(2) `V` matrix
@@ -151,6 +159,33 @@ mod tests {
         // 10 m/s forward: the point ahead was seen from 1.25 m behind the mid pose.
         let c = t.compensate(&ahead, &[10.0, 0.0, 0.0]);
         assert!((c.x - (10.0 - 1.247)).abs() < 0.01, "{c}");
+    }
+
+    #[test]
+    fn distorting_undoes_compensating() {
+        let rows = 400;
+        let scan = PolarScan {
+            timestamps: (0..rows as i64).map(|i| i * 625).collect(),
+            encoders: (0..rows).map(|i| (i * 14) as u16).collect(),
+            valid_bytes: vec![255; rows],
+            power: vec![0; rows * 4],
+            bins: 4,
+            range_resolution: 0.0432,
+        };
+        // 9 m/s turning at 20 deg/s
+        let sweep = Sweep::of(&scan, [9.0, 0.1, 0.35]).unwrap();
+        let mut worst = 0.0f64;
+        for i in 2..71 {
+            let a = i as f64 * 5.0f64.to_radians() + 0.01;
+            for r in [10.0, 30.0, 80.0] {
+                let p = Point2::new(r * a.cos(), r * a.sin());
+                worst = worst.max((sweep.distort(&sweep.compensate(&p)) - p).norm());
+            }
+        }
+        // away from the row where the sweep starts and ends (a point that moves across it
+        // belongs to the other end of the sweep), within one row's motion: 0.6 ms is 6 mm
+        // of travel and, at 80 m, 18 mm of turn
+        assert!(worst < 0.03, "worst {worst} m");
     }
 
     #[test]

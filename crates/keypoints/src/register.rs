@@ -1,7 +1,7 @@
 //! Coarse-to-fine registration of two frames: soft matching around a prior (Algorithm 1),
 //! robust weighted SVD (Algorithm 2 + RANSAC/IRLS), repeated with shrinking search radii.
 
-use nalgebra::Matrix3;
+use nalgebra::{Matrix3, Point2};
 use radar_io::Pose2;
 use serde::{Deserialize, Serialize};
 
@@ -215,15 +215,32 @@ pub fn register_with_timing(
             }
         }
         previous_radius = radius_m;
-        let matches = soft_matches(
-            source.keypoints(),
-            destination,
-            SearchRegion::Around {
+        // Known sweeps can move a point by up to half a sweep's travel relative to the other
+        // scan (a revisit the other way): search where each point lands once both are
+        // compensated, not where the raw point would.
+        let centres: Vec<Point2<f64>>;
+        let region = match &motion {
+            Some(SweepMotion::Known {
+                source: s,
+                destination: d,
+            }) => {
+                centres = source
+                    .keypoints()
+                    .points
+                    .iter()
+                    .map(|p| d.distort(&(pose * s.compensate(p))))
+                    .collect();
+                SearchRegion::Predicted {
+                    centres: &centres,
+                    radius_m,
+                }
+            }
+            _ => SearchRegion::Around {
                 prior: pose,
                 radius_m,
             },
-            config.temperature,
-        );
+        };
+        let matches = soft_matches(source.keypoints(), destination, region, config.temperature);
         let matches = match &motion {
             Some(motion) => matches
                 .into_iter()
