@@ -582,15 +582,10 @@ fn a_kidnap_onto_a_place_seen_before_is_relocalised_through_loop_closure() {
     let mut config = radar_sim::SimConfig::quick(130.0, 1, 4.0);
     config.route.block_size_m = [40.0, 50.0];
     config.sensor.bins = 1600;
-    // pinned to world model v2: on v3 (the default) place recognition proposes no
-    // candidate at all over the whole run (`slam.loop_candidates` 0 against 5 on v2, none
-    // at the 0.97 cosine bar; the proximity candidates cannot help across a 132 m kidnap),
-    // so nothing relocalises it (ATE 263 m, v2: 0.76 m), with v3's point targets drawn
-    // steady too. Not the embedding itself: over every lap-2 scan against every lap-1 scan
-    // of this drive, pairs under 3 m apart reach 0.97 as often on v3 (30 of 102; v2 29)
-    // and pairs over 30 m apart stay below it (best 0.925; v2 0.912). Open: why the run's
-    // keyframe queries find none on v3 (not the kidnap handling this test is about).
-    config.world.world_model = radar_sim::WorldModel::V2;
+    // on the default world model (v3): with the earlier appearance bar (cosine 0.97) place
+    // recognition proposed no candidate over the whole run (same place 0.92-0.955 on v3),
+    // so nothing relocalised it (ATE 263 m); at 0.95 it finds 7 closures after the kidnap
+    // (errors against the truth at most 0.07 m with sweep-compensated registration)
     radar_sim::simulate(&config, &dir).unwrap();
     let (a, b) = (150, 360);
     remove_scans(&dir, a + 1..b);

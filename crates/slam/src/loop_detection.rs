@@ -29,8 +29,12 @@ pub struct LoopClosureConfig {
     /// Query (and index) every this many keyframes; the others are only graph nodes.
     /// Default 2.
     pub query_every_keyframes: usize,
-    /// Candidates below this cosine similarity are not registered. Default 0.97 (the
-    /// ring-sector embedding of different places in a city is already ~0.95 similar).
+    /// Candidates below this cosine similarity are not registered. Default 0.95 (the
+    /// ring-sector embedding of different places in a city reaches ~0.93-0.95, the same
+    /// place seen again 0.92-0.99 on world model v3; verification at any rotation, now
+    /// compensating each scan's sweep, refuses the look-alikes: 0 false closures on 8
+    /// simulated drives at 0.95, and a kidnapped drive on v3 relocalises, which at the
+    /// earlier 0.97 it did not).
     pub min_similarity: f32,
     /// A registration needs at least this inlier weight (keypoint registration: the inlier
     /// share of the match weight, in [0, 1]). Default 0.8.
@@ -101,7 +105,7 @@ impl Default for LoopClosureConfig {
             exclude_recent_s: 30.0,
             candidates: 2,
             query_every_keyframes: 2,
-            min_similarity: 0.97,
+            min_similarity: 0.95,
             min_inlier_weight: 0.8,
             max_residual_m: 0.3,
             max_offset_m: 40.0,
