@@ -1,13 +1,17 @@
 //! Cross-session place recognition recall@N (UtR Fig. 5 style): the map's keyframes (one
 //! traversal) are the database, every scan of another traversal of the same simulated world
 //! is a query; a candidate within 5 m of the query (by `gt/world_poses.csv`) is correct.
-//! Queries with no database keyframe within 5 m are left out (and counted).
+//! Queries with no database keyframe within 5 m are left out (and counted). Candidates are
+//! ranked as the localiser ranks them: the embedding's nearest `rerank_candidates`
+//! re-ordered by the ring-sector grid correlation; recall by the embedding alone is printed
+//! beside it.
 //!
 //! `cargo run -p radar-map --example recall -- <map> <mapping dataset> <query dataset>
 //! <out prefix>` writes `<prefix>.csv` (N, recall) and `<prefix>.svg`, and prints recall@1.
 
 use std::path::Path;
 
+use radar_keypoints::place::{RingSectorConfig, RingSectorDescriptor};
 use radar_map::Map;
 use radar_pose_graph::PlaceIndex;
 use radar_slam::{KeypointPlaces, PlaceRecognition};
@@ -38,6 +42,19 @@ fn main() {
     }
     let data = radar_io::dataset::Dataset::open(&a[3]).unwrap();
     let mut places = KeypointPlaces::new(&map.place_recognition).unwrap();
+    // the localiser's second stage: the embedding's nearest `rerank` keyframes re-ordered
+    // by the ring-sector grid's best-shift correlation on the compact scans
+    let rerank = radar_map::LocalisationConfig::default().rerank_candidates;
+    let ring = RingSectorConfig {
+        max_range_m: map.place_recognition.embedding_max_range_m,
+        ..RingSectorConfig::default()
+    };
+    let grids: Vec<RingSectorDescriptor> = map
+        .keyframes
+        .iter()
+        .map(|k| RingSectorDescriptor::from_scan(&k.scan, &ring).unwrap())
+        .collect();
+    let mut embedding_hits = [0usize; MAX_N];
     let mut hits = [0usize; MAX_N];
     let (mut queries, mut no_truth) = (0usize, 0usize);
     let started = std::time::Instant::now();
@@ -48,12 +65,36 @@ fn main() {
             continue;
         }
         let scan = data.read_scan(i).unwrap();
-        let e = places.describe(&scan, [0.0; 3]).unwrap().embedding;
-        let top = index.query(&e, 0, MAX_N);
+        let d = places.describe(&scan, [0.0; 3]).unwrap();
+        let top = index.query(&d.embedding, 0, MAX_N.max(rerank));
+        let q = RingSectorDescriptor::from_scan(&d.place.scan, &ring).unwrap();
+        let mut ranked: Vec<(f64, usize)> = top
+            .iter()
+            .take(rerank)
+            .map(|&(id, _)| (grids[id].yaw_to(&q).unwrap().1, id))
+            .collect();
+        ranked.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let reranked: Vec<usize> = ranked
+            .into_iter()
+            .map(|(_, id)| id)
+            .chain(top.iter().skip(rerank).map(|&(id, _)| id))
+            .collect();
         queries += 1;
-        if let Some(r) = top.iter().position(|(id, _)| (db[*id] - p).norm() <= 5.0) {
-            for h in hits.iter_mut().skip(r) {
-                *h += 1;
+        for (order, counts) in [
+            (
+                top.iter().map(|&(id, _)| id).collect::<Vec<_>>(),
+                &mut embedding_hits,
+            ),
+            (reranked, &mut hits),
+        ] {
+            if let Some(r) = order
+                .iter()
+                .take(MAX_N)
+                .position(|id| (db[*id] - p).norm() <= 5.0)
+            {
+                for h in counts.iter_mut().skip(r) {
+                    *h += 1;
+                }
             }
         }
     }
@@ -94,10 +135,13 @@ fn main() {
     );
     std::fs::write(format!("{}.svg", a[4]), svg).unwrap();
     println!(
-        "recall@1 {:.4} recall@5 {:.4} recall@25 {:.4} over {queries} queries ({no_truth} without a database keyframe within 5 m), {:.1} ms per query",
+        "recall@1 {:.4} recall@5 {:.4} recall@25 {:.4} (re-ranking {rerank}; by the embedding alone {:.4} / {:.4} / {:.4}) over {queries} queries ({no_truth} without a database keyframe within 5 m), {:.1} ms per query",
         recall[0],
         recall[4],
         recall[MAX_N - 1],
+        embedding_hits[0] as f64 / queries.max(1) as f64,
+        embedding_hits[4] as f64 / queries.max(1) as f64,
+        embedding_hits[MAX_N - 1] as f64 / queries.max(1) as f64,
         started.elapsed().as_secs_f64() * 1e3 / queries.max(1) as f64
     );
 }

@@ -30,6 +30,7 @@ use nalgebra::{Matrix3, Vector3};
 use radar_io::{PolarScan, Pose2, RelativePose, TimestampUs};
 use radar_keypoints::loop_closure::LoopCloser;
 use radar_keypoints::motion::{velocity_of, Sweep};
+use radar_keypoints::place::{RingSectorConfig, RingSectorDescriptor};
 use radar_keypoints::Frame;
 use radar_pose_graph::PlaceIndex;
 use radar_slam::uncertainty::{compose_with_covariance, symmetrise};
@@ -45,6 +46,12 @@ use crate::store::Map;
 pub struct LocalisationConfig {
     /// Map keyframes (most similar embeddings) registered per search. Default 5.
     pub candidates: usize,
+    /// The embedding's nearest this many map keyframes are re-ranked by the ring-sector
+    /// grid's correlation at its best circular shift (Scan Context's second stage, on the
+    /// compact scans) before the first `candidates` are registered; 0 = embedding order.
+    /// Cross-session recall@1 on held-out worlds 311-313: 0.69 / 0.92 / 0.91 by the
+    /// embedding alone, 0.95 / 0.99 / 0.99 re-ranking 50. Default 50.
+    pub rerank_candidates: usize,
     /// Agreeing hypotheses from successive searches needed for a fix. Default 2.
     pub confirmations: usize,
     /// A search's registration becomes a hypothesis only with at least this inlier share of
@@ -89,6 +96,7 @@ impl Default for LocalisationConfig {
     fn default() -> Self {
         LocalisationConfig {
             candidates: 5,
+            rerank_candidates: 50,
             confirmations: 2,
             fix_min_inlier_weight: 0.8,
             fix_max_residual_m: 0.3,
@@ -225,6 +233,10 @@ struct Track {
     scans_since_attempt: usize,
 }
 
+/// Ring-sector grids kept for re-ranking (about 4.8 kB each with the defaults); the cache
+/// starts again when full.
+const GRIDS_KEPT: usize = 4096;
+
 /// A scan prepared for registration: its frame and sweep.
 type Prepared = (Frame, Option<Sweep>);
 
@@ -239,6 +251,10 @@ pub struct Localiser {
     closer: LoopCloser,
     index: PlaceIndex,
     frames: VecDeque<(u32, Prepared)>,
+    /// Ring-sector grids of the map keyframes' compact scans met in searches (re-ranking).
+    grids: std::collections::HashMap<u32, RingSectorDescriptor>,
+    /// Their settings (the place embedding's).
+    ring: RingSectorConfig,
     track: Option<Track>,
     /// Mid-time of the previous scan, UNIX us.
     last_mid: Option<TimestampUs>,
@@ -261,6 +277,10 @@ impl Localiser {
         for k in &map.keyframes {
             index.add(&k.embedding);
         }
+        let ring = RingSectorConfig {
+            max_range_m: map.place_recognition.embedding_max_range_m,
+            ..RingSectorConfig::default()
+        };
         Ok(Localiser {
             map,
             config,
@@ -268,6 +288,8 @@ impl Localiser {
             closer,
             index,
             frames: VecDeque::new(),
+            grids: std::collections::HashMap::new(),
+            ring,
             track: None,
             last_mid: None,
             pending: None,
@@ -430,21 +452,58 @@ impl Localiser {
         )))
     }
 
-    /// The query scan's description, prepared frame and sweep.
-    fn describe(&mut self, scan: &PolarScan, twist: [f64; 3]) -> Result<(Vec<f32>, Prepared)> {
-        let d = self.places.describe(scan, twist)?;
+    /// The query's place prepared for registration (frame and sweep).
+    fn prepare(&mut self, place: &radar_slam::SweptScan) -> Result<Prepared> {
         let f = self
             .closer
-            .frame(&d.place.scan)
+            .frame(&place.scan)
             .map_err(|e| MapError::Invalid(format!("query scan: {e}")))?;
-        Ok((d.embedding, (f, d.place.sweep())))
+        Ok((f, place.sweep()))
+    }
+
+    /// `candidates` (map keyframe, similarity) re-ordered by the ring-sector grid
+    /// correlation of the keyframes' compact scans with the query's `compact` scan, best
+    /// first.
+    fn rerank(
+        &mut self,
+        compact: &PolarScan,
+        candidates: Vec<(usize, f32)>,
+    ) -> Result<Vec<(usize, f32)>> {
+        let grid = |scan: &PolarScan, ring: &RingSectorConfig| {
+            RingSectorDescriptor::from_scan(scan, ring)
+                .map_err(|e| MapError::Invalid(format!("ring-sector grid: {e}")))
+        };
+        let query = grid(compact, &self.ring)?;
+        if self.grids.len() > GRIDS_KEPT {
+            self.grids.clear();
+        }
+        let mut scored = Vec::with_capacity(candidates.len());
+        for (id, similarity) in candidates {
+            let g = match self.grids.entry(id as u32) {
+                std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+                std::collections::hash_map::Entry::Vacant(e) => {
+                    e.insert(grid(&self.map.keyframes[id].scan, &self.ring)?)
+                }
+            };
+            let score = g.yaw_to(&query).map_or(f64::NEG_INFINITY, |(_, c)| c);
+            scored.push((score, id, similarity));
+        }
+        // best correlation first; ties in the embedding's order (a stable sort)
+        scored.sort_by(|a, b| b.0.total_cmp(&a.0));
+        Ok(scored.into_iter().map(|(_, id, s)| (id, s)).collect())
     }
 
     /// Place recognition + verification + the false-fix guards.
     fn search(&mut self, scan: &PolarScan, twist: [f64; 3]) -> Result<Option<MapClosure>> {
         let started = std::time::Instant::now();
-        let (embedding, query) = self.describe(scan, twist)?;
-        let candidates = self.index.query(&embedding, 0, self.config.candidates);
+        let d = self.places.describe(scan, twist)?;
+        let query = self.prepare(&d.place)?;
+        let pool = self.config.rerank_candidates.max(self.config.candidates);
+        let mut candidates = self.index.query(&d.embedding, 0, pool);
+        if self.config.rerank_candidates > 0 {
+            candidates = self.rerank(&d.place.scan, candidates)?;
+        }
+        candidates.truncate(self.config.candidates);
         let mut hyps: Vec<(MapClosure, Matrix3<f64>)> = Vec::new();
         for (id, _) in candidates {
             if let Some(h) = self.register(&query, id as u32)? {
@@ -522,7 +581,8 @@ impl Localiser {
             return Ok(None);
         };
         let started = std::time::Instant::now();
-        let (_, query) = self.describe(scan, twist)?;
+        let d = self.places.describe(scan, twist)?;
+        let query = self.prepare(&d.place)?;
         let reg = self.register(&query, id)?;
         self.stats.registration_s += started.elapsed().as_secs_f64();
         let Some((closure, r)) = reg else {

@@ -269,6 +269,10 @@ const LOCALISATION_DOCS: &[(&str, &str)] = &[
         "Map keyframes (most similar embeddings) registered per search.",
     ),
     (
+        "localisation.rerank_candidates",
+        "The embedding's nearest this many map keyframes are re-ranked by the ring-sector grid's best-shift correlation before the first `candidates` are registered (0: embedding order).",
+    ),
+    (
         "localisation.confirmations",
         "Agreeing hypotheses from successive searches needed for a fix.",
     ),
