@@ -11,7 +11,8 @@
 //! the whole 9 km), default `tiny:1,loop:1,full:1`. Each sample is 22 scans without traffic
 //! (as `sim_realism`'s tiny-route sample). `SIM_SET=path=value,...` overrides config fields (`;`-separated when a value has commas); `SIM_PNG=<path>` also writes a side-by-side
 //! Cartesian PNG (real, then two scans of each sample, 0.4 m/px, +-163 m; `SIM_PNG_SCANS=3,12`
-//! picks them); `SIM_PSF=1` prints the width of bright peaks along azimuth and range,
+//! picks them, `SIM_PNG_RES=0.2` the metres per pixel); `SIM_RUNS=1` the shape and bearing of bright
+//! returns per band; `SIM_PSF=1` prints the width of bright peaks along azimuth and range,
 //! `SIM_HIST=1` the bins per scan by byte decile and band, `SIM_PER_SCAN=1` the medium-power
 //! bins beyond 100 m of each scan, `SIM_VERBOSE=1` the full byte and structure tables.
 
@@ -129,6 +130,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if std::env::var("SIM_HIST").is_ok() {
         println!("{}", histogram_line("real", &real));
     }
+    if std::env::var("SIM_RUNS").is_ok() {
+        println!("{}", runs_line("real", &real));
+    }
     let mut png_scans: Vec<PolarScan> = vec![real[0].clone()];
     for m in models.split(',') {
         for drive in drives.split(',') {
@@ -176,6 +180,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             if std::env::var("SIM_HIST").is_ok() {
                 println!("{}", histogram_line(&format!("{m} {drive}"), &s));
             }
+            if std::env::var("SIM_RUNS").is_ok() {
+                println!("{}", runs_line(&format!("{m} {drive}"), &s));
+            }
             if std::env::var("SIM_VERBOSE").is_ok() {
                 println!("{}", radar_sim::realism::comparison_table(&rb, &sb));
                 println!("{}", radar_sim::realism::structure_table(&rs, &ss));
@@ -202,7 +209,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     if let Ok(p) = std::env::var("SIM_PNG") {
         let refs: Vec<&PolarScan> = png_scans.iter().collect();
-        radar_sim::realism::side_by_side_png(&refs, 0.4, 817, 2.0, std::path::Path::new(&p))?;
+        let res: f64 = std::env::var("SIM_PNG_RES")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0.4);
+        radar_sim::realism::side_by_side_png(&refs, res, 817, 2.0, std::path::Path::new(&p))?;
         println!("wrote {p}");
     }
     Ok(())
@@ -322,6 +333,86 @@ fn histogram_line(name: &str, scans: &[PolarScan]) -> String {
         for x in h[b] {
             line.push_str(&format!(" {:>6.0}", x / scans.len() as f64));
         }
+    }
+    line
+}
+
+/// The shape of bright (>= 90) returns per structure band (`SIM_RUNS=1`): the share of bright
+/// bins in range runs of 1-4, 5-9, 10-19, 20-39 and 40+ bins, the range runs per azimuth
+/// that has one, and the share of bright bins per 45 deg sector of azimuth (0 = ahead,
+/// clockwise): whether far bright returns lie down the street or across it.
+fn runs_line(name: &str, scans: &[PolarScan]) -> String {
+    let nb = STRUCTURE_BANDS_M.len();
+    let mut len_hist = vec![[0f64; 5]; nb];
+    let mut runs = vec![0f64; nb];
+    let mut lit_rows = vec![0f64; nb];
+    let mut sectors = vec![[0f64; 8]; nb];
+    for s in scans {
+        let rows = s.rows();
+        for i in 0..rows {
+            let row = s.row(i);
+            let sector = ((s.encoders[i] as f64 / 5600.0 * 8.0 + 0.5).floor() as usize) % 8;
+            let mut lit = vec![false; nb];
+            let mut run = 0usize;
+            let mut run_band = 0usize;
+            for k in 0..=row.len() {
+                let b = (k < row.len())
+                    .then(|| {
+                        let r = (k as f64 + 0.5) * s.range_resolution;
+                        STRUCTURE_BANDS_M
+                            .iter()
+                            .position(|&(lo, hi)| r >= lo && r < hi)
+                    })
+                    .flatten();
+                let bright = b.is_some() && row[k] >= 90;
+                if bright {
+                    let b = b.unwrap();
+                    if run == 0 {
+                        run_band = b;
+                    }
+                    run += 1;
+                    lit[b] = true;
+                    sectors[b][sector] += 1.0;
+                } else if run > 0 {
+                    let c = match run {
+                        1..=4 => 0,
+                        5..=9 => 1,
+                        10..=19 => 2,
+                        20..=39 => 3,
+                        _ => 4,
+                    };
+                    len_hist[run_band][c] += run as f64;
+                    runs[run_band] += 1.0;
+                    run = 0;
+                }
+            }
+            for b in 0..nb {
+                if lit[b] {
+                    lit_rows[b] += 1.0;
+                }
+            }
+        }
+    }
+    let mut line = format!("{name:<14} bright runs: % of bins in runs 1-4/5-9/10-19/20-39/40+ bins, runs per lit row, % per 45-deg sector (ahead, cw):");
+    for b in 0..nb {
+        let tot: f64 = len_hist[b].iter().sum::<f64>().max(1.0);
+        let st: f64 = sectors[b].iter().sum::<f64>().max(1.0);
+        line.push_str(&format!(
+            "\n    {:.0}-{:.0} m: {} | {:.2} | {}",
+            STRUCTURE_BANDS_M[b].0,
+            STRUCTURE_BANDS_M[b].1,
+            len_hist[b]
+                .iter()
+                .map(|x| format!("{:>3.0}", 100.0 * x / tot))
+                .collect::<Vec<_>>()
+                .join(" "),
+            runs[b] / lit_rows[b].max(1.0),
+            sectors[b]
+                .iter()
+                .map(|x| format!("{:>3.0}", 100.0 * x / st))
+                .collect::<Vec<_>>()
+                .join(" "),
+        ));
     }
     line
 }
