@@ -577,6 +577,40 @@ pub struct FacadeConfig {
     /// a street the details fade (the real sensor's far facades are faint, thin lines),
     /// across it all are seen. 0 disables. Default 12.0 (`atan(0.25 m / 1.2 m)`).
     pub detail_shadow_grazing_deg: f64,
+    /// Spacing range of the protrusions along urban facades (pilasters, downpipes, bays,
+    /// shopfront fascias, signs on brackets), metres, drawn uniformly between them; `[0,
+    /// 0]`: none. A protrusion `p` deep forms a vertical dihedral with the facade in front
+    /// of it, which retroreflects at any angle in its quadrant, grazing ones included: its
+    /// lit aperture is `min(w sin psi, p cos psi)` (psi the grazing angle, `w` the facade run
+    /// from the protrusion in front, which hides it below `sin psi = p / w`) and its return
+    /// goes as the square of that. So down a street the protrusions stay bright (the real
+    /// sensor's long bright lines along the facades ahead and behind) while across it, at
+    /// normal incidence, they vanish into the flat facade. Drawn from a stream of their
+    /// own, so the rest of the world is the same with or without them.
+    ///
+    /// Default `[0, 0]` (none): measured alone (`structure_spread -- v3` over the 9 drives,
+    /// tiny / loop / full_seq_1 routes x seeds 1-3; 24 of 144 cells outside 30 % without
+    /// them) they raise the bright bins at 50-100 m by 5-10 points of the real value, but
+    /// as much at 25-50 m and beyond 100 m, where v3 is already too bright on most drives:
+    /// `[3, 9]` 27 cells, `[1.5, 4]` and `[1, 2.5]` worse still; with
+    /// `protrusion_fill_range_m = 160` and `protrusion_rcs = [0.2, 4]` 25, with
+    /// `detail_rcs_gain = 12` and `protrusion_rcs = [4, 80]` 22, but 18 of 96 on held-out
+    /// seeds 7-8 as without them. What is off beyond 50 m is less the facades' shape than
+    /// where v3 sees bright structure: of the real scans' bins >= 90, 87 % at 50-100 m and
+    /// 96 % beyond lie within 22.5 deg of the street axis (ahead or behind), v3's 44-76 %
+    /// and 44-81 % on the 9 drives (at 25-50 m 52 %, v3 37-63 %; `SIM_RUNS=1`).
+    pub protrusion_spacing_m: [f64; 2],
+    /// Depth range of the protrusions, metres (drawn uniformly). Default [0.1, 0.4].
+    pub protrusion_depth_m: [f64; 2],
+    /// Radar cross-section range of a protrusion's dihedral at full aperture, relative to
+    /// 1 m of concrete wall at normal incidence, at 10 m (log-uniform). Default [2.0, 40.0].
+    pub protrusion_rcs: [f64; 2],
+    /// Range up to which the elevation beam lights more of a protrusion's height, metres:
+    /// a protrusion runs up its facade, a vertical line target whose return grows as
+    /// `min(r, this) / 10 m` beyond the 10 m calibration range (10: a point target; 160
+    /// with a 20x smaller `protrusion_rcs`: the same return at 10 m, 12 bytes more at
+    /// 40 m, 24 at 160 m). Default 10.0.
+    pub protrusion_fill_range_m: f64,
 }
 
 impl Default for FacadeConfig {
@@ -588,6 +622,10 @@ impl Default for FacadeConfig {
             point_tail_fraction: 0.0,
             point_tail_m: 1.0,
             detail_shadow_grazing_deg: 12.0,
+            protrusion_spacing_m: [0.0, 0.0],
+            protrusion_depth_m: [0.1, 0.4],
+            protrusion_rcs: [2.0, 40.0],
+            protrusion_fill_range_m: 10.0,
         }
     }
 }
@@ -840,6 +878,10 @@ impl WorldConfig {
             self.facades.point_tail_fraction,
         )?;
         pos("facades.point_tail_m", self.facades.point_tail_m)?;
+        pos(
+            "facades.protrusion_fill_range_m",
+            self.facades.protrusion_fill_range_m,
+        )?;
         pos("response.beam_width_deg", self.response.beam_width_deg)?;
         pos(
             "response.range_psf_fwhm_bins",
@@ -851,6 +893,20 @@ impl WorldConfig {
             return Err(SimError::Config(format!(
                 "world.facades.detail_shadow_grazing_deg = {g}: must be in [0, 90]"
             )));
+        }
+        let f = &self.facades;
+        for (name, [a, b]) in [
+            ("protrusion_spacing_m", f.protrusion_spacing_m),
+            ("protrusion_depth_m", f.protrusion_depth_m),
+            ("protrusion_rcs", f.protrusion_rcs),
+        ] {
+            let none = name == "protrusion_spacing_m" && a == 0.0 && b == 0.0;
+            let range = a.is_finite() && b.is_finite() && 0.0 < a && a <= b;
+            if !(none || range) {
+                return Err(SimError::Config(format!(
+                    "world.facades.{name} = [{a}, {b}]: need 0 < min <= max"
+                )));
+            }
         }
         self.heights.validate()
     }

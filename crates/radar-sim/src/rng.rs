@@ -12,6 +12,7 @@ pub(crate) mod tag {
     pub const TIMING: u64 = 0x5449_4d45;
     pub const ROW: u64 = 0x524f_5753;
     pub const NOISE_BANK: u64 = 0x4e4f_4953;
+    pub const PROTRUSION: u64 = 0x5052_4f54;
 }
 
 /// SplitMix64 finaliser: a good 64-bit mixer.

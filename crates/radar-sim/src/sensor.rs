@@ -123,6 +123,8 @@ pub(crate) struct SensorModel {
     /// World model v3: sine of the grazing angle below which facade details hide each other
     /// (0: they never do).
     detail_shadow_sin: f64,
+    /// World model v3: range up to which a facade protrusion's lit height grows, metres.
+    protrusion_fill_range: f64,
     /// Exponent of the beam-width growth of the illuminated area with range (1: the beam
     /// covers `r dtheta` of a wall, so surfaces fade as `r^(1 - range_exponent)`).
     surface_area_exponent: f64,
@@ -235,6 +237,7 @@ impl SensorModel {
             } else {
                 SURFACE_REFERENCE_RANGE_M
             },
+            protrusion_fill_range: world.facades.protrusion_fill_range_m,
             speckled_points: world.world_model >= WorldModel::V3 && world.response.point_speckle,
             road_clutter: if world.world_model >= WorldModel::V3 {
                 world.heights.road_clutter
@@ -301,6 +304,16 @@ impl SensorModel {
         r.clamp(
             SURFACE_REFERENCE_RANGE_M,
             self.elevation_fill_range.max(SURFACE_REFERENCE_RANGE_M),
+        ) / SURFACE_REFERENCE_RANGE_M
+    }
+
+    /// World model v3: growth of a facade protrusion's return with range, as the elevation
+    /// beam lights more of its height (a vertical line target; 1 at the 10 m calibration
+    /// range, growing as `r` up to [`crate::FacadeConfig::protrusion_fill_range_m`]).
+    fn protrusion_fill(&self, r: f64) -> f64 {
+        r.clamp(
+            SURFACE_REFERENCE_RANGE_M,
+            self.protrusion_fill_range.max(SURFACE_REFERENCE_RANGE_M),
         ) / SURFACE_REFERENCE_RANGE_M
     }
 
@@ -804,7 +817,18 @@ impl SensorModel {
                                 })
                             })
                     });
+                let protrusion = f.world.point_protrusion(pi);
                 let tr = match (self.detail_shadow_sin > 0.0, f.world.point_facing(pi)) {
+                    (_, Some(n)) if protrusion.is_some() => {
+                        // v3: a protrusion's dihedral with its facade, seen at grazing angle
+                        // psi, shows min(w sin psi, p cos psi) of its p-deep aperture past
+                        // the protrusion in front (w ahead), and returns as its square
+                        let facing = -(dir[0] * n[0] + dir[1] * n[1]);
+                        let ratio = protrusion.unwrap_or(1.0);
+                        let lit =
+                            (facing.max(0.0) / ratio).min((1.0 - facing * facing).max(0.0).sqrt());
+                        tr * lit * lit * self.protrusion_fill(dist)
+                    }
                     (true, Some(n)) => {
                         // v3: a facade detail seen at grazing angle psi along its facade
                         // shows sin(psi) / sin(psi_0) of its aperture past the facade and

@@ -296,6 +296,12 @@ mod tests {
     /// Peak byte around (`row`, `bin`) of scan 1 of a standing sensor seeing one facade
     /// detail at 40 m straight to the right, its facade's outward normal `normal`.
     fn detail_peak(model: WorldModel, normal: [f32; 2]) -> u8 {
+        point_peak(model, normal, None)
+    }
+
+    /// As [`detail_peak`], the detail a facade protrusion with depth-over-run `ratio`
+    /// (`Some`) or a recess detail (`None`).
+    fn point_peak(model: WorldModel, normal: [f32; 2], ratio: Option<f32>) -> u8 {
         let samples = (0..=100)
             .map(|k| TrajectorySample {
                 t: k as f64 * 0.05,
@@ -320,6 +326,9 @@ mod tests {
                     points: vec![0.0],
                 })
                 .with_point_facings(vec![normal]);
+            if let Some(r) = ratio {
+                world = world.with_point_protrusions(vec![r]);
+            }
         }
         let mut config = SimConfig {
             duration_s: Some(2.0),
@@ -359,5 +368,30 @@ mod tests {
         assert!(behind < 40, "behind {behind}");
         // v2 has no facings: the same detail returns alike from any side
         assert!(detail_peak(WorldModel::V2, [0.0, 1.0]) > 80);
+    }
+
+    #[test]
+    fn v3_facade_protrusions_stay_lit_at_grazing_incidence() {
+        let g = 6f32.to_radians();
+        let along = [g.cos(), -g.sin()];
+        // a recess detail fades along its facade, a protrusion's dihedral does not: at 6 deg
+        // grazing cos^2 6 = 0.99 of its full aperture (run 4 m, depth 0.2 m: hidden only
+        // below sin psi = 0.05, 2.9 deg), 12 bytes above the recess detail's
+        let protrusion = point_peak(WorldModel::V3, along, Some(0.05));
+        let recess = point_peak(WorldModel::V3, along, None);
+        let d = protrusion as i32 - recess as i32;
+        assert!(
+            (10..=14).contains(&d),
+            "protrusion {protrusion}, recess {recess}"
+        );
+        // across the facade the dihedral's aperture closes (the flat front is the wall's)
+        let across = point_peak(WorldModel::V3, [0.0, -1.0], Some(0.05));
+        assert!(across < 40, "across {across}");
+        // below its hiding angle the protrusion in front covers it: at 1.5 deg,
+        // (sin 1.5 / 0.05)^2 = 0.27 of it, -11 to -12 bytes
+        let h = 1.5f32.to_radians();
+        let hidden = point_peak(WorldModel::V3, [h.cos(), -h.sin()], Some(0.05));
+        let d = protrusion as i32 - hidden as i32;
+        assert!((9..=14).contains(&d), "lit {protrusion}, hidden {hidden}");
     }
 }

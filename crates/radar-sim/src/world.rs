@@ -150,6 +150,7 @@ pub struct World {
     skyline_grid: Option<SegmentGrid>,
     heights: Option<Heights>,
     point_facings: Option<Vec<[f32; 2]>>,
+    point_protrusions: Option<Vec<f32>>,
 }
 
 /// Heights of a world's structures (world model v3), metres above the ground: one per
@@ -194,6 +195,7 @@ impl World {
             skyline_grid: None,
             heights: None,
             point_facings: None,
+            point_protrusions: None,
         }
     }
 
@@ -218,6 +220,24 @@ impl World {
         assert_eq!(facings.len(), self.points.len(), "point facings");
         self.point_facings = Some(facings);
         self
+    }
+
+    /// The same world with the facade protrusions marked (world model v3): per
+    /// [`World::points`] entry, a protrusion's depth over the facade run in front of it
+    /// (the sine of the grazing angle below which the protrusion in front hides it), 0 for
+    /// every other point. A protrusion forms a dihedral with its facade (see
+    /// [`crate::FacadeConfig::protrusion_spacing_m`]); it needs a facing.
+    pub fn with_point_protrusions(mut self, protrusions: Vec<f32>) -> Self {
+        assert_eq!(protrusions.len(), self.points.len(), "point protrusions");
+        self.point_protrusions = Some(protrusions);
+        self
+    }
+
+    /// The depth-over-run ratio of point reflector `i` if it is a facade protrusion (world
+    /// model v3, see [`World::with_point_protrusions`]).
+    pub fn point_protrusion(&self, i: usize) -> Option<f64> {
+        let r = self.point_protrusions.as_ref()?[i];
+        (r > 0.0).then_some(r as f64)
     }
 
     /// The outward normal of the facade point reflector `i` sits on, if the world has

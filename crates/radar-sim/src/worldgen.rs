@@ -13,7 +13,7 @@ use rand::Rng;
 use std::collections::HashMap;
 
 use crate::clutter::ClutterMap;
-use crate::config::{HeightConfig, WorldConfig, WorldModel};
+use crate::config::{FacadeConfig, HeightConfig, WorldConfig, WorldModel};
 use crate::rng;
 use crate::route::{Polyline, Route};
 use crate::world::{Heights, Material, PointReflector, Shape, Surface, World};
@@ -49,6 +49,7 @@ pub fn generate_for_day(
         points: Vec::new(),
         point_heights: Vec::new(),
         point_facings: Vec::new(),
+        point_protrusions: Vec::new(),
         skyline: Vec::new(),
         skyline_heights: Vec::new(),
         seed,
@@ -76,12 +77,18 @@ pub fn generate_for_day(
     });
     let mut facings = std::mem::take(&mut g.point_facings);
     facings.resize(g.points.len(), [0.0; 2]);
+    let mut protrusions = std::mem::take(&mut g.point_protrusions);
+    protrusions.resize(g.points.len(), 0.0);
     let mut world = World::from_parts(g.surfaces, g.points, config.grid_cell_m)
         .with_skyline(g.skyline, config.grid_cell_m);
     if let Some(h) = heights {
         // v3: facade details know which way their facade faces (they hide each other
         // along it at grazing incidence, see FacadeConfig::detail_shadow_grazing_deg)
-        world = world.with_heights(h).with_point_facings(facings);
+        // and its protrusions, which stay lit there (FacadeConfig::protrusion_spacing_m)
+        world = world
+            .with_heights(h)
+            .with_point_facings(facings)
+            .with_point_protrusions(protrusions);
     }
     if config.ground_clutter <= 0.0 {
         return world;
@@ -200,6 +207,9 @@ struct Generator<'a> {
     /// Outward facade normal of each point reflector (facade details; `[0, 0]` for
     /// free-standing ones); may be shorter than `points` (the rest are free-standing).
     point_facings: Vec<[f32; 2]>,
+    /// Depth over facade run of each point that is a facade protrusion (v3), 0 for the
+    /// rest; may be shorter than `points` (the rest are not protrusions).
+    point_protrusions: Vec<f32>,
     seed: u64,
     /// Parked cars placed: their surface and point index ranges and their centre.
     parked: Vec<ParkedCar>,
@@ -266,6 +276,9 @@ struct Proposal {
     /// Outward unit normal of the facade each point sits on (facade details), `[0, 0]` for
     /// free-standing points; may be shorter than `points` (the rest are free-standing).
     point_facings: Vec<[f32; 2]>,
+    /// Depth over facade run of each point that is a facade protrusion (v3), 0 for the
+    /// rest; may be shorter than `points`.
+    point_protrusions: Vec<f32>,
     /// Footprint sample points (outline and interior), metres.
     footprint: Vec<[f64; 2]>,
 }
@@ -348,6 +361,58 @@ impl Proposal {
                 elevated: false,
             });
             t += rng.gen_range(spacing.0..spacing.1);
+        }
+    }
+
+    /// Facade protrusions (world model v3: pilasters, downpipes, bays, fascias, signs on
+    /// brackets) along the facade `a`-`b`, on the side of `towards`, spaced, deep and as
+    /// strong as `cfg` says ([`FacadeConfig::protrusion_spacing_m`]); each is a point
+    /// reflector with its facade's normal and its depth over the mean facade run on either
+    /// side of it (what hides it at grazing incidence).
+    fn protrusions(
+        &mut self,
+        a: [f64; 2],
+        b: [f64; 2],
+        towards: [f64; 2],
+        cfg: &FacadeConfig,
+        rng: &mut impl Rng,
+    ) {
+        let [s0, s1] = cfg.protrusion_spacing_m;
+        let e = [b[0] - a[0], b[1] - a[1]];
+        let len = e[0].hypot(e[1]);
+        if s1 <= 0.0 || len < 1e-6 {
+            return;
+        }
+        let mut n = [-e[1] / len, e[0] / len];
+        let mid = [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])];
+        if n[0] * (towards[0] - mid[0]) + n[1] * (towards[1] - mid[1]) < 0.0 {
+            n = [-n[0], -n[1]];
+        }
+        let mut at = Vec::new();
+        let mut t = rng.gen_range(0.0..s1);
+        while t < len {
+            at.push(t);
+            t += rng.gen_range(s0..=s1);
+        }
+        for (k, &t) in at.iter().enumerate() {
+            // the facade runs to the neighbouring protrusions (or the facade's ends)
+            let before = if k > 0 { t - at[k - 1] } else { t.max(s0) };
+            let after = at.get(k + 1).map_or((len - t).max(s0), |&u| u - t);
+            let depth = rng.gen_range(cfg.protrusion_depth_m[0]..=cfg.protrusion_depth_m[1]);
+            let [r0, r1] = cfg.protrusion_rcs;
+            let rcs = rng.gen_range(r0.ln()..=r1.ln()).exp();
+            let u = t / len;
+            let position = [a[0] + u * e[0] + 0.25 * n[0], a[1] + u * e[1] + 0.25 * n[1]];
+            self.point_facings.resize(self.points.len(), [0.0; 2]);
+            self.point_protrusions.resize(self.points.len(), 0.0);
+            self.point_facings.push([n[0] as f32, n[1] as f32]);
+            self.point_protrusions
+                .push((depth / (0.5 * (before + after))).min(1.0) as f32);
+            self.points.push(PointReflector {
+                position,
+                rcs,
+                elevated: false,
+            });
         }
     }
 
@@ -440,7 +505,9 @@ fn facade_building(
     w: f64,
     spec: FacadeSpec,
     rng: &mut impl Rng,
+    protrusions: Option<(&FacadeConfig, &mut rand_pcg::Pcg64Mcg)>,
 ) -> Proposal {
+    let mut protrusions = protrusions;
     let FacadeSpec {
         d,
         depth,
@@ -475,6 +542,9 @@ fn facade_building(
             rcs: (0.1 * detail_gain, 3.0 * detail_gain),
         };
         p.details(a, b, road_side, spec, rng);
+        if let Some((cfg, prng)) = protrusions.as_mut() {
+            p.protrusions(a, b, road_side, cfg, &mut **prng);
+        }
         prev = Some(b);
     }
     let last = prev.unwrap_or(first);
@@ -543,6 +613,10 @@ impl Generator<'_> {
         facings.resize(p.points.len(), [0.0; 2]);
         self.point_facings.resize(self.points.len(), [0.0; 2]);
         self.point_facings.extend(facings);
+        let mut protrusions = p.point_protrusions;
+        protrusions.resize(p.points.len(), 0.0);
+        self.point_protrusions.resize(self.points.len(), 0.0);
+        self.point_protrusions.extend(protrusions);
         self.points.extend(p.points);
         true
     }
@@ -619,6 +693,11 @@ impl Generator<'_> {
         let [dmin, dmax] = self.cfg.facade_setback_m;
         let group = self.next_group;
         self.next_group += 1;
+        // v3: the facades' protrusions, from a stream of their own (the rest of the world
+        // is drawn as before them)
+        let mut prot = (self.cfg.world_model >= WorldModel::V3)
+            .then(|| rng::stream(self.seed, rng::tag::PROTRUSION, group as u64));
+        let facades = self.cfg.facades.clone();
         let mut s = s0;
         let base = rng.gen_range(dmin..=dmax);
         while s < s1 - 4.0 {
@@ -642,8 +721,15 @@ impl Generator<'_> {
             let placed = [(s, w, depth), (s, w, 6.0)]
                 .into_iter()
                 .any(|(sa, wa, da)| {
-                    let p =
-                        facade_building(road, side, sa, wa, FacadeSpec { depth: da, ..spec }, rng);
+                    let p = facade_building(
+                        road,
+                        side,
+                        sa,
+                        wa,
+                        FacadeSpec { depth: da, ..spec },
+                        rng,
+                        prot.as_mut().map(|r| (&facades, r)),
+                    );
                     self.place_in_group(p, ROAD_CLEARANCE_M + 1.0, true, group)
                 });
             if !placed && w >= 8.0 {
@@ -655,6 +741,7 @@ impl Generator<'_> {
                         0.5 * w,
                         FacadeSpec { depth: 6.0, ..spec },
                         rng,
+                        prot.as_mut().map(|r| (&facades, r)),
                     );
                     self.place_in_group(p, ROAD_CLEARANCE_M + 1.0, true, group);
                 }
@@ -856,6 +943,12 @@ impl Generator<'_> {
             i += 1;
             !drop_point[i - 1]
         });
+        self.point_protrusions.resize(drop_point.len(), 0.0);
+        let mut i = 0;
+        self.point_protrusions.retain(|_| {
+            i += 1;
+            !drop_point[i - 1]
+        });
         self.parked.clear();
     }
 
@@ -1032,5 +1125,33 @@ mod tests {
             .filter(|&i| day.point_facing(i).is_some())
             .count();
         assert!(facing_day < facing);
+    }
+
+    #[test]
+    fn v3_facade_protrusions_only_when_asked_and_on_facades() {
+        let route = Route::procedural_loop(&RouteConfig::default(), 5, 0, 1).unwrap();
+        let mut cfg = WorldConfig::default();
+        let plain = generate(&cfg, &route, 9);
+        assert!((0..plain.points().len()).all(|i| plain.point_protrusion(i).is_none()));
+        cfg.facades.protrusion_spacing_m = [3.0, 9.0];
+        let w = generate(&cfg, &route, 9);
+        let mut n = 0;
+        for i in 0..w.points().len() {
+            if let Some(r) = w.point_protrusion(i) {
+                n += 1;
+                assert!(r > 0.0 && r <= 1.0, "ratio {r}");
+                assert!(w.point_facing(i).is_some(), "a protrusion sits on a facade");
+            }
+        }
+        assert!(n > 50, "{n} protrusions");
+        // drawn from their own stream: the rest of the world is as without them
+        assert_eq!(w.surfaces(), plain.surfaces());
+        assert_eq!(w.points().len(), plain.points().len() + n);
+        // a day with other parked cars keeps them aligned with their points
+        let day = generate_for_day(&cfg, &route, 9, 10, 0.5);
+        let n_day = (0..day.points().len())
+            .filter(|&i| day.point_protrusion(i).is_some())
+            .count();
+        assert_eq!(n_day, n);
     }
 }
