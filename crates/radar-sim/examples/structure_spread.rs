@@ -12,7 +12,7 @@
 //! (as `sim_realism`'s tiny-route sample). `SIM_SET=path=value,...` overrides config fields (`;`-separated when a value has commas); `SIM_PNG=<path>` also writes a side-by-side
 //! Cartesian PNG (real, then two scans of each sample, 0.4 m/px, +-163 m; `SIM_PNG_SCANS=3,12`
 //! picks them, `SIM_PNG_RES=0.2` the metres per pixel); `SIM_RUNS=1` the shape and bearing of bright
-//! returns per band; `SIM_PSF=1` prints the width of bright peaks along azimuth and range,
+//! returns per band (`SIM_RUNS=60`: of bins >= 60); `SIM_PSF=1` prints the width of bright peaks along azimuth and range,
 //! `SIM_HIST=1` the bins per scan by byte decile and band, `SIM_PER_SCAN=1` the medium-power
 //! bins beyond 100 m of each scan, `SIM_VERBOSE=1` the full byte and structure tables.
 
@@ -342,6 +342,11 @@ fn histogram_line(name: &str, scans: &[PolarScan]) -> String {
 /// that has one, and the share of bright bins per 45 deg sector of azimuth (0 = ahead,
 /// clockwise): whether far bright returns lie down the street or across it.
 fn runs_line(name: &str, scans: &[PolarScan]) -> String {
+    let threshold: u8 = std::env::var("SIM_RUNS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .filter(|&t| t > 1)
+        .unwrap_or(90);
     let nb = STRUCTURE_BANDS_M.len();
     let mut len_hist = vec![[0f64; 5]; nb];
     let mut runs = vec![0f64; nb];
@@ -364,7 +369,7 @@ fn runs_line(name: &str, scans: &[PolarScan]) -> String {
                             .position(|&(lo, hi)| r >= lo && r < hi)
                     })
                     .flatten();
-                let bright = b.is_some() && row[k] >= 90;
+                let bright = b.is_some() && row[k] >= threshold;
                 if bright {
                     let b = b.unwrap();
                     if run == 0 {
@@ -393,7 +398,7 @@ fn runs_line(name: &str, scans: &[PolarScan]) -> String {
             }
         }
     }
-    let mut line = format!("{name:<14} bright runs: % of bins in runs 1-4/5-9/10-19/20-39/40+ bins, runs per lit row, % per 45-deg sector (ahead, cw):");
+    let mut line = format!("{name:<14} bright runs (>= {threshold}): % of bins in runs 1-4/5-9/10-19/20-39/40+ bins, runs per lit row, % per 45-deg sector (ahead, cw):");
     for b in 0..nb {
         let tot: f64 = len_hist[b].iter().sum::<f64>().max(1.0);
         let st: f64 = sectors[b].iter().sum::<f64>().max(1.0);

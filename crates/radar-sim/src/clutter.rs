@@ -84,6 +84,32 @@ impl ClutterMap {
         }
     }
 
+    /// Clears (paves) the quadrilateral with corners `q` in order (sampled every 0.25 m
+    /// along both pairs of opposite sides).
+    pub fn clear_quad(&mut self, q: [[f64; 2]; 4]) {
+        let len = |a: [f64; 2], b: [f64; 2]| (b[0] - a[0]).hypot(b[1] - a[1]);
+        let nu = (len(q[0], q[1]).max(len(q[3], q[2])) / 0.25)
+            .ceil()
+            .max(1.0) as usize;
+        let nv = (len(q[0], q[3]).max(len(q[1], q[2])) / 0.25)
+            .ceil()
+            .max(1.0) as usize;
+        let lerp =
+            |a: [f64; 2], b: [f64; 2], t: f64| [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+        for i in 0..=nu {
+            let u = i as f64 / nu as f64;
+            let (near, far) = (lerp(q[0], q[1], u), lerp(q[3], q[2], u));
+            for j in 0..=nv {
+                let p = lerp(near, far, j as f64 / nv as f64);
+                let ci = ((p[0] - self.origin[0]) / self.cell).floor();
+                let cj = ((p[1] - self.origin[1]) / self.cell).floor();
+                if ci >= 0.0 && cj >= 0.0 && ci < self.nx as f64 && cj < self.ny as f64 {
+                    self.values[cj as usize * self.nx + ci as usize] = 0.0;
+                }
+            }
+        }
+    }
+
     /// Relative reflectivity at (x, y), metres (0 outside the map).
     #[inline]
     pub fn at(&self, p: [f64; 2]) -> f32 {

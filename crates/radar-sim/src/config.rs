@@ -691,6 +691,17 @@ pub struct HeightConfig {
     /// `structure_spread`'s routes and seeds 1-3; 0.1 lifts the median on the full_seq_1
     /// route by a quantisation step, +50 %).
     pub road_clutter: f64,
+    /// Whether the ground between an urban facade and its road is paved (clear of the
+    /// clutter map, as the road), not only the `paved_half_width_m` of the street: a city
+    /// pavement runs up to the building line, so the low sight line down the street to
+    /// the facades and their details crosses nothing. Default false: measured alone over
+    /// the 9 drives of `structure_spread` (24 of 144 cells outside 30 % without), it lifts
+    /// the bright bins at 50-100 m within 22.5 deg of the street axis from 410-525 to
+    /// 490-628 per scan (real 979), but the bright bins at 25-50 m and the medium ones
+    /// beyond 100 m with them, already too many on most drives: 29 cells (with
+    /// `FacadeConfig::protrusion_spacing_m = [3, 9]` 33; with `ground_obstruction_per_m`
+    /// 0.1 as well 27, 0.2 31).
+    pub paved_forecourts: bool,
 }
 
 impl HeightConfig {
@@ -756,6 +767,7 @@ impl Default for HeightConfig {
             tall_fraction: 0.08,
             beam_edge_deg: 1.8,
             road_clutter: 0.04,
+            paved_forecourts: false,
         }
     }
 }

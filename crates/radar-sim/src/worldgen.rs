@@ -50,6 +50,7 @@ pub fn generate_for_day(
         point_heights: Vec::new(),
         point_facings: Vec::new(),
         point_protrusions: Vec::new(),
+        forecourts: Vec::new(),
         skyline: Vec::new(),
         skyline_heights: Vec::new(),
         seed,
@@ -104,7 +105,7 @@ pub fn generate_for_day(
     for r in &route.roads {
         road_points.extend(r.resample(1.0).into_iter().map(|(p, _)| p));
     }
-    let map = ClutterMap::generate(
+    let mut map = ClutterMap::generate(
         [lo[0] - margin, lo[1] - margin],
         [hi[0] + margin, hi[1] + margin],
         &road_points,
@@ -115,6 +116,12 @@ pub fn generate_for_day(
         },
         seed,
     );
+    if config.world_model >= WorldModel::V3 && config.heights.paved_forecourts {
+        // v3: in front of urban facades the pavement runs up to the building line
+        for q in &g.forecourts {
+            map.clear_quad(*q);
+        }
+    }
     world.with_clutter(map)
 }
 
@@ -210,6 +217,9 @@ struct Generator<'a> {
     /// Depth over facade run of each point that is a facade protrusion (v3), 0 for the
     /// rest; may be shorter than `points` (the rest are not protrusions).
     point_protrusions: Vec<f32>,
+    /// The ground between each urban facade piece and its road's centre line (v3: paved),
+    /// corners in order.
+    forecourts: Vec<[[f64; 2]; 4]>,
     seed: u64,
     /// Parked cars placed: their surface and point index ranges and their centre.
     parked: Vec<ParkedCar>,
@@ -279,6 +289,8 @@ struct Proposal {
     /// Depth over facade run of each point that is a facade protrusion (v3), 0 for the
     /// rest; may be shorter than `points`.
     point_protrusions: Vec<f32>,
+    /// Ground between facade pieces and their road's centre line, corners in order.
+    forecourts: Vec<[[f64; 2]; 4]>,
     /// Footprint sample points (outline and interior), metres.
     footprint: Vec<[f64; 2]>,
 }
@@ -535,6 +547,8 @@ fn facade_building(
             first = a;
         }
         p.segment(a, b, front);
+        p.forecourts
+            .push([a, b, local(road, sb, 0.0, side), local(road, sa, 0.0, side)]);
         let road_side = local(road, 0.5 * (sa + sb), 0.0, side);
         let spec = Details {
             out: 0.25,
@@ -607,6 +621,7 @@ impl Generator<'_> {
             }
         }
         self.surfaces.extend(p.surfaces);
+        self.forecourts.extend(p.forecourts);
         self.point_heights
             .resize(self.points.len() + p.points.len(), 0.0);
         let mut facings = p.point_facings;
@@ -1153,5 +1168,36 @@ mod tests {
             .filter(|&i| day.point_protrusion(i).is_some())
             .count();
         assert_eq!(n_day, n);
+    }
+
+    #[test]
+    fn v3_paved_forecourts_only_clear_ground_in_front_of_facades() {
+        let route = Route::procedural_loop(&RouteConfig::default(), 5, 0, 1).unwrap();
+        let mut cfg = WorldConfig::default();
+        let off = generate(&cfg, &route, 9);
+        cfg.heights.paved_forecourts = true;
+        let on = generate(&cfg, &route, 9);
+        assert_eq!(on.surfaces(), off.surfaces());
+        let (m_on, m_off) = (on.clutter().unwrap(), off.clutter().unwrap());
+        let (lo, hi) = route.bounds();
+        let (mut cleared, mut kept) = (0, 0);
+        let mut x = lo[0];
+        while x < hi[0] {
+            let mut y = lo[1];
+            while y < hi[1] {
+                let (a, b) = (m_on.at([x, y]), m_off.at([x, y]));
+                // paving only clears
+                assert!(a == b || a == 0.0, "{a} vs {b} at ({x}, {y})");
+                if a == 0.0 && b > 0.0 {
+                    cleared += 1;
+                } else if b > 0.0 {
+                    kept += 1;
+                }
+                y += 2.0;
+            }
+            x += 2.0;
+        }
+        assert!(cleared > 100, "{cleared} cleared");
+        assert!(kept > 10 * cleared, "{kept} kept, {cleared} cleared");
     }
 }
