@@ -130,6 +130,29 @@
 //! tiny's route at seed 2: medium azimuths at 50-100 m -32 %, bright bins inside 25 m
 //! +31 %. The worst raw-byte statistic per drive (median, p90, p99, zeros, band means,
 //! far background) is -19 to +13 % (before: -31 to +17 %).
+//!
+//! Where the open cells come from (`SIM_RUNS=1` / `SIM_RUNS=60` with `structure_spread`:
+//! per band the run lengths of strong bins along range and their bearing). The bright runs
+//! along range are alike (at 50-100 m 54 % of the real bright bins, 50-58 % of v3's, in
+//! runs of 10-19 bins); what differs is where they lie. Of the real bins >= 90 within 22.5
+//! deg of the street axis (ahead or behind) there are, per scan, 759 / 756 / 979 / 153 in
+//! the four bands, v3 174-418 / 573-1134 / 410-525 / 43-128 over the 9 drives; across it
+//! 2692 / 698 / 146 / 6, v3 3071-4171 / 666-1239 / 147-614 / 28-93. Bins >= 60 beyond 100
+//! m: real 1592 along, 138 across; v3 1174-1935 along, 546-1275 across (tiny's route at
+//! seeds 1 and 3, the full_seq_1 route at seed 2). So v3 sees half the real bright structure
+//! down the street beyond 50 m and more across it (junctions, turns, gaps and open ground
+//! along its routes, where the one real street is closed). Two physical mechanisms for the
+//! first, both off by default because alone they also raise the cells that are already
+//! too high (bright bins at 25-50 m, medium power beyond 100 m): facade protrusions, the
+//! vertical dihedrals of pilasters, pipes and bays that stay lit at grazing incidence
+//! ([`FacadeConfig::protrusion_spacing_m`]: 24 -> 27 of 144 cells), and pavements paved up
+//! to the building line ([`HeightConfig::paved_forecourts`]: along-street bright bins at
+//! 50-100 m 410-525 -> 490-628 per scan, 24 -> 29 cells). No combination tried (with the
+//! details' cross-section, the facade's diffuse exponent, the ground obstruction, the
+//! background and skyline) does better than 21-22 of 144 on the 9 drives (a diffuse
+//! exponent of 5 alone: 21, but a raw-byte statistic 21 % off), and the two best there give
+//! 18 and 21 of 96 on seeds 7-8, where v3 as it is gets 18: none is kept. Traffic (4 or 8 vehicles in
+//! range) hides far structure and lowers the far bright bins further (29, 31 cells).
 
 //! Conventions (DESIGN.md section 2): sensor frame x forward, y right; yaw positive turns x
 //! towards y (a right turn); the scan frame is the sensor pose at the scan mid-time
