@@ -12,7 +12,8 @@
 //! (as `sim_realism`'s tiny-route sample). `SIM_SET=path=value,...` overrides config fields (`;`-separated when a value has commas); `SIM_PNG=<path>` also writes a side-by-side
 //! Cartesian PNG (real, then two scans of each sample, 0.4 m/px, +-163 m; `SIM_PNG_SCANS=3,12`
 //! picks them, `SIM_PNG_RES=0.2` the metres per pixel); `SIM_RUNS=1` the shape and bearing of bright
-//! returns per band (`SIM_RUNS=60`: of bins >= 60); `SIM_PSF=1` prints the width of bright peaks along azimuth and range,
+//! returns per band (`SIM_RUNS=60`: of bins >= 60), `SIM_PROFILE=1` their range profile along
+//! and across the street; `SIM_PSF=1` prints the width of bright peaks along azimuth and range,
 //! `SIM_HIST=1` the bins per scan by byte decile and band, `SIM_PER_SCAN=1` the medium-power
 //! bins beyond 100 m of each scan, `SIM_VERBOSE=1` the full byte and structure tables.
 
@@ -133,6 +134,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if std::env::var("SIM_RUNS").is_ok() {
         println!("{}", runs_line("real", &real));
     }
+    if std::env::var("SIM_PROFILE").is_ok() {
+        println!("{}", profile_line("real", &real));
+    }
     let mut png_scans: Vec<PolarScan> = vec![real[0].clone()];
     for m in models.split(',') {
         for drive in drives.split(',') {
@@ -182,6 +186,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             if std::env::var("SIM_RUNS").is_ok() {
                 println!("{}", runs_line(&format!("{m} {drive}"), &s));
+            }
+            if std::env::var("SIM_PROFILE").is_ok() {
+                println!("{}", profile_line(&format!("{m} {drive}"), &s));
             }
             if std::env::var("SIM_VERBOSE").is_ok() {
                 println!("{}", radar_sim::realism::comparison_table(&rb, &sb));
@@ -418,6 +425,46 @@ fn runs_line(name: &str, scans: &[PolarScan]) -> String {
                 .collect::<Vec<_>>()
                 .join(" "),
         ));
+    }
+    line
+}
+
+/// Range profile of strong returns along and across the street (`SIM_PROFILE=1`): bins per
+/// scan at >= 60 and >= 90 per 12.5 m of range, within 22.5 deg of the scan's forward or
+/// backward axis (along) and the rest (across).
+fn profile_line(name: &str, scans: &[PolarScan]) -> String {
+    const STEP: f64 = 12.5;
+    const N: usize = 13;
+    let mut c = [[[0f64; N]; 2]; 2];
+    for s in scans {
+        for i in 0..s.rows() {
+            let sector = ((s.encoders[i] as f64 / 5600.0 * 8.0 + 0.5).floor() as usize) % 8;
+            let a = usize::from(sector != 0 && sector != 4);
+            for (k, &v) in s.row(i).iter().enumerate() {
+                let r = (k as f64 + 0.5) * s.range_resolution;
+                let b = (r / STEP) as usize;
+                if b >= N {
+                    break;
+                }
+                if v >= 60 {
+                    c[a][0][b] += 1.0;
+                }
+                if v >= 90 {
+                    c[a][1][b] += 1.0;
+                }
+            }
+        }
+    }
+    let n = scans.len() as f64;
+    let mut line =
+        format!("{name:<14} range profile, bins per scan per 12.5 m (0-12.5, 12.5-25, ...):");
+    for (a, side) in ["along", "across"].iter().enumerate() {
+        for (t, thr) in [60, 90].iter().enumerate() {
+            line.push_str(&format!("\n    {side:>6} >={thr}:"));
+            for v in &c[a][t] {
+                line.push_str(&format!(" {:>5.0}", v / n));
+            }
+        }
     }
     line
 }

@@ -141,7 +141,13 @@
 //! m: real 1592 along, 138 across; v3 1174-1935 along, 546-1275 across (tiny's route at
 //! seeds 1 and 3, the full_seq_1 route at seed 2). So v3 sees half the real bright structure
 //! down the street beyond 50 m and more across it (junctions, turns, gaps and open ground
-//! along its routes, where the one real street is closed). Two physical mechanisms for the
+//! along its routes, where the one real street is closed). By range (`SIM_PROFILE=1`, per
+//! scan and 12.5 m the bins >= 90 along the axis): real 350 / 293 / 211 / 124 at 50-100 m, v3
+//! 172-242 / 110-191 / 60-98 / 31-62 over the 9 drives, while at 25-50 m v3 has as many
+//! as the real scans (285-608 / 278-526, real 320 / 424); across the axis beyond 50 m the
+//! real scans have 33 / 49 / 59 / 5, v3 67-249 / 37-155 / 16-144 / 7-77 (inside 25 m along
+//! the axis the real scans' 196 / 544 against v3's 5-30 / 186-407 are likely the traffic
+//! around the real car; the samples have none). Two physical mechanisms for the
 //! first, both off by default because alone they also raise the cells that are already
 //! too high (bright bins at 25-50 m, medium power beyond 100 m): facade protrusions, the
 //! vertical dihedrals of pilasters, pipes and bays that stay lit at grazing incidence
