@@ -85,9 +85,11 @@ const STRUCTURE_TOLERANCE: f64 = 0.3;
 /// the tolerance that guards what v3 reaches (so they cannot get worse unnoticed): (sample,
 /// threshold, band index, `"bins"` or `"azimuth share"`, tolerance). Bright bins beyond
 /// 50 m too few (-39 to -49 % at 50-100 m with their azimuth share within 10 %, and on
-/// tiny's route, no traffic, -39 % bins and -31 % azimuths beyond 100 m): the real street's
-/// far bright returns are longer along range than v3's facade details, which fade as they
-/// hide each other at grazing incidence down the street.
+/// tiny's route, no traffic, -39 % bins and -31 % azimuths beyond 100 m): not that the real
+/// far bright returns are longer along range (their run lengths are alike) but that v3 sees
+/// half to a third of them down the street beyond 50 m, and more across it (the
+/// `structure_spread` example's `SIM_RUNS=1` and `SIM_PROFILE=1`; numbers in the
+/// `radar-sim` crate docs).
 const STRUCTURE_OPEN: &[(&str, u8, usize, &str, f64)] = &[
     ("default loop", 90, 2, "bins", 0.45),
     ("tiny route", 90, 2, "bins", 0.55),
