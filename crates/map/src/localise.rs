@@ -452,15 +452,6 @@ impl Localiser {
         )))
     }
 
-    /// The query's place prepared for registration (frame and sweep).
-    fn prepare(&mut self, place: &radar_slam::SweptScan) -> Result<Prepared> {
-        let f = self
-            .closer
-            .frame(&place.scan)
-            .map_err(|e| MapError::Invalid(format!("query scan: {e}")))?;
-        Ok((f, place.sweep()))
-    }
-
     /// `candidates` (map keyframe, similarity) re-ordered by the ring-sector grid
     /// correlation of the keyframes' compact scans with the query's `compact` scan, best
     /// first.
@@ -497,7 +488,7 @@ impl Localiser {
     fn search(&mut self, scan: &PolarScan, twist: [f64; 3]) -> Result<Option<MapClosure>> {
         let started = std::time::Instant::now();
         let d = self.places.describe(scan, twist)?;
-        let query = self.prepare(&d.place)?;
+        let query = self.places.prepare(&d.place)?;
         let pool = self.config.rerank_candidates.max(self.config.candidates);
         let mut candidates = self.index.query(&d.embedding, 0, pool);
         if self.config.rerank_candidates > 0 {
@@ -582,7 +573,7 @@ impl Localiser {
         };
         let started = std::time::Instant::now();
         let d = self.places.describe(scan, twist)?;
-        let query = self.prepare(&d.place)?;
+        let query = self.places.prepare(&d.place)?;
         let reg = self.register(&query, id)?;
         self.stats.registration_s += started.elapsed().as_secs_f64();
         let Some((closure, r)) = reg else {

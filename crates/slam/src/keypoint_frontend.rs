@@ -142,7 +142,8 @@ impl KeypointPlaces {
 }
 
 impl KeypointPlaces {
-    /// `place` prepared for registration.
+    /// `place` prepared for registration: its frame and, for motion compensation, its sweep
+    /// (also the query side of map localisation).
     pub fn prepare(
         &mut self,
         place: &SweptScan,
