@@ -161,3 +161,127 @@ fn save_localise_merge_info_and_export_a_map() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("street.map"), "{err}");
 }
+
+/// `keyframes.csv` of an exported map: `(radar_timestamp, x, y, yaw)` per keyframe.
+fn exported_keyframes(map: &Path, dir: &Path) -> Vec<(i64, f64, f64, f64)> {
+    radar_slam(&[
+        "map",
+        "export",
+        map.to_str().unwrap(),
+        "-o",
+        dir.to_str().unwrap(),
+    ]);
+    let text = std::fs::read_to_string(dir.join("keyframes.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let n = |i: usize| f[i].parse::<f64>().unwrap();
+            (f[2].parse().unwrap(), n(3), n(4), n(5))
+        })
+        .collect()
+}
+
+#[test]
+fn a_surveyed_map_takes_its_keyframe_poses_from_the_reference_trajectory() {
+    let tmp = tempfile::tempdir().unwrap();
+    let a = tmp.path().join("day1");
+    simulate(&a, "3", "20", "0");
+    // the world poses relative to the first scan: what a surveyed map must hold
+    let world = std::fs::read_to_string(a.join("gt").join("world_poses.csv")).unwrap();
+    let world: std::collections::HashMap<i64, (f64, f64, f64)> = world
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<f64> = l.split(',').map(|v| v.parse().unwrap()).collect();
+            (f[0] as i64, (f[1], f[2], f[3]))
+        })
+        .collect();
+    let first = *world.keys().min().unwrap();
+    let relative = |t: i64| {
+        let (x0, y0, a0) = world[&first];
+        let (x, y, a) = world[&t];
+        let (c, s) = (a0.cos(), a0.sin());
+        let (dx, dy) = (x - x0, y - y0);
+        let yaw = (a - a0 + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        (c * dx + s * dy, -s * dx + c * dy, yaw)
+    };
+    let worst = |keyframes: &[(i64, f64, f64, f64)]| {
+        keyframes
+            .iter()
+            .map(|&(t, x, y, _)| {
+                let (gx, gy, _) = relative(t);
+                (x - gx).hypot(y - gy)
+            })
+            .fold(0.0f64, f64::max)
+    };
+    let (slam_map, gt_map, world_map) = (
+        tmp.path().join("slam.map"),
+        tmp.path().join("gt.map"),
+        tmp.path().join("world.map"),
+    );
+    let ds = a.to_str().unwrap();
+    radar_slam(&["map", "build", ds, "-o", slam_map.to_str().unwrap()]);
+    radar_slam(&[
+        "map",
+        "build",
+        ds,
+        "-o",
+        gt_map.to_str().unwrap(),
+        "--poses",
+        "gt",
+    ]);
+    let world_csv = a.join("gt").join("world_poses.csv");
+    radar_slam(&[
+        "map",
+        "build",
+        ds,
+        "-o",
+        world_map.to_str().unwrap(),
+        "--poses",
+        world_csv.to_str().unwrap(),
+    ]);
+    let slam = exported_keyframes(&slam_map, &tmp.path().join("e_slam"));
+    let gt = exported_keyframes(&gt_map, &tmp.path().join("e_gt"));
+    let from_world = exported_keyframes(&world_map, &tmp.path().join("e_world"));
+    assert!(gt.len() > 20 && gt.len() == slam.len() && gt.len() == from_world.len());
+    let (e_slam, e_gt, e_world) = (worst(&slam), worst(&gt), worst(&from_world));
+    println!("largest keyframe error vs the world: SLAM {e_slam:.4} m, gt {e_gt:.5} m, world poses {e_world:.5} m");
+    // the SLAM map drifts by centimetres to decimetres over 20 s; surveyed maps hold the
+    // reference to its CSV precision (6 decimals, chained for gt)
+    assert!(e_gt < 1e-3 && e_world < 1e-4, "{e_gt} {e_world}");
+    assert!(
+        e_slam > 10.0 * e_gt,
+        "the SLAM map is as exact as the survey? {e_slam}"
+    );
+
+    // bad reference trajectories: a clear error naming the file, non-zero exit, no map
+    let missing = tmp.path().join("missing.csv");
+    let short = tmp.path().join("short.csv");
+    let text = std::fs::read_to_string(&world_csv).unwrap();
+    let rows: Vec<&str> = text.lines().take(5).collect();
+    std::fs::write(&short, rows.join("\n") + "\n").unwrap();
+    for (poses, says) in [
+        (missing.to_str().unwrap(), "missing.csv"),
+        (short.to_str().unwrap(), "keyframes"),
+    ] {
+        let out_map = tmp.path().join("bad.map");
+        let out = Command::new(env!("CARGO_BIN_EXE_radar-slam"))
+            .args([
+                "map",
+                "build",
+                ds,
+                "-o",
+                out_map.to_str().unwrap(),
+                "--poses",
+                poses,
+            ])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "--poses {poses} accepted");
+        assert!(err.contains(says), "--poses {poses}: {err}");
+        assert!(!out_map.exists(), "a map was written from --poses {poses}");
+    }
+}

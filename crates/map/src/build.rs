@@ -208,6 +208,54 @@ impl SessionRecorder {
     }
 }
 
+impl SessionData {
+    /// Replaces the keyframe poses with surveyed ones, for a map whose geometry comes from
+    /// a reference trajectory (e.g. an INS, or a dataset's ground truth) instead of the
+    /// session's own SLAM estimate, whose drift would otherwise be every later drive's
+    /// localisation error against the world.
+    ///
+    /// `survey` holds `(radar_timestamp, T_ref_scan)` in any one frame; each keyframe's pose
+    /// becomes `T_ref_first^-1 T_ref_keyframe` (the session frame stays its first scan), and
+    /// each odometry edge's measurement the surveyed relative pose, with its information
+    /// unchanged (the graph agrees with the survey; a later merge moves these keyframes as
+    /// little as the odometry's uncertainty allows). Loop-closure edges stay as measured.
+    /// Errors when the survey lacks the session's first scan or a keyframe's timestamp.
+    pub fn use_surveyed_poses(&mut self, survey: &[(TimestampUs, Pose2)]) -> Result<()> {
+        let index: std::collections::HashMap<TimestampUs, Pose2> = survey.iter().copied().collect();
+        let first = self.session.first_radar_timestamp;
+        let origin = index.get(&first).ok_or_else(|| {
+            MapError::Invalid(format!(
+                "the surveyed poses have no pose for the session's first scan {first}"
+            ))
+        })?;
+        let origin_inv = origin.inverse();
+        let mut missing = Vec::new();
+        let mut poses = Vec::with_capacity(self.keyframes.len());
+        for k in &self.keyframes {
+            match index.get(&k.radar_timestamp) {
+                Some(p) => poses.push(origin_inv * p),
+                None => missing.push(k.radar_timestamp),
+            }
+        }
+        if let Some(t) = missing.first() {
+            return Err(MapError::Invalid(format!(
+                "the surveyed poses miss {} of {} keyframes (first: scan {t})",
+                missing.len(),
+                self.keyframes.len()
+            )));
+        }
+        for (k, p) in self.keyframes.iter_mut().zip(&poses) {
+            k.pose = *p;
+        }
+        for e in &mut self.edges {
+            if e.kind == EdgeKind::Odometry {
+                e.measurement = poses[e.source as usize].inverse() * poses[e.target as usize];
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Map {
     /// Adds a session whose frame is at `t_map_session` in the map frame (identity for the
     /// first session, which defines the map frame): its keyframes get new ids after the

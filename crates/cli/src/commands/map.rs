@@ -3,7 +3,8 @@
 //!
 //! - `map build <dataset> -o <map>`: SLAM over the dataset, its optimised keyframes (map-frame
 //!   poses, place embeddings, compact scans) and pose-graph edges saved as a new map (an
-//!   existing file is replaced atomically).
+//!   existing file is replaced atomically). `--poses gt|<csv>` takes the keyframe poses from
+//!   a reference trajectory instead (a surveyed map: its drift is not the map's).
 //! - `map localise <dataset> --map <map> -o <dir>`: localisation from the first scan with no
 //!   initial guess; writes `poses_map.csv` and `localisation.json`. When the dataset and the
 //!   map's first session both have `gt/world_poses.csv` (simulated traversals of one world),
@@ -49,6 +50,12 @@ enum MapCommand {
         /// The map file to write (replaced atomically if it exists).
         #[arg(short, long)]
         output: PathBuf,
+        /// Keyframe poses from a reference trajectory instead of the SLAM estimate (a
+        /// surveyed map): `gt` = the dataset's `gt/radar_odometry.csv` chained, or a CSV
+        /// with `radar_timestamp,x,y,yaw` rows in any one frame (`gt/world_poses.csv`,
+        /// `poses.csv`, an INS export); every keyframe's scan must be in it.
+        #[arg(long, value_name = "gt|FILE")]
+        poses: Option<String>,
     },
     /// Localise a dataset against a map: poses_map.csv and localisation.json.
     Localise {
@@ -82,9 +89,17 @@ enum MapCommand {
 /// Runs `radar-slam map`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     match args.command {
-        MapCommand::Build { input, output } => {
-            build(&input.dataset, &output, input.config.as_deref(), input.json)
-        }
+        MapCommand::Build {
+            input,
+            output,
+            poses,
+        } => build(
+            &input.dataset,
+            &output,
+            input.config.as_deref(),
+            poses.as_deref(),
+            input.json,
+        ),
         MapCommand::Localise { input, map, output } => localise(
             &input.dataset,
             &map,
@@ -118,16 +133,46 @@ fn scans(dataset: &Dataset) -> impl Iterator<Item = radar_map::Result<radar_io::
     (0..dataset.len()).map(move |i| dataset.read_scan(i).map_err(radar_map::MapError::from))
 }
 
-fn build(dataset: &Path, output: &Path, config: Option<&Path>, json: bool) -> anyhow::Result<()> {
+/// The reference trajectory of `map build --poses`: `gt` (the dataset's ground truth,
+/// chained) or a `radar_timestamp,x,y,yaw` CSV.
+fn surveyed_poses(dataset: &Dataset, poses: &str) -> anyhow::Result<Vec<(TimestampUs, Pose2)>> {
+    if poses == "gt" {
+        let gt = dataset.gt_trajectory();
+        anyhow::ensure!(
+            !gt.is_empty(),
+            "--poses gt: {} has no gt/radar_odometry.csv covering its scans",
+            dataset.root().display()
+        );
+        return Ok(gt.iter().map(|p| (p.radar_timestamp, p.pose)).collect());
+    }
+    let rows = radar_sim::read_world_poses(Path::new(poses))
+        .with_context(|| format!("--poses: reading {poses}"))?;
+    Ok(rows.iter().map(|p| (p.radar_timestamp, p.pose)).collect())
+}
+
+fn build(
+    dataset: &Path,
+    output: &Path,
+    config: Option<&Path>,
+    poses: Option<&str>,
+    json: bool,
+) -> anyhow::Result<()> {
     let config = read_config(config)?;
     let data = Dataset::open(dataset).with_context(|| format!("opening {}", dataset.display()))?;
+    // read before the run: a bad file fails in a second, not after the SLAM
+    let survey = poses.map(|p| surveyed_poses(&data, p)).transpose()?;
     let started = std::time::Instant::now();
     let name = dataset
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "session".into());
     let source = dataset.display().to_string();
-    let (session, result) = radar_map::map_session(scans(&data), &config.slam, &name, &source)?;
+    let (mut session, result) = radar_map::map_session(scans(&data), &config.slam, &name, &source)?;
+    if let (Some(survey), Some(p)) = (&survey, poses) {
+        session
+            .use_surveyed_poses(survey)
+            .with_context(|| format!("--poses {p}"))?;
+    }
     let mut map = Map::new(config.slam.place_recognition.clone());
     map.add_session(session, &Pose2::identity())?;
     map.save(output)?;
