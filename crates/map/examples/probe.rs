@@ -37,7 +37,7 @@ fn main() {
         );
         for (id, sim) in index.query(&d.embedding, 0, 8) {
             let kf = &map.keyframes[id];
-            let f = closer.frame(&kf.scan).unwrap();
+            let f = closer.frame(&map.scan(kf.id).unwrap()).unwrap();
             let kd = (kf.pose.translation.vector - truth.translation.vector).norm();
             match closer.register_frames(&f, &q, None) {
                 Ok(m) => {

@@ -52,7 +52,7 @@ fn main() {
     let grids: Vec<RingSectorDescriptor> = map
         .keyframes
         .iter()
-        .map(|k| RingSectorDescriptor::from_scan(&k.scan, &ring).unwrap())
+        .map(|k| RingSectorDescriptor::from_scan(&map.scan(k.id).unwrap(), &ring).unwrap())
         .collect();
     let mut embedding_hits = [0usize; MAX_N];
     let mut hits = [0usize; MAX_N];

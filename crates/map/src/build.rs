@@ -155,7 +155,7 @@ impl SessionRecorder {
                 timestamp: d.timestamp,
                 pose: *pose,
                 embedding: d.embedding,
-                scan: d.scan,
+                scan: d.scan.into(),
                 twist: d.twist,
             });
         }

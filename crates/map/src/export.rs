@@ -67,11 +67,12 @@ pub fn render_map(map: &Map, resolution_m: f64) -> Result<RgbImage> {
     };
     let mut grid: Option<CartesianGrid> = None;
     for k in &map.keyframes {
-        if !grid.as_ref().is_some_and(|g| g.fits(&k.scan)) {
-            grid = Some(CartesianGrid::for_scan(config, &k.scan)?);
+        let scan = map.scan(k.id)?;
+        if !grid.as_ref().is_some_and(|g| g.fits(&scan)) {
+            grid = Some(CartesianGrid::for_scan(config, &scan)?);
         }
         let g = grid.as_ref().expect("grid just built");
-        let img = g.convert(&k.scan);
+        let img = g.convert(&scan);
         for ((i, j), &v) in img.indexed_iter() {
             if v <= 0.2 {
                 continue;

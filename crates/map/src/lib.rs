@@ -41,4 +41,6 @@ pub use session::{
     backfill, localise_session, map_session, update_map, MapSlam, MapSlamResult, MapUpdate,
     UpdatedMap,
 };
-pub use store::{EdgeKind, Keyframe, Map, MapEdge, MapSummary, Session, SCHEMA_VERSION};
+pub use store::{
+    EdgeKind, Keyframe, KeyframeScan, Map, MapEdge, MapSummary, Session, SCHEMA_VERSION,
+};

@@ -406,12 +406,12 @@ impl Localiser {
             let f = self.frames.remove(i).expect("index just found");
             self.frames.push_back(f);
         } else {
-            let kf = &self.map.keyframes[id as usize];
+            let scan = self.map.scan(id)?;
             let f = self
                 .closer
-                .frame(&kf.scan)
+                .frame(&scan)
                 .map_err(|e| MapError::Invalid(format!("map keyframe {id}: {e}")))?;
-            let sweep = Sweep::of(&kf.scan, kf.twist);
+            let sweep = Sweep::of(&scan, self.map.keyframes[id as usize].twist);
             self.frames.push_back((id, (f, sweep)));
             if self.frames.len() > FRAMES_KEPT {
                 self.frames.pop_front();
@@ -473,7 +473,7 @@ impl Localiser {
             let g = match self.grids.entry(id as u32) {
                 std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
                 std::collections::hash_map::Entry::Vacant(e) => {
-                    e.insert(grid(&self.map.keyframes[id].scan, &self.ring)?)
+                    e.insert(grid(self.map.scan(id as u32)?.as_ref(), &self.ring)?)
                 }
             };
             let score = g.yaw_to(&query).map_or(f64::NEG_INFINITY, |(_, c)| c);

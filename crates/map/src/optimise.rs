@@ -211,7 +211,8 @@ mod tests {
                 power: vec![0],
                 bins: 1,
                 range_resolution: 0.0432,
-            },
+            }
+            .into(),
             twist: [0.0; 3],
         }
     }

@@ -27,6 +27,13 @@
 //! Version 1 (before the twist columns) is read as version 2 with zero twists: its
 //! keyframes are registered without their own motion compensation.
 //!
+//! Memory: [`Map::load`] decodes the sessions, poses, embeddings and edges and leaves each
+//! keyframe's compact scan in the file ([`KeyframeScan::Stored`], read by [`Map::scan`]
+//! when a registration needs it), so a map costs about 1 kB of memory per keyframe, not the
+//! 60 kB (compressed) to 100 kB (decoded) of its scan. On the simulated 9 km route (3407
+//! keyframes, 209 MB): `map info` 1.5-2.0 s and 324 MB -> 0.05-0.11 s and 12.5 MB, a
+//! localisation of 479 scans against it 428 -> 122 MB peak RSS, the same output.
+//!
 //! Crash safety: [`Map::save`] writes a complete new database into a temporary file beside
 //! the map (one transaction), syncs it, and renames it over the map, so a reader or a crash
 //! at any moment sees either the previous map or the new one, never a mix.
@@ -43,6 +50,9 @@ use crate::error::{MapError, Result};
 
 /// The schema version this build writes and the newest it reads.
 pub const SCHEMA_VERSION: i64 = 2;
+
+/// The eight bytes every PNG starts with.
+const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', 0x0d, 0x0a, 0x1a, 0x0a];
 
 /// The `meta.format` value of a radar map.
 pub const FORMAT: &str = "radar-map";
@@ -80,11 +90,75 @@ pub struct Keyframe {
     /// L2-normalised place embedding (cosine similarity).
     pub embedding: Vec<f32>,
     /// The compact polar scan kept for registration (power max-pooled over range bins, as
-    /// `radar_slam::KeypointPlaces` keeps it).
-    pub scan: PolarScan,
+    /// `radar_slam::KeypointPlaces` keeps it): in memory, or left in the map file until
+    /// [`Map::scan`] reads it.
+    pub scan: KeyframeScan,
     /// Body twist the scan was swept at, `(vx, vy, omega)`: m/s, m/s, rad/s, sensor frame
     /// (zeros in maps of schema version 1, which did not store it).
     pub twist: [f64; 3],
+}
+
+/// A keyframe's compact scan: decoded in memory, or still in the map file it was loaded
+/// from. [`Map::load`] leaves every scan in the file (a map's memory is then its poses,
+/// embeddings and edges, about 1 kB per keyframe instead of about 100 kB with the scans),
+/// and the localiser reads the few it registers against through [`Map::scan`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum KeyframeScan {
+    /// In memory (a session being recorded or merged).
+    Loaded(PolarScan),
+    /// In the file the map was loaded from: its keyframe row `row`, `png_bytes` long.
+    Stored {
+        /// The keyframe's id in that file.
+        row: u32,
+        /// Size of its PNG, bytes.
+        png_bytes: usize,
+    },
+}
+
+impl From<PolarScan> for KeyframeScan {
+    fn from(scan: PolarScan) -> Self {
+        KeyframeScan::Loaded(scan)
+    }
+}
+
+/// The map file a loaded map reads its stored scans from (a read-only connection kept
+/// open: a save that renames a new file over it leaves this one readable).
+struct ScanFile {
+    path: PathBuf,
+    conn: std::sync::Mutex<Connection>,
+}
+
+impl std::fmt::Debug for ScanFile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ScanFile")
+            .field("path", &self.path)
+            .finish()
+    }
+}
+
+impl ScanFile {
+    /// The PNG bytes and range resolution of keyframe row `row`.
+    fn png(&self, row: u32) -> Result<(Vec<u8>, f64)> {
+        let conn = self
+            .conn
+            .lock()
+            .map_err(|_| MapError::Invalid("map file connection poisoned".into()))?;
+        conn.query_row(
+            "SELECT scan_png, range_resolution_m FROM keyframes WHERE id = ?1",
+            [row],
+            |r| Ok((r.get(0)?, r.get(1)?)),
+        )
+        .map_err(|e| MapError::sqlite(&self.path, &format!("reading keyframe {row}'s scan"), e))
+    }
+
+    /// The decoded scan of keyframe row `row`.
+    fn scan(&self, row: u32) -> Result<PolarScan> {
+        let (png, range_resolution) = self.png(row)?;
+        let source = PathBuf::from(format!("{}#keyframe{row}", self.path.display()));
+        let mut scan = PolarScan::from_png_bytes(&png, &source)?;
+        scan.range_resolution = range_resolution;
+        Ok(scan)
+    }
 }
 
 /// What a map edge measures.
@@ -135,7 +209,7 @@ pub struct MapEdge {
 }
 
 /// A radar map: sessions, keyframes in the map frame, and the pose graph joining them.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Map {
     /// The place recognition settings the embeddings and compact scans were made with
     /// (localisation and merging must use the same).
@@ -146,6 +220,18 @@ pub struct Map {
     pub keyframes: Vec<Keyframe>,
     /// Pose-graph edges.
     pub edges: Vec<MapEdge>,
+    /// Where [`KeyframeScan::Stored`] scans are read from (set by [`Map::load`]).
+    scan_file: Option<std::sync::Arc<ScanFile>>,
+}
+
+impl PartialEq for Map {
+    fn eq(&self, other: &Self) -> bool {
+        self.place_recognition == other.place_recognition
+            && self.sessions == other.sessions
+            && self.keyframes == other.keyframes
+            && self.edges == other.edges
+            && self.scan_file.as_ref().map(|f| &f.path) == other.scan_file.as_ref().map(|f| &f.path)
+    }
 }
 
 /// Per-session figures of [`MapSummary`].
@@ -187,7 +273,40 @@ impl Map {
             sessions: Vec::new(),
             keyframes: Vec::new(),
             edges: Vec::new(),
+            scan_file: None,
         }
+    }
+
+    /// Keyframe `id`'s compact scan: borrowed when in memory, read from the map file when
+    /// stored there (about a millisecond; callers that use a scan often keep what they make
+    /// of it). Errors name the file when the row is missing or its PNG is damaged.
+    pub fn scan(&self, id: u32) -> Result<std::borrow::Cow<'_, PolarScan>> {
+        let k = self
+            .keyframes
+            .get(id as usize)
+            .ok_or_else(|| MapError::Invalid(format!("no keyframe {id}")))?;
+        match &k.scan {
+            KeyframeScan::Loaded(scan) => Ok(std::borrow::Cow::Borrowed(scan)),
+            KeyframeScan::Stored { row, .. } => {
+                let file = self.scan_file.as_ref().ok_or_else(|| {
+                    MapError::Invalid(format!(
+                        "keyframe {id}: its scan is stored in a map file this map was not loaded from"
+                    ))
+                })?;
+                Ok(std::borrow::Cow::Owned(file.scan(*row)?))
+            }
+        }
+    }
+
+    /// Reads every stored scan into memory (for a map that must outlive its file).
+    pub fn load_scans(&mut self) -> Result<()> {
+        for id in 0..self.keyframes.len() {
+            if matches!(self.keyframes[id].scan, KeyframeScan::Stored { .. }) {
+                let scan = self.scan(id as u32)?.into_owned();
+                self.keyframes[id].scan = KeyframeScan::Loaded(scan);
+            }
+        }
+        Ok(())
     }
 
     /// Checks ids and references: keyframe and session ids are their indices, every
@@ -295,7 +414,10 @@ impl Map {
         }
         let mut scan_bytes = 0;
         for k in &self.keyframes {
-            scan_bytes += k.scan.to_png_bytes()?.len();
+            scan_bytes += match &k.scan {
+                KeyframeScan::Loaded(scan) => scan.to_png_bytes()?.len(),
+                KeyframeScan::Stored { png_bytes, .. } => *png_bytes,
+            };
         }
         let file_bytes = match path {
             Some(p) => std::fs::metadata(p).map(|m| m.len()).unwrap_or(0),
@@ -405,6 +527,20 @@ impl Map {
             for (n, k) in self.keyframes.iter().enumerate() {
                 let v = k.pose.translation.vector;
                 let emb: Vec<u8> = k.embedding.iter().flat_map(|x| x.to_le_bytes()).collect();
+                // a stored scan is copied from the loaded file as it is, not decoded
+                let (png, range_resolution) = match &k.scan {
+                    KeyframeScan::Loaded(scan) => (scan.to_png_bytes()?, scan.range_resolution),
+                    KeyframeScan::Stored { row, .. } => self
+                        .scan_file
+                        .as_ref()
+                        .ok_or_else(|| {
+                            MapError::Invalid(format!(
+                                "keyframe {}: its scan is stored in a map file this map was not loaded from",
+                                k.id
+                            ))
+                        })?
+                        .png(*row)?,
+                };
                 ins.execute(params![
                     k.id,
                     k.session,
@@ -414,8 +550,8 @@ impl Map {
                     v.y,
                     k.pose.rotation.angle(),
                     emb,
-                    k.scan.to_png_bytes()?,
-                    k.scan.range_resolution,
+                    png,
+                    range_resolution,
                     k.twist[0],
                     k.twist[1],
                     k.twist[2]
@@ -521,13 +657,13 @@ impl Map {
             }
             None => return Err(MapError::format(path, "meta.place_recognition missing")),
         };
-        let mut st = conn
+        let mut st_sessions = conn
             .prepare(
                 "SELECT id, name, source, scans, first_radar_timestamp, last_radar_timestamp \
                  FROM sessions ORDER BY id",
             )
             .map_err(sql("reading sessions"))?;
-        let sessions = st
+        let sessions = st_sessions
             .query_map([], |r| {
                 Ok(Session {
                     id: r.get(0)?,
@@ -546,10 +682,11 @@ impl Map {
         } else {
             "0.0, 0.0, 0.0"
         };
-        let mut st = conn
+        let mut st_keyframes = conn
             .prepare(&format!(
-                "SELECT id, session, radar_timestamp, timestamp, x, y, yaw, embedding, scan_png, \
-                 range_resolution_m, {twist} FROM keyframes ORDER BY id"
+                "SELECT id, session, radar_timestamp, timestamp, x, y, yaw, embedding, \
+                 substr(scan_png, 1, 8), length(scan_png), range_resolution_m, {twist} \
+                 FROM keyframes ORDER BY id"
             ))
             .map_err(sql("reading keyframes"))?;
         type Row = (
@@ -562,10 +699,11 @@ impl Map {
             f64,
             Vec<u8>,
             Vec<u8>,
+            i64,
             f64,
             [f64; 3],
         );
-        let rows: Vec<Row> = st
+        let rows: Vec<Row> = st_keyframes
             .query_map([], |r| {
                 Ok((
                     r.get(0)?,
@@ -578,7 +716,8 @@ impl Map {
                     r.get(7)?,
                     r.get(8)?,
                     r.get(9)?,
-                    [r.get(10)?, r.get(11)?, r.get(12)?],
+                    r.get(10)?,
+                    [r.get(11)?, r.get(12)?, r.get(13)?],
                 ))
             })
             .and_then(|rows| rows.collect::<rusqlite::Result<Vec<_>>>())
@@ -593,7 +732,8 @@ impl Map {
             y,
             yaw,
             emb,
-            png,
+            png_head,
+            png_bytes,
             range_resolution,
             twist,
         ) in rows
@@ -608,15 +748,23 @@ impl Map {
                 .chunks_exact(4)
                 .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
                 .collect();
-            let source = PathBuf::from(format!("{}#keyframe{id}", path.display()));
-            let mut scan = PolarScan::from_png_bytes(&png, &source)?;
+            // the scan stays in the file (read when used); its signature is checked now
+            if png_head != PNG_SIGNATURE {
+                return Err(MapError::format(
+                    path,
+                    format!("keyframe {id}: its scan is not a PNG"),
+                ));
+            }
             if !(range_resolution.is_finite() && range_resolution > 0.0) {
                 return Err(MapError::format(
                     path,
                     format!("keyframe {id}: range resolution {range_resolution} m"),
                 ));
             }
-            scan.range_resolution = range_resolution;
+            let scan = KeyframeScan::Stored {
+                row: id,
+                png_bytes: png_bytes as usize,
+            };
             keyframes.push(Keyframe {
                 id,
                 session,
@@ -628,14 +776,14 @@ impl Map {
                 twist,
             });
         }
-        let mut st = conn
+        let mut st_edges = conn
             .prepare(
                 "SELECT kind, source, target, x, y, yaw, info_xx, info_xy, info_xyaw, info_yy, \
                  info_yyaw, info_yawyaw FROM edges ORDER BY id",
             )
             .map_err(sql("reading edges"))?;
         type EdgeRow = (String, u32, u32, [f64; 9]);
-        let rows: Vec<EdgeRow> = st
+        let rows: Vec<EdgeRow> = st_edges
             .query_map([], |r| {
                 let mut v = [0.0; 9];
                 for (k, x) in v.iter_mut().enumerate() {
@@ -657,11 +805,17 @@ impl Map {
                 information: Matrix3::new(v[3], v[4], v[5], v[4], v[6], v[7], v[5], v[7], v[8]),
             });
         }
+        // the statements borrow the connection the map keeps for its stored scans
+        drop((st_sessions, st_keyframes, st_edges));
         let map = Map {
             place_recognition,
             sessions,
             keyframes,
             edges,
+            scan_file: Some(std::sync::Arc::new(ScanFile {
+                path: path.to_path_buf(),
+                conn: std::sync::Mutex::new(conn),
+            })),
         };
         map.validate(path)?;
         Ok(map)

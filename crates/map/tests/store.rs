@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Matrix3;
 use radar_io::Pose2;
-use radar_map::{EdgeKind, Keyframe, Map, MapEdge, MapError, Session};
+use radar_map::{EdgeKind, Keyframe, KeyframeScan, Map, MapEdge, MapError, Session};
 use radar_sim::{SimConfig, Simulator};
 use radar_slam::{KeypointPlaces, PlaceRecognition, PlaceRecognitionConfig};
 
@@ -43,7 +43,7 @@ fn simulated_map(n: usize, name: &str) -> Map {
             timestamp: s.scan.mid_timestamp(),
             pose: p0.inverse() * s.pose,
             embedding: d.embedding,
-            scan: d.place.scan,
+            scan: d.place.scan.into(),
             twist: d.place.twist,
         });
     }
@@ -70,7 +70,11 @@ fn assert_same(a: &Map, b: &Map) {
             (y.id, y.session, y.radar_timestamp, y.timestamp)
         );
         assert_eq!(x.embedding, y.embedding);
-        assert!(x.scan == y.scan, "keyframe {}: the scans differ", x.id);
+        assert!(
+            a.scan(x.id).unwrap() == b.scan(y.id).unwrap(),
+            "keyframe {}: the scans differ",
+            x.id
+        );
         assert_eq!(x.pose, y.pose);
         assert_eq!(x.twist, y.twist);
     }
@@ -245,4 +249,68 @@ fn bad_files_give_errors_naming_them() {
     assert!(e.contains("bad.map") && e.contains("edge 0"), "{e}");
     assert!(!dir.path().join("bad.map").exists());
     let _ = Pose2::identity();
+}
+
+#[test]
+fn a_loaded_map_reads_its_scans_from_the_file_and_survives_being_saved_over_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("street.map");
+    let map = simulated_map(6, "street");
+    map.save(&path).unwrap();
+    let back = Map::load(&path).unwrap();
+    // nothing but the poses, embeddings and edges is decoded at load
+    assert!(back
+        .keyframes
+        .iter()
+        .all(|k| matches!(k.scan, KeyframeScan::Stored { .. })));
+    assert_eq!(
+        back.summary(None).unwrap().scan_bytes,
+        map.summary(None).unwrap().scan_bytes
+    );
+    // an update saved over the file it was loaded from (what --update-map does): the
+    // stored scans are copied across, and still readable from the replaced file
+    let mut updated = back.clone();
+    updated.keyframes[0].pose = Pose2::new(nalgebra::Vector2::new(1.0, 2.0), 0.0);
+    updated.save(&path).unwrap();
+    assert_same(&map, &back);
+    let again = Map::load(&path).unwrap();
+    let mut expected = map.clone();
+    expected.keyframes[0].pose = updated.keyframes[0].pose;
+    assert_same(&expected, &again);
+    // a map that must outlive its file reads every scan first
+    let mut owned = Map::load(&path).unwrap();
+    owned.load_scans().unwrap();
+    std::fs::remove_file(&path).unwrap();
+    let elsewhere = dir.path().join("copy.map");
+    owned.save(&elsewhere).unwrap();
+    assert_same(&expected, &Map::load(&elsewhere).unwrap());
+}
+
+#[test]
+fn a_damaged_scan_is_an_error_naming_the_file_and_keyframe() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("street.map");
+    simulated_map(4, "street").save(&path).unwrap();
+    let conn = rusqlite::Connection::open(&path).unwrap();
+    // a PNG signature with nothing valid after it: found when the scan is read
+    conn.execute(
+        "UPDATE keyframes SET scan_png = X'89504E470D0A1A0A00000000' WHERE id = 2",
+        [],
+    )
+    .unwrap();
+    drop(conn);
+    let map = Map::load(&path).unwrap();
+    assert!(map.scan(1).is_ok());
+    let e = map.scan(2).unwrap_err().to_string();
+    assert!(e.contains("street.map") && e.contains("keyframe2"), "{e}");
+    // not a PNG at all: found at load
+    let conn = rusqlite::Connection::open(&path).unwrap();
+    conn.execute(
+        "UPDATE keyframes SET scan_png = X'00010203' WHERE id = 3",
+        [],
+    )
+    .unwrap();
+    drop(conn);
+    let e = Map::load(&path).unwrap_err().to_string();
+    assert!(e.contains("street.map") && e.contains("keyframe 3"), "{e}");
 }
