@@ -44,7 +44,11 @@ fn main() {
     let mut places = KeypointPlaces::new(&map.place_recognition).unwrap();
     // the localiser's second stage: the embedding's nearest `rerank` keyframes re-ordered
     // by the ring-sector grid's best-shift correlation on the compact scans
-    let rerank = radar_map::LocalisationConfig::default().rerank_candidates;
+    // (`RECALL_RERANK=<n>` tries another pool size)
+    let rerank = std::env::var("RECALL_RERANK")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(radar_map::LocalisationConfig::default().rerank_candidates);
     let ring = RingSectorConfig {
         max_range_m: map.place_recognition.embedding_max_range_m,
         ..RingSectorConfig::default()
