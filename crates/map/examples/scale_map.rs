@@ -73,7 +73,9 @@ fn main() {
 /// A deterministic permutation of `0..len` for copy `seed` (Fisher-Yates on an LCG).
 fn permutation(len: usize, seed: u64) -> Vec<usize> {
     let mut p: Vec<usize> = (0..len).collect();
-    let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    let mut state = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
     for i in (1..len).rev() {
         state = state
             .wrapping_mul(6364136223846793005)

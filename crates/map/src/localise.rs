@@ -214,6 +214,12 @@ pub struct LocalisationStats {
     pub weak: usize,
     /// Registrations tried.
     pub registrations: usize,
+    /// Map keyframes skipped because their stored scan could not be read, decoded or
+    /// prepared for registration (a
+    /// damaged map file): each is a rejected candidate, not the end of the run.
+    pub unreadable_scans: usize,
+    /// The first such error, for the report.
+    pub unreadable_first: Option<String>,
     /// Time spent describing and registering, seconds.
     pub registration_s: f64,
 }
@@ -420,13 +426,27 @@ impl Localiser {
         Ok(self.frames.len() - 1)
     }
 
+    /// Counts a map keyframe whose stored scan could not be read.
+    fn unreadable(&mut self, e: MapError) {
+        self.stats.unreadable_scans += 1;
+        self.stats
+            .unreadable_first
+            .get_or_insert_with(|| e.to_string());
+    }
+
     /// Registers the prepared query against map keyframe `id`: `T_map_scan` when verified.
     fn register(
         &mut self,
         (query, query_sweep): &Prepared,
         id: u32,
     ) -> Result<Option<(MapClosure, Matrix3<f64>)>> {
-        let at = self.keyframe_frame(id)?;
+        let at = match self.keyframe_frame(id) {
+            Ok(at) => at,
+            Err(e) => {
+                self.unreadable(e);
+                return Ok(None);
+            }
+        };
         self.stats.registrations += 1;
         let (_, (frame, sweep)) = &self.frames[at];
         let sweeps = sweep.as_ref().zip(query_sweep.as_ref());
@@ -470,12 +490,21 @@ impl Localiser {
         }
         let mut scored = Vec::with_capacity(candidates.len());
         for (id, similarity) in candidates {
-            let g = match self.grids.entry(id as u32) {
-                std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
-                std::collections::hash_map::Entry::Vacant(e) => {
-                    e.insert(grid(self.map.scan(id as u32)?.as_ref(), &self.ring)?)
+            if !self.grids.contains_key(&(id as u32)) {
+                match self.map.scan(id as u32) {
+                    Ok(scan) => {
+                        let g = grid(scan.as_ref(), &self.ring)?;
+                        self.grids.insert(id as u32, g);
+                    }
+                    Err(e) => {
+                        // ranked last; its registration reports it
+                        self.unreadable(e);
+                        scored.push((f64::NEG_INFINITY, id, similarity));
+                        continue;
+                    }
                 }
-            };
+            }
+            let g = &self.grids[&(id as u32)];
             let score = g.yaw_to(&query).map_or(f64::NEG_INFINITY, |(_, c)| c);
             scored.push((score, id, similarity));
         }

@@ -51,9 +51,6 @@ use crate::error::{MapError, Result};
 /// The schema version this build writes and the newest it reads.
 pub const SCHEMA_VERSION: i64 = 2;
 
-/// The eight bytes every PNG starts with.
-const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', 0x0d, 0x0a, 0x1a, 0x0a];
-
 /// The `meta.format` value of a radar map.
 pub const FORMAT: &str = "radar-map";
 
@@ -106,7 +103,9 @@ pub struct Keyframe {
 pub enum KeyframeScan {
     /// In memory (a session being recorded or merged).
     Loaded(PolarScan),
-    /// In the file the map was loaded from: its keyframe row `row`, `png_bytes` long.
+    /// In the file the map was loaded from (the map's, so a keyframe moved to another map
+    /// keeps its scan only as [`KeyframeScan::Loaded`]): its keyframe row `row`,
+    /// `png_bytes` long.
     Stored {
         /// The keyframe's id in that file.
         row: u32,
@@ -137,23 +136,36 @@ impl std::fmt::Debug for ScanFile {
 }
 
 impl ScanFile {
-    /// The PNG bytes and range resolution of keyframe row `row`.
-    fn png(&self, row: u32) -> Result<(Vec<u8>, f64)> {
-        let conn = self
-            .conn
-            .lock()
-            .map_err(|_| MapError::Invalid("map file connection poisoned".into()))?;
-        conn.query_row(
-            "SELECT scan_png, range_resolution_m FROM keyframes WHERE id = ?1",
-            [row],
-            |r| Ok((r.get(0)?, r.get(1)?)),
-        )
-        .map_err(|e| MapError::sqlite(&self.path, &format!("reading keyframe {row}'s scan"), e))
+    /// The PNG bytes and range resolution of keyframe row `row`, which must still be the
+    /// keyframe of `radar_timestamp` (a file rewritten in place since the load is an error,
+    /// not another keyframe's scan).
+    fn png(&self, row: u32, radar_timestamp: TimestampUs) -> Result<(Vec<u8>, f64)> {
+        let conn = self.conn.lock().map_err(|_| {
+            MapError::Invalid(format!("{}: connection poisoned", self.path.display()))
+        })?;
+        let (png, range_resolution, ts): (Vec<u8>, f64, TimestampUs) = conn
+            .query_row(
+                "SELECT scan_png, range_resolution_m, radar_timestamp FROM keyframes WHERE id = ?1",
+                [row],
+                |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
+            )
+            .map_err(|e| {
+                MapError::sqlite(&self.path, &format!("reading keyframe {row}'s scan"), e)
+            })?;
+        if ts != radar_timestamp {
+            return Err(MapError::format(
+                &self.path,
+                format!(
+                    "keyframe {row} is scan {ts}, not {radar_timestamp}: the file changed since it was loaded"
+                ),
+            ));
+        }
+        Ok((png, range_resolution))
     }
 
-    /// The decoded scan of keyframe row `row`.
-    fn scan(&self, row: u32) -> Result<PolarScan> {
-        let (png, range_resolution) = self.png(row)?;
+    /// The decoded scan of keyframe row `row` (of `radar_timestamp`).
+    fn scan(&self, row: u32, radar_timestamp: TimestampUs) -> Result<PolarScan> {
+        let (png, range_resolution) = self.png(row, radar_timestamp)?;
         let source = PathBuf::from(format!("{}#keyframe{row}", self.path.display()));
         let mut scan = PolarScan::from_png_bytes(&png, &source)?;
         scan.range_resolution = range_resolution;
@@ -224,6 +236,9 @@ pub struct Map {
     scan_file: Option<std::sync::Arc<ScanFile>>,
 }
 
+/// Maps are equal when their contents are, a keyframe's scan compared as it is held (a
+/// loaded scan and the same scan still stored in a file differ), and when their stored
+/// scans come from the same file path.
 impl PartialEq for Map {
     fn eq(&self, other: &Self) -> bool {
         self.place_recognition == other.place_recognition
@@ -293,7 +308,7 @@ impl Map {
                         "keyframe {id}: its scan is stored in a map file this map was not loaded from"
                     ))
                 })?;
-                Ok(std::borrow::Cow::Owned(file.scan(*row)?))
+                Ok(std::borrow::Cow::Owned(file.scan(*row, k.radar_timestamp)?))
             }
         }
     }
@@ -539,7 +554,7 @@ impl Map {
                                 k.id
                             ))
                         })?
-                        .png(*row)?,
+                        .png(*row, k.radar_timestamp)?,
                 };
                 ins.execute(params![
                     k.id,
@@ -685,8 +700,7 @@ impl Map {
         let mut st_keyframes = conn
             .prepare(&format!(
                 "SELECT id, session, radar_timestamp, timestamp, x, y, yaw, embedding, \
-                 substr(scan_png, 1, 8), length(scan_png), range_resolution_m, {twist} \
-                 FROM keyframes ORDER BY id"
+                 length(scan_png), range_resolution_m, {twist} FROM keyframes ORDER BY id"
             ))
             .map_err(sql("reading keyframes"))?;
         type Row = (
@@ -697,7 +711,6 @@ impl Map {
             f64,
             f64,
             f64,
-            Vec<u8>,
             Vec<u8>,
             i64,
             f64,
@@ -716,8 +729,7 @@ impl Map {
                     r.get(7)?,
                     r.get(8)?,
                     r.get(9)?,
-                    r.get(10)?,
-                    [r.get(11)?, r.get(12)?, r.get(13)?],
+                    [r.get(10)?, r.get(11)?, r.get(12)?],
                 ))
             })
             .and_then(|rows| rows.collect::<rusqlite::Result<Vec<_>>>())
@@ -732,7 +744,6 @@ impl Map {
             y,
             yaw,
             emb,
-            png_head,
             png_bytes,
             range_resolution,
             twist,
@@ -748,13 +759,8 @@ impl Map {
                 .chunks_exact(4)
                 .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
                 .collect();
-            // the scan stays in the file (read when used); its signature is checked now
-            if png_head != PNG_SIGNATURE {
-                return Err(MapError::format(
-                    path,
-                    format!("keyframe {id}: its scan is not a PNG"),
-                ));
-            }
+            // the scan stays in the file, read and decoded when used (`length` reads no
+            // blob: a load touches no scan)
             if !(range_resolution.is_finite() && range_resolution > 0.0) {
                 return Err(MapError::format(
                     path,
@@ -807,6 +813,9 @@ impl Map {
         }
         // the statements borrow the connection the map keeps for its stored scans
         drop((st_sessions, st_keyframes, st_edges));
+        // a writer holding the file briefly (an in-place copy) is waited for, not an error
+        conn.busy_timeout(std::time::Duration::from_secs(5))
+            .map_err(sql("setting the busy timeout"))?;
         let map = Map {
             place_recognition,
             sessions,

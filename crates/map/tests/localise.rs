@@ -118,6 +118,42 @@ fn a_second_traversal_with_other_traffic_localises_from_its_first_scans() {
 }
 
 #[test]
+fn a_map_file_with_damaged_scans_still_localises_on_the_rest() {
+    let mapping = traversal(2025, 1, 20.0, false, 0.0);
+    let (map, t_world_map) = map_of(&mapping);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("street.map");
+    map.save(&path).unwrap();
+    // every third keyframe's scan damaged on disk (a PNG signature, then garbage)
+    let conn = rusqlite::Connection::open(&path).unwrap();
+    let damaged = conn
+        .execute(
+            "UPDATE keyframes SET scan_png = X'89504E470D0A1A0A0000000049' WHERE id % 3 = 1",
+            [],
+        )
+        .unwrap();
+    drop(conn);
+    assert!(damaged >= 4);
+    // the scans stay in the file until used: the load succeeds, the localiser skips them
+    let loaded = Map::load(&path).unwrap();
+    let day2 = traversal(2025, 2, 10.0, false, 15.0);
+    let (poses, stats, _) = radar_map::localise_session(
+        scans(&day2),
+        &SlamConfig::default(),
+        loaded,
+        &LocalisationConfig::default(),
+    )
+    .unwrap();
+    eprintln!("{stats:?}");
+    assert!(stats.unreadable_scans > 0, "{stats:?}");
+    let first = stats.unreadable_first.as_deref().unwrap();
+    assert!(first.contains("street.map"), "{first}");
+    let m = radar_map::evaluate(&poses, &world(&day2), &t_world_map, 5.0);
+    assert_eq!(m.false_fixes, 0);
+    assert!(m.localised_share >= 0.8, "{m:?}");
+}
+
+#[test]
 fn drives_off_the_map_never_localise() {
     let mapping = traversal(2024, 1, 12.0, false, 0.0);
     let (map, t_world_map) = map_of(&mapping);

@@ -303,14 +303,25 @@ fn a_damaged_scan_is_an_error_naming_the_file_and_keyframe() {
     assert!(map.scan(1).is_ok());
     let e = map.scan(2).unwrap_err().to_string();
     assert!(e.contains("street.map") && e.contains("keyframe2"), "{e}");
-    // not a PNG at all: found at load
+    // not a PNG at all, and a file rewritten in place since the load (keyframe 0's row now
+    // another scan): errors naming the file, not another keyframe's scan
     let conn = rusqlite::Connection::open(&path).unwrap();
     conn.execute(
         "UPDATE keyframes SET scan_png = X'00010203' WHERE id = 3",
         [],
     )
     .unwrap();
+    conn.execute(
+        "UPDATE keyframes SET radar_timestamp = radar_timestamp + 1 WHERE id = 0",
+        [],
+    )
+    .unwrap();
     drop(conn);
-    let e = Map::load(&path).unwrap_err().to_string();
-    assert!(e.contains("street.map") && e.contains("keyframe 3"), "{e}");
+    let e = map.scan(3).unwrap_err().to_string();
+    assert!(e.contains("street.map") && e.contains("keyframe3"), "{e}");
+    let e = map.scan(0).unwrap_err().to_string();
+    assert!(
+        e.contains("street.map") && e.contains("changed since it was loaded"),
+        "{e}"
+    );
 }

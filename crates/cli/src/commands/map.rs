@@ -51,9 +51,9 @@ enum MapCommand {
         #[arg(short, long)]
         output: PathBuf,
         /// Keyframe poses from a reference trajectory instead of the SLAM estimate (a
-        /// surveyed map): `gt` = the dataset's `gt/radar_odometry.csv` chained, or a CSV
-        /// with `radar_timestamp,x,y,yaw` rows in any one frame (`gt/world_poses.csv`,
-        /// `poses.csv`, an INS export); every keyframe's scan must be in it.
+        /// surveyed map): `gt` = the dataset's ground truth chained, or a CSV with the header
+        /// `radar_timestamp,x,y,yaw` and one row per scan in any one frame (as
+        /// `gt/world_poses.csv`, or an INS export); every keyframe's scan must be in it.
         #[arg(long, value_name = "gt|FILE")]
         poses: Option<String>,
     },
@@ -140,7 +140,7 @@ fn surveyed_poses(dataset: &Dataset, poses: &str) -> anyhow::Result<Vec<(Timesta
         let gt = dataset.gt_trajectory();
         anyhow::ensure!(
             !gt.is_empty(),
-            "--poses gt: {} has no gt/radar_odometry.csv covering its scans",
+            "--poses gt: {} has no ground truth covering its scans",
             dataset.root().display()
         );
         return Ok(gt.iter().map(|p| (p.radar_timestamp, p.pose)).collect());
@@ -277,6 +277,12 @@ fn localise(
             stats.weak,
             elapsed
         );
+        if let Some(first) = &stats.unreadable_first {
+            say!(
+                "warning: {} map keyframe scans could not be read and were skipped; the first: {first}",
+                stats.unreadable_scans
+            );
+        }
         if let Some(m) = metrics {
             say!(
                 "vs gt/world_poses.csv: position error median {:.3} m, p95 {:.3} m, max {:.3} m; yaw median {:.3} deg; {} false fixes (> 5 m)",
