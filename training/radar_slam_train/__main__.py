@@ -30,6 +30,8 @@ def main(argv=None) -> int:
         p.add_argument("--steps", type=int, default=300)
         p.add_argument("--batch", type=int, default=4)
         p.add_argument("--lr", type=float, default=1e-3)
+        p.add_argument("--clip-grad-norm", type=float, default=0.0,
+                       help="clip gradients to this global norm before Adam (0: off)")
         p.add_argument("--seed", type=int, default=0)
         p.add_argument("--max-gap", type=int, default=d["max_gap"], help="pairs (k-s, k) for s = 1..max-gap")
         p.add_argument("--checkpoint-every", type=int, default=25)
@@ -92,6 +94,7 @@ def main(argv=None) -> int:
             steps=args.steps,
             batch=args.batch,
             lr=args.lr,
+            clip_grad_norm=args.clip_grad_norm,
             seed=args.seed,
             max_gap=args.max_gap,
             alpha=args.alpha,
@@ -119,6 +122,7 @@ def main(argv=None) -> int:
             steps=args.steps,
             batch=args.batch,
             lr=args.lr,
+            clip_grad_norm=args.clip_grad_norm,
             seed=args.seed,
             max_gap=args.max_gap,
             checkpoint_every=args.checkpoint_every,

@@ -59,6 +59,10 @@ class KeypointTrainConfig:
     steps: int = 300
     batch: int = 4
     lr: float = 1e-3
+    # gradients scaled to at most this global norm before Adam (0: off); a pair matched at
+    # the wrong peak otherwise gives a step large enough to kill every ReLU of a small
+    # U-Net: its mask goes spatially constant (= raw power) and never recovers
+    clip_grad_norm: float = 0.0
     seed: int = 0
     alpha: float = 10.0  # loss |t - t_gt| + alpha |R R_gt^T - I|
     temperature: float = 0.01  # descriptor softmax (radar-keypoints RegistrationConfig default)

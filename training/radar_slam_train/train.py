@@ -39,6 +39,10 @@ class MaskTrainConfig:
     steps: int = 300
     batch: int = 4
     lr: float = 1e-3
+    # gradients scaled to at most this global norm before Adam (0: off); a pair matched at
+    # the wrong peak otherwise gives a step large enough to kill every ReLU of a small
+    # U-Net: its mask goes spatially constant (= raw power) and never recovers
+    clip_grad_norm: float = 0.0
     seed: int = 0
     yaw_weight: float = 1.0  # loss: dx^2 + dy^2 [m^2] + yaw_weight dyaw^2 [deg^2]
     prior_std_m: float = 0.5
@@ -219,6 +223,8 @@ def fit(task: Task, cfg, train_pairs, val_pairs, out: str, checkpoint: str | Non
     checkpoint = checkpoint or out + ".ckpt.npz"
     params = task.params
     opt = optax.adam(cfg.lr)
+    if cfg.clip_grad_norm > 0:
+        opt = optax.chain(optax.clip_by_global_norm(cfg.clip_grad_norm), opt)
     opt_state = opt.init(params)
     start = 0
     history = {"train": [], "val": [], "val_raw": None, "seconds": 0.0}
