@@ -18,7 +18,7 @@ def main(argv=None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     m = sub.add_parser("mask", help="train a mask network and export it to ONNX")
     k = sub.add_parser("keypoints", help="train a keypoint network (Under the Radar) and export it to ONNX")
-    for p, d in ((m, {"max_gap": 4, "res": 0.4, "width": 251}), (k, {"max_gap": 2, "res": 0.75, "width": 128})):
+    for p, d in ((m, {"max_gap": 4, "res": 0.4, "width": 251, "clip": 1.0}), (k, {"max_gap": 2, "res": 0.75, "width": 128, "clip": 0.0})):
         p.add_argument("--data", nargs="+", required=True, help="Oxford-layout dataset folders to train on")
         p.add_argument("--val", nargs="*", default=[], help="held-out datasets (default: the last 10%% of each --data)")
         p.add_argument("--out", required=True, help="ONNX file to write (checkpoints go to <out>.ckpt.npz)")
@@ -30,8 +30,8 @@ def main(argv=None) -> int:
         p.add_argument("--steps", type=int, default=300)
         p.add_argument("--batch", type=int, default=4)
         p.add_argument("--lr", type=float, default=1e-3)
-        p.add_argument("--clip-grad-norm", type=float, default=0.0,
-                       help="clip gradients to this global norm before Adam (0: off)")
+        p.add_argument("--clip-grad-norm", type=float, default=d["clip"],
+                       help="clip gradients to this global norm before Adam (0: off; masks: 1, keypoints: 0)")
         p.add_argument("--seed", type=int, default=0)
         p.add_argument("--max-gap", type=int, default=d["max_gap"], help="pairs (k-s, k) for s = 1..max-gap")
         p.add_argument("--checkpoint-every", type=int, default=25)

@@ -61,7 +61,8 @@ class KeypointTrainConfig:
     lr: float = 1e-3
     # gradients scaled to at most this global norm before Adam (0: off); a pair matched at
     # the wrong peak otherwise gives a step large enough to kill every ReLU of a small
-    # U-Net: its mask goes spatially constant (= raw power) and never recovers
+    # U-Net: its mask goes spatially constant (= raw power) and never recovers (keypoints:
+    # off by default, the shipped keypoint model was trained without it)
     clip_grad_norm: float = 0.0
     seed: int = 0
     alpha: float = 10.0  # loss |t - t_gt| + alpha |R R_gt^T - I|

@@ -42,7 +42,7 @@ class MaskTrainConfig:
     # gradients scaled to at most this global norm before Adam (0: off); a pair matched at
     # the wrong peak otherwise gives a step large enough to kill every ReLU of a small
     # U-Net: its mask goes spatially constant (= raw power) and never recovers
-    clip_grad_norm: float = 0.0
+    clip_grad_norm: float = 1.0
     seed: int = 0
     yaw_weight: float = 1.0  # loss: dx^2 + dy^2 [m^2] + yaw_weight dyaw^2 [deg^2]
     prior_std_m: float = 0.5
