@@ -229,14 +229,12 @@ impl SessionData {
             ))
         })?;
         let origin_inv = origin.inverse();
-        let mut missing = Vec::new();
-        let mut poses = Vec::with_capacity(self.keyframes.len());
-        for k in &self.keyframes {
-            match index.get(&k.radar_timestamp) {
-                Some(p) => poses.push(origin_inv * p),
-                None => missing.push(k.radar_timestamp),
-            }
-        }
+        let missing: Vec<TimestampUs> = self
+            .keyframes
+            .iter()
+            .map(|k| k.radar_timestamp)
+            .filter(|t| !index.contains_key(t))
+            .collect();
         if let Some(t) = missing.first() {
             return Err(MapError::Invalid(format!(
                 "the surveyed poses miss {} of {} keyframes (first: scan {t})",
@@ -244,6 +242,11 @@ impl SessionData {
                 self.keyframes.len()
             )));
         }
+        let poses: Vec<Pose2> = self
+            .keyframes
+            .iter()
+            .map(|k| origin_inv * index[&k.radar_timestamp])
+            .collect();
         for (k, p) in self.keyframes.iter_mut().zip(&poses) {
             k.pose = *p;
         }

@@ -215,8 +215,8 @@ pub struct LocalisationStats {
     /// Registrations tried.
     pub registrations: usize,
     /// Map keyframes skipped because their stored scan could not be read, decoded or
-    /// prepared for registration (a
-    /// damaged map file): each is a rejected candidate, not the end of the run.
+    /// prepared for registration (a damaged map file): each is a rejected candidate, not
+    /// the end of the run.
     pub unreadable_scans: usize,
     /// The first such error, for the report.
     pub unreadable_first: Option<String>,

@@ -302,15 +302,19 @@ impl Map {
             .ok_or_else(|| MapError::Invalid(format!("no keyframe {id}")))?;
         match &k.scan {
             KeyframeScan::Loaded(scan) => Ok(std::borrow::Cow::Borrowed(scan)),
-            KeyframeScan::Stored { row, .. } => {
-                let file = self.scan_file.as_ref().ok_or_else(|| {
-                    MapError::Invalid(format!(
-                        "keyframe {id}: its scan is stored in a map file this map was not loaded from"
-                    ))
-                })?;
-                Ok(std::borrow::Cow::Owned(file.scan(*row, k.radar_timestamp)?))
-            }
+            KeyframeScan::Stored { row, .. } => Ok(std::borrow::Cow::Owned(
+                self.scan_file(id)?.scan(*row, k.radar_timestamp)?,
+            )),
         }
+    }
+
+    /// The file keyframe `id`'s stored scan is in.
+    fn scan_file(&self, id: u32) -> Result<&ScanFile> {
+        self.scan_file.as_deref().ok_or_else(|| {
+            MapError::Invalid(format!(
+                "keyframe {id}: its scan is stored in a map file this map was not loaded from"
+            ))
+        })
     }
 
     /// Reads every stored scan into memory (for a map that must outlive its file).
@@ -545,16 +549,9 @@ impl Map {
                 // a stored scan is copied from the loaded file as it is, not decoded
                 let (png, range_resolution) = match &k.scan {
                     KeyframeScan::Loaded(scan) => (scan.to_png_bytes()?, scan.range_resolution),
-                    KeyframeScan::Stored { row, .. } => self
-                        .scan_file
-                        .as_ref()
-                        .ok_or_else(|| {
-                            MapError::Invalid(format!(
-                                "keyframe {}: its scan is stored in a map file this map was not loaded from",
-                                k.id
-                            ))
-                        })?
-                        .png(*row, k.radar_timestamp)?,
+                    KeyframeScan::Stored { row, .. } => {
+                        self.scan_file(k.id)?.png(*row, k.radar_timestamp)?
+                    }
                 };
                 ins.execute(params![
                     k.id,

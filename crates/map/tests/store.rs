@@ -60,6 +60,14 @@ fn simulated_map(n: usize, name: &str) -> Map {
     map
 }
 
+/// Runs `sql` on the map file at `path` (what another writer, or damage, does to it).
+fn edit(path: &Path, sql: &str) {
+    rusqlite::Connection::open(path)
+        .unwrap()
+        .execute_batch(sql)
+        .unwrap();
+}
+
 fn assert_same(a: &Map, b: &Map) {
     assert_eq!(a.sessions, b.sessions);
     assert_eq!(a.place_recognition, b.place_recognition);
@@ -230,13 +238,10 @@ fn bad_files_give_errors_naming_them() {
     // a newer schema is refused with both versions
     let newer = dir.path().join("newer.map");
     simulated_map(2, "x").save(&newer).unwrap();
-    let conn = rusqlite::Connection::open(&newer).unwrap();
-    conn.execute(
+    edit(
+        &newer,
         "UPDATE meta SET value = '99' WHERE key = 'schema_version'",
-        [],
-    )
-    .unwrap();
-    drop(conn);
+    );
     let e = Map::load(&newer).unwrap_err();
     assert!(matches!(e, MapError::Version { found: 99, .. }), "{e}");
     // a dangling edge is found on save, before anything is written
@@ -291,32 +296,22 @@ fn a_damaged_scan_is_an_error_naming_the_file_and_keyframe() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("street.map");
     simulated_map(4, "street").save(&path).unwrap();
-    let conn = rusqlite::Connection::open(&path).unwrap();
     // a PNG signature with nothing valid after it: found when the scan is read
-    conn.execute(
+    edit(
+        &path,
         "UPDATE keyframes SET scan_png = X'89504E470D0A1A0A00000000' WHERE id = 2",
-        [],
-    )
-    .unwrap();
-    drop(conn);
+    );
     let map = Map::load(&path).unwrap();
     assert!(map.scan(1).is_ok());
     let e = map.scan(2).unwrap_err().to_string();
     assert!(e.contains("street.map") && e.contains("keyframe2"), "{e}");
     // not a PNG at all, and a file rewritten in place since the load (keyframe 0's row now
     // another scan): errors naming the file, not another keyframe's scan
-    let conn = rusqlite::Connection::open(&path).unwrap();
-    conn.execute(
-        "UPDATE keyframes SET scan_png = X'00010203' WHERE id = 3",
-        [],
-    )
-    .unwrap();
-    conn.execute(
-        "UPDATE keyframes SET radar_timestamp = radar_timestamp + 1 WHERE id = 0",
-        [],
-    )
-    .unwrap();
-    drop(conn);
+    edit(
+        &path,
+        "UPDATE keyframes SET scan_png = X'00010203' WHERE id = 3;
+         UPDATE keyframes SET radar_timestamp = radar_timestamp + 1 WHERE id = 0;",
+    );
     let e = map.scan(3).unwrap_err().to_string();
     assert!(e.contains("street.map") && e.contains("keyframe3"), "{e}");
     let e = map.scan(0).unwrap_err().to_string();
