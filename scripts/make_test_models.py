@@ -12,6 +12,8 @@ exact outputs (x is the input `scan`, sigmoid(z) = 1 / (1 + exp(-z))):
                                            mask[:,1] = sigmoid(-2 x0 + 5 x1 - 1)
   mask_dynamic.onnx      scan [N,1,H,W] (H, W symbolic) -> mask = sigmoid(4 x - 2)
   mask_polar.onnx        representation=polar, scan [N,1,8,W] -> mask = sigmoid(4 x - 2)
+  mask_gate.onnx         as mask_single, with gates=classical, k_strongest=5: the odometry
+                         feeds it the power and multiplies the 5-strongest image by its mask
   keypoints.onnx         scan [N,1,W,W] -> locations = 2 x, scores = x - 0.5,
                                            descriptors[:,d] = (d + 1) x - 0.1 d  (d < D)
 
@@ -136,6 +138,7 @@ def main(argv):
     conv_sigmoid(out, "mask_dual.onnx", *dual, ["N", 2, w, w], mask_meta)
     conv_sigmoid(out, "mask_dynamic.onnx", *single, ["N", 1, "H", "W"], mask_meta)
     conv_sigmoid(out, "mask_polar.onnx", *single, ["N", 1, 8, w], metadata("mask", w, res, "polar"))
+    conv_sigmoid(out, "mask_gate.onnx", *single, ["N", 1, w, w], {**mask_meta, "gates": "classical", "k_strongest": "5"})
     keypoint_model(out, "keypoints.onnx", w, dd, kp_meta)
 
     conv_sigmoid(out, "wrong_kind.onnx", *single, ["N", 1, w, w], metadata("keypoints", w, res))

@@ -46,6 +46,13 @@ def main(argv=None) -> int:
     m.add_argument("--dual", action="store_true", help="dual input: the pair (earlier, later) together")
     m.add_argument("--supervision", choices=["pose", "labels"], default="pose",
                    help="pose: through the differentiable pose estimator (default); labels: BCE on the simulator's static labels")
+    m.add_argument("--input-gain", type=float, default=1.0, help="first-layer weight scale at initialisation (20: unit-scale activations on power / 255)")
+    m.add_argument("--stem", type=int, default=1, help="run the U-Net on the input max-pooled stem x stem (faster)")
+    m.add_argument("--gates", choices=["raw", "classical"], default="raw",
+                   help="what the mask (of the power) multiplies: the power, or the classical k-strongest mask's image")
+    m.add_argument("--k-strongest", type=int, default=40, help="k of the classical mask (--gates classical)")
+    m.add_argument("--peak-window", type=int, default=0, help="the classical mask's peak_window_bins (--gates classical)")
+    m.add_argument("--min-range", type=float, default=6.0, help="returns nearer than this (m) are zeroed, as the odometry does")
     m.add_argument("--cache-dir", default="", help="keep converted images here as float16 .npy (faster epochs)")
     r = sub.add_parser("reference", help="write a mask or keypoint model's reference output on real scans (for the Rust load test)")
     r.add_argument("model", help="the .onnx mask or keypoint model")
@@ -130,6 +137,12 @@ def main(argv=None) -> int:
             val_pairs=args.val_pairs,
             cache_dir=args.cache_dir,
             trained_on=args.trained_on,
+            gates=args.gates,
+            stem=args.stem,
+            input_gain=args.input_gain,
+            k_strongest=args.k_strongest,
+            peak_window_bins=args.peak_window,
+            min_range_m=args.min_range,
         )
         try:
             train_mask(cfg, args.out, args.checkpoint, resume=not args.no_resume)

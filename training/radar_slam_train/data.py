@@ -215,6 +215,35 @@ class Pair:
     pose: tuple  # (x, y, yaw)
 
 
+def k_strongest(power: np.ndarray, k: int, peak_window_bins: int = 0) -> np.ndarray:
+    """radar-odom's classical mask (`k_strongest = k`, no CFAR, `min_power = 0`): per azimuth
+    the k strongest bins with power > 0, ties at the threshold keeping the nearer bins; with
+    `peak_window_bins = w > 0`, of those only each return's peak (a kept bin stays when no
+    kept bin within w bins before it is as strong and none within w bins after it is
+    stronger, `keep_peaks` in radar-odom). uint8 [rows, bins] -> float32 `power / 255` of the
+    kept bins, 0 elsewhere."""
+    p = np.asarray(power)
+    out = np.zeros(p.shape, np.float32)
+    if k <= 0:
+        return p.astype(np.float32) / np.float32(255.0)
+    # a stable sort of -power puts equal powers in range order: the first k are the kept ones
+    order = np.argsort(-p.astype(np.int16), axis=1, kind="stable")[:, :k]
+    vals = np.take_along_axis(p, order, axis=1)
+    rows = np.repeat(np.arange(p.shape[0])[:, None], order.shape[1], axis=1)
+    keep = vals > 0
+    out[rows[keep], order[keep]] = vals[keep].astype(np.float32) / np.float32(255.0)
+    if peak_window_bins > 0:
+        for r in range(p.shape[0]):
+            bins = np.flatnonzero(out[r])
+            v = p[r, bins]
+            for i, (b, x) in enumerate(zip(bins, v)):
+                lo = np.searchsorted(bins, b - peak_window_bins)
+                hi = np.searchsorted(bins, b + peak_window_bins, side="right")
+                if (v[lo:i] >= x).any() or (v[i + 1 : hi] > x).any():
+                    out[r, b] = 0.0
+    return out
+
+
 def compose(a: Sequence[float], b: Sequence[float]) -> tuple:
     """SE(2) a * b for (x, y, yaw) poses."""
     ca, sa = math.cos(a[2]), math.sin(a[2])
@@ -294,16 +323,23 @@ class ScanCache:
         capacity: int = 64,
         min_range_m: float = 2.0,
         disk_dir: str | None = None,
+        k_strongest: int = 0,
+        peak_window_bins: int = 0,
     ):
         """`disk_dir`: optionally also keep every converted image as a float16 .npy there
         (decoding a 3768-bin PNG costs ~60 ms, reading the .npy well under 1 ms); memory
-        stays bounded by `capacity` either way."""
+        stays bounded by `capacity` either way. `k_strongest` > 0: :meth:`batch` also gives
+        each scan's classical mask image (:func:`k_strongest` over the bins the grid reaches,
+        as radar-odom masks before converting), the image a `gates = classical` model's
+        mask multiplies."""
         self.datasets = list(datasets)
         self.disk_dir = disk_dir
         self.resolution = resolution
         self.width = width
         self.capacity = capacity
         self.min_range_m = min_range_m
+        self.k_strongest = k_strongest
+        self.peak_window_bins = peak_window_bins
         self._grid: OdometryGrid | None = None
         self._cache: OrderedDict = OrderedDict()
 
@@ -312,8 +348,10 @@ class ScanCache:
             self._grid = OdometryGrid(scan, self.resolution, self.width, self.min_range_m)
         return self._grid
 
-    def image(self, d: int, k: int, labels: bool = False) -> np.ndarray:
-        key = (d, k, labels)
+    def image(self, d: int, k: int, labels: bool = False, classical: bool = False) -> np.ndarray:
+        """The scan's power image (`labels`: its static label fractions; `classical`: the
+        k-strongest mask's image)."""
+        key = (d, k, labels, classical)
         if key in self._cache:
             self._cache.move_to_end(key)
             return self._cache[key]
@@ -321,7 +359,8 @@ class ScanCache:
         disk = None
         if self.disk_dir:
             tag = f"{os.path.basename(os.path.normpath(ds.root))}-{zlib.crc32(os.path.abspath(ds.root).encode()):08x}"
-            name = f"{ds.timestamps[k]}{'_labels' if labels else ''}_{self.resolution}_{self.width}.npy"
+            what = "_labels" if labels else (f"_k{self.k_strongest}w{self.peak_window_bins}" if classical else "")
+            name = f"{ds.timestamps[k]}{what}_{self.resolution}_{self.width}_{self.min_range_m}.npy"
             disk = os.path.join(self.disk_dir, tag, name)
             if os.path.isfile(disk):
                 img = np.load(disk).astype(np.float32)
@@ -336,6 +375,8 @@ class ScanCache:
             if lab.shape != scan.power.shape:
                 raise DataError(f"{ds.label_path(k)}: labels {lab.shape} do not match the scan {scan.power.shape}")
             img = grid.convert((lab == 1).astype(np.float32))
+        elif classical:
+            img = grid.convert(k_strongest(scan.power[:, : grid.used_bins], self.k_strongest, self.peak_window_bins))
         else:
             img = grid.convert(scan.power.astype(np.float32) / np.float32(255.0))
         if disk:
@@ -356,6 +397,9 @@ class ScanCache:
         label fractions of both instead of nothing."""
         e = np.stack([self.image(p.dataset, p.earlier) for p in pairs])
         l_ = np.stack([self.image(p.dataset, p.later) for p in pairs])
+        if self.k_strongest > 0:  # [B, 2, W, W]: (power, classical mask image)
+            e = np.stack([e, np.stack([self.image(p.dataset, p.earlier, classical=True) for p in pairs])], axis=1)
+            l_ = np.stack([l_, np.stack([self.image(p.dataset, p.later, classical=True) for p in pairs])], axis=1)
         poses = np.array([p.pose for p in pairs], np.float32)
         if labels:
             le = np.stack([self.image(p.dataset, p.earlier, True) for p in pairs])

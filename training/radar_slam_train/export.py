@@ -20,11 +20,12 @@ OPSET = 17
 IR_VERSION = 9
 
 
-def _unet_nodes(params, in_channels: int, channels, width: int):
+def _unet_nodes(params, in_channels: int, channels, width: int, stem: int = 1):
     """The U-Net's nodes and initialisers from input `scan` to the cropped pre-activation
-    head output `z_crop` [N, C_out, W, W] (shared by the mask and keypoint models)."""
+    head output `z_crop` [N, C_out, W, W] (shared by the mask and keypoint models); `stem`
+    as :func:`.unet.logits`."""
     levels = len(channels)
-    p = unet.padded_size(width, levels)
+    p = unet.padded_size(width, levels, stem)
     nodes, inits = [], []
 
     def const(name, arr):
@@ -55,6 +56,9 @@ def _unet_nodes(params, in_channels: int, channels, width: int):
         return out
 
     x = "x_pad"
+    if stem > 1:
+        nodes.append(helper.make_node("MaxPool", [x], ["x_stem"], kernel_shape=[stem, stem], strides=[stem, stem]))
+        x = "x_stem"
     skips = []
     for lvl in range(levels):
         if lvl > 0:
@@ -79,6 +83,19 @@ def _unet_nodes(params, in_channels: int, channels, width: int):
         x = conv(f"cat{lvl}", f"dec{lvl}a")
         x = conv(x, f"dec{lvl}b")
     z = conv(x, "head", relu=False)
+    if stem > 1:
+        const("stem_scales", np.array([1.0, 1.0, float(stem), float(stem)], np.float32))
+        nodes.append(
+            helper.make_node(
+                "Resize",
+                [z, "", "stem_scales"],
+                ["z_full"],
+                mode="nearest",
+                coordinate_transformation_mode="asymmetric",
+                nearest_mode="floor",
+            )
+        )
+        z = "z_full"
     const("starts", np.array([0, 0], np.int64))
     const("ends", np.array([width, width], np.int64))
     const("axes", np.array([2, 3], np.int64))
@@ -97,8 +114,8 @@ def _model(nodes, inits, name, inputs, outputs, metadata: dict) -> onnx.ModelPro
     return model
 
 
-def mask_model(params, in_channels: int, channels, width: int, metadata: dict) -> onnx.ModelProto:
-    nodes, inits = _unet_nodes(params, in_channels, channels, width)
+def mask_model(params, in_channels: int, channels, width: int, metadata: dict, stem: int = 1) -> onnx.ModelProto:
+    nodes, inits = _unet_nodes(params, in_channels, channels, width, stem)
     nodes.append(helper.make_node("Sigmoid", ["z_crop"], ["mask"]))
     shape = ["N", in_channels, width, width]
     return _model(

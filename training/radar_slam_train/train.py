@@ -31,9 +31,17 @@ class MaskTrainConfig:
     val_pairs: int = 16
     resolution_m: float = 0.4
     width_px: int = 251  # the dense odometry's grid: 2 round(50 / 0.4) + 1
-    min_range_m: float = 2.0
+    min_range_m: float = 6.0  # the dense odometry's default (`DenseOdometryConfig::min_range_m`)
+    # what the mask multiplies: "raw" power, or "classical" (the k-strongest mask's image, the
+    # odometry's default front end: the network still sees the power, and only removes
+    # returns the hand-made mask kept)
+    gates: str = "raw"
+    k_strongest: int = 40  # with gates = classical (radar-odom's default k)
+    peak_window_bins: int = 0  # with gates = classical: each return's peak only (radar-odom's option)
     dual: bool = False
     channels: tuple = (8, 16, 32)
+    input_gain: float = 1.0  # first-layer weight scale at initialisation (unet.init_params)
+    stem: int = 1  # > 1: the U-Net runs on the input max-pooled stem x stem (1/stem^2 the cost)
     supervision: str = "pose"  # pose | labels
     max_gap: int = 4  # pairs (k - s, k), s = 1..max_gap (the odometry's keyframe spacing)
     steps: int = 300
@@ -109,14 +117,20 @@ def priors_for(poses: np.ndarray, cfg: MaskTrainConfig, seed_key) -> np.ndarray:
 
 def masked_pair(params, e, l_, cfg: MaskTrainConfig):
     """Applies the mask as the Rust odometry does: single input masks each image alone,
-    dual input masks the pair (earlier, later) together. Returns (masked e, masked l, logits)."""
+    dual input masks the pair (earlier, later) together; with gates = classical, e and l are
+    [B, 2, W, W] (power, classical image): the mask of the power multiplies the classical
+    image. Returns (masked e, masked l, logits)."""
     levels = len(cfg.channels)
     n = e.shape[0]
+    if cfg.gates == "classical":
+        z = unet.logits(params, jnp.concatenate([e[:, 0], l_[:, 0]])[:, None], levels, cfg.stem)
+        m = jax.nn.sigmoid(z[:, 0])
+        return e[:, 1] * m[:n], l_[:, 1] * m[n:], jnp.concatenate([z[:n], z[n:]], axis=1)
     if cfg.dual:
-        z = unet.logits(params, jnp.stack([e, l_], axis=1), levels)
+        z = unet.logits(params, jnp.stack([e, l_], axis=1), levels, cfg.stem)
         m = jax.nn.sigmoid(z)
         return e * m[:, 0], l_ * m[:, 1], z
-    z = unet.logits(params, jnp.concatenate([e, l_])[:, None], levels)
+    z = unet.logits(params, jnp.concatenate([e, l_])[:, None], levels, cfg.stem)
     m = jax.nn.sigmoid(z[:, 0])
     return e * m[:n], l_ * m[n:], jnp.concatenate([z[:n], z[n:]], axis=1)
 
@@ -297,7 +311,12 @@ def train_mask(cfg: MaskTrainConfig, out: str, checkpoint: str | None = None, re
     labels = cfg.supervision == "labels"
     if cfg.supervision not in ("pose", "labels"):
         raise ValueError(f"supervision {cfg.supervision!r}: expected pose or labels")
-    cache = ScanCache(datasets, cfg.resolution_m, cfg.width_px, capacity=max(64, 4 * cfg.batch), min_range_m=cfg.min_range_m, disk_dir=cfg.cache_dir or None)
+    if cfg.gates not in ("raw", "classical"):
+        raise ValueError(f"gates {cfg.gates!r}: expected raw or classical")
+    if cfg.gates == "classical" and (cfg.k_strongest <= 0 or cfg.dual or cfg.supervision != "pose"):
+        raise ValueError("gates = classical needs k_strongest > 0, a single-input mask and pose supervision")
+    k = cfg.k_strongest if cfg.gates == "classical" else 0
+    cache = ScanCache(datasets, cfg.resolution_m, cfg.width_px, capacity=max(64, 4 * cfg.batch), min_range_m=cfg.min_range_m, disk_dir=cfg.cache_dir or None, k_strongest=k, peak_window_bins=cfg.peak_window_bins if k else 0)
     c_in = 2 if cfg.dual else 1
     pose_obj, label_obj = make_loss(cfg)
     est = estimator(cfg)
@@ -314,6 +333,8 @@ def train_mask(cfg: MaskTrainConfig, out: str, checkpoint: str | None = None, re
         return e, l_, poses, priors_for(poses, cfg, [cfg.seed, 10**9 + i])
 
     def raw_pose(e, l_, poses, priors):
+        if k > 0:  # the classical image without the learned gate
+            e, l_ = e[:, 1], l_[:, 1]
         return pose_loss(estimate_poses(e, l_, priors, est), poses, cfg.yaw_weight)
 
     def export_fn(params, history, final_val):
@@ -327,22 +348,26 @@ def train_mask(cfg: MaskTrainConfig, out: str, checkpoint: str | None = None, re
             "seed": str(cfg.seed),
             "supervision": cfg.supervision,
             "inputs": "dual" if cfg.dual else "single",
+            "gates": cfg.gates,
+            **({"k_strongest": str(cfg.k_strongest), "peak_window_bins": str(cfg.peak_window_bins)} if cfg.gates == "classical" else {}),
+            "min_range_m": repr(float(cfg.min_range_m)),
             "channels": ",".join(str(c) for c in cfg.channels),
+            "stem": str(cfg.stem),
             "training_steps": str(cfg.steps),
             "val_loss": "" if final_val is None else f"{final_val:.6g}",
             "val_loss_raw": "" if history["val_raw"] is None else f"{history['val_raw']:.6g}",
         }
-        return export.mask_model(params, c_in, cfg.channels, cfg.width_px, meta)
+        return export.mask_model(params, c_in, cfg.channels, cfg.width_px, meta, cfg.stem)
 
     task = Task(
         describe=f"a {'dual' if cfg.dual else 'single'}-input mask ({cfg.supervision} supervision, channels {list(cfg.channels)})",
-        params=unet.init_params(jax.random.PRNGKey(cfg.seed), c_in, cfg.channels),
+        params=unet.init_params(jax.random.PRNGKey(cfg.seed), c_in, cfg.channels, input_gain=cfg.input_gain),
         objective=label_obj if labels else pose_obj,
         batch=batch,
         val_batch=val_batch,
         val_loss=pose_obj,
         export=export_fn,
         baseline=raw_pose,
-        baseline_name="raw power (no mask)",
+        baseline_name="raw power (no mask)" if k == 0 else f"classical mask alone (k = {k})",
     )
     return fit(task, cfg, train_pairs, val_pairs, out, checkpoint, resume)

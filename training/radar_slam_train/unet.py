@@ -3,7 +3,9 @@
 Layout NCHW, weights OIHW, exactly the ops the ONNX export writes (:mod:`.export`):
 input zero-padded on the bottom/right to a multiple of 2^(levels-1), per level two 3x3
 convolutions + ReLU, 2x2 max-pooling down, nearest 2x upsampling up, skip concatenation,
-a 1x1 head and a sigmoid, then cropped back to the input size.
+a 1x1 head and a sigmoid, then cropped back to the input size. With `stem = s > 1` the input
+is first max-pooled s x s and the head's output repeated s x s (nearest) before the crop: the
+network runs at 1/s of the resolution (about 1/s^2 of the cost) and still maps W x W to W x W.
 
 `channels=(8, 16, 32)` is the small CPU variant; the thesis' network is
 `(8, 16, 32, 64, 128, 256)`.
@@ -33,9 +35,13 @@ def conv_specs(in_channels: int, channels, out_channels: int):
     return specs
 
 
-def init_params(key, in_channels: int, channels, out_channels: int | None = None, head_bias: float = 0.0):
+def init_params(key, in_channels: int, channels, out_channels: int | None = None, head_bias: float = 0.0, input_gain: float = 1.0):
     """He-initialised weights; the head bias starts at `head_bias` so the initial mask is
-    0.5 everywhere: the normalised correlation is scale-free, so training starts from the raw power's pose."""
+    0.5 everywhere: the normalised correlation is scale-free, so training starts from the raw power's pose.
+    `input_gain` scales the first convolution's weights: power / 255 is small (mean ~0.03), so
+    with gain 1 the last decoder's activations are ~0.005 and the mask's logits move ~1e-4 a
+    step: a run can sit at a constant mask for hundreds of steps (gain 20 gives unit-scale
+    activations)."""
     out_channels = in_channels if out_channels is None else out_channels
     params = {}
     for name, ci, co, k in conv_specs(in_channels, channels, out_channels):
@@ -46,6 +52,8 @@ def init_params(key, in_channels: int, channels, out_channels: int | None = None
         if name == "head":
             w = w * 0.1
             b = b + head_bias
+        if name == "enc0a":
+            w = w * input_gain
         params[name] = {"w": w, "b": b}
     return params
 
@@ -60,16 +68,18 @@ def _conv(x, p, relu=True):
     return jax.nn.relu(y) if relu else y
 
 
-def padded_size(width: int, levels: int) -> int:
-    m = 2 ** (levels - 1)
+def padded_size(width: int, levels: int, stem: int = 1) -> int:
+    m = 2 ** (levels - 1) * stem
     return -(-width // m) * m
 
 
-def logits(params, x, levels: int):
+def logits(params, x, levels: int, stem: int = 1):
     """x: [N, C, H, W] -> pre-sigmoid mask [N, C_out, H, W]."""
     n, c, h, w = x.shape
-    ph, pw = padded_size(h, levels), padded_size(w, levels)
+    ph, pw = padded_size(h, levels, stem), padded_size(w, levels, stem)
     x = jnp.pad(x, ((0, 0), (0, 0), (0, ph - h), (0, pw - w)))
+    if stem > 1:
+        x = jax.lax.reduce_window(x, -jnp.inf, jax.lax.max, (1, 1, stem, stem), (1, 1, stem, stem), "VALID")
     skips = []
     for lvl in range(levels):
         if lvl > 0:
@@ -83,12 +93,14 @@ def logits(params, x, levels: int):
         x = _conv(x, params[f"dec{lvl}a"])
         x = _conv(x, params[f"dec{lvl}b"])
     z = _conv(x, params["head"], relu=False)
+    if stem > 1:
+        z = jnp.repeat(jnp.repeat(z, stem, axis=2), stem, axis=3)
     return z[:, :, :h, :w]
 
 
-def mask(params, x, levels: int):
+def mask(params, x, levels: int, stem: int = 1):
     """x: [N, C, H, W] power in [0, 1] -> mask [N, C, H, W] in [0, 1]."""
-    return jax.nn.sigmoid(logits(params, x, levels))
+    return jax.nn.sigmoid(logits(params, x, levels, stem))
 
 
 def count(params) -> int:

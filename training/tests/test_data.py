@@ -15,6 +15,7 @@ from radar_slam_train.data import (
     ScanCache,
     cartesian_sdk,
     compose,
+    k_strongest,
     read_polar_png,
 )
 
@@ -86,6 +87,29 @@ def test_pairs_chain_the_ground_truth(tiny):
         assert np.allclose(p.pose, pose, atol=1e-12)
     # the vehicle drives forward (x > 0), about 2.4 m in the first 0.25 s step
     assert 2.0 < one[(0, 1)][0] < 3.0
+
+
+def test_k_strongest_keeps_k_per_azimuth_nearest_first_on_ties(tiny):
+    # radar-odom's rule (crates/radar-odom/src/mask.rs): power > 0 only, ties keep the nearer bins
+    row = np.array([[5, 7, 7, 7, 3, 0, 7], [0, 0, 2, 0, 0, 0, 0]], np.uint8)
+    kept = k_strongest(row, 2) * 255
+    assert np.allclose(kept[0], [0, 7, 7, 0, 0, 0, 0])
+    assert np.allclose(kept[1], [0, 0, 2, 0, 0, 0, 0])  # fewer than k above 0: all of them
+    scan = read_polar_png(Dataset(tiny).scan_path(0))
+    m = k_strongest(scan.power, 40)
+    n = (m > 0).sum(axis=1)
+    assert (n == 40).all()
+    # every kept bin is at least as strong as every dropped one in its azimuth
+    p = scan.power.astype(int)
+    assert (np.where(m > 0, p, 999).min(axis=1) >= np.where(m > 0, -1, p).max(axis=1)).all()
+    assert np.allclose(m[m > 0], p[m > 0] / 255.0)
+    # peaks (radar-odom keep_peaks): an earlier kept bin as strong, or a later one stronger,
+    # within the window drops a bin
+    row = np.zeros((1, 60), np.uint8)
+    for b, v in [(10, 100), (12, 120), (15, 120), (40, 90), (45, 80), (52, 85)]:
+        row[0, b] = v
+    peaks = k_strongest(row, 10, peak_window_bins=5)[0]
+    assert list(np.flatnonzero(peaks)) == [12, 40, 52]
 
 
 def test_cache_is_bounded(tiny):

@@ -46,7 +46,7 @@ def test_shipped_models_match_their_reference(tiny):
         x = model_input(path, [os.path.join(tiny, "radar", s) for s in ref["scans"]])
         s = ref["stride"]
         want = np.array(ref["samples"], np.float32)
-        ours = np.asarray(unet.mask(params_from_onnx(model), x, len(channels)))[0, :, ::s, ::s]
+        ours = np.asarray(unet.mask(params_from_onnx(model), x, len(channels), int(meta.get("stem", "1"))))[0, :, ::s, ::s]
         ort = run_onnx(path, x)[0, :, ::s, ::s]
         # JAX and ONNX Runtime on the same input, on this machine: the 1e-5
         assert np.abs(ours - ort).max() <= 1e-5, ref_path

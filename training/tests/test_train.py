@@ -24,12 +24,13 @@ def cfg_for(data, **kw):
     return MaskTrainConfig(data=[data], **{**SMALL, **kw})
 
 
-@pytest.mark.parametrize("dual", [False, True])
-def test_pose_supervision_lowers_the_loss(tiny, dual):
-    cfg = cfg_for(tiny, dual=dual, lr=1e-2)
+@pytest.mark.parametrize("dual,gates", [(False, "raw"), (True, "raw"), (False, "classical")])
+def test_pose_supervision_lowers_the_loss(tiny, dual, gates):
+    cfg = cfg_for(tiny, dual=dual, lr=1e-2, gates=gates)
     d = Dataset(tiny)
     pairs = d.pairs(2)[:4]
-    e, l_, poses = ScanCache([d], cfg.resolution_m, cfg.width_px).batch(pairs)
+    k = cfg.k_strongest if gates == "classical" else 0
+    e, l_, poses = ScanCache([d], cfg.resolution_m, cfg.width_px, k_strongest=k).batch(pairs)
     priors = priors_for(poses, cfg, [0, 0])
     objective, _ = make_loss(cfg)
     params = unet.init_params(jax.random.PRNGKey(0), 2 if dual else 1, cfg.channels)
@@ -68,19 +69,19 @@ def test_label_supervision_lowers_the_loss(sim_labels):
     assert losses[-1] < 0.7 * losses[0], losses
 
 
-@pytest.mark.parametrize("c_in,channels,width", [(1, (4, 8, 16), 63), (2, (4, 8), 251)])
-def test_export_matches_jax(c_in, channels, width):
+@pytest.mark.parametrize("c_in,channels,width,stem", [(1, (4, 8, 16), 63, 1), (2, (4, 8), 251, 1), (1, (4, 8, 16), 251, 2)])
+def test_export_matches_jax(c_in, channels, width, stem):
     params = unet.init_params(jax.random.PRNGKey(3), c_in, channels, head_bias=0.0)
     # make the weights non-trivial: a few random perturbations of every layer
     key = jax.random.PRNGKey(4)
     for name in params:
         key, sub = jax.random.split(key)
         params[name]["b"] = params[name]["b"] + 0.1 * jax.random.normal(sub, params[name]["b"].shape)
-    params["head"]["w"] = params["head"]["w"] * 30.0
+    params["head"]["w"] = params["head"]["w"] * (30.0 if stem == 1 else 200.0)
     x = np.random.default_rng(5).random((2, c_in, width, width), dtype=np.float32)
     meta = {"radar_slam.kind": "mask", "resolution_m": "0.4", "width_px": str(width), "representation": "cartesian", "trained_on": "test", "seed": "3"}
-    model = export.mask_model(params, c_in, channels, width, meta)
-    ours = np.asarray(unet.mask(params, x, len(channels)))
+    model = export.mask_model(params, c_in, channels, width, meta, stem)
+    ours = np.asarray(unet.mask(params, x, len(channels), stem))
     theirs = export.run_onnx(model, x)
     assert theirs.shape == ours.shape == x.shape
     assert np.abs(ours - theirs).max() <= 1e-5

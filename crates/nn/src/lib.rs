@@ -23,6 +23,6 @@ pub mod test_models;
 pub use error::{NnError, Result};
 pub use keypoints::{KeypointMaps, KeypointModel, KEYPOINT_OUTPUTS};
 pub use mask::{MaskModel, MASK_OUTPUT};
-pub use metadata::{Expectation, ModelKind, ModelMetadata, Representation};
+pub use metadata::{Expectation, GatedImage, ModelKind, ModelMetadata, Representation};
 pub use model::{LoadOptions, INPUT_NAME};
 pub use runtime::ensure_onnxruntime;

@@ -2,7 +2,9 @@
 //!
 //! Keys: `radar_slam.kind` (`mask` | `keypoints`), `resolution_m`, `width_px`,
 //! `representation` (`cartesian` | `polar`), `cell_px` and `descriptor_dim` (keypoint models),
-//! `trained_on`. Every key is also accepted with the `radar_slam.` prefix
+//! `trained_on`, and for mask models `gates` (`raw`, the default, | `classical` with
+//! `k_strongest` and optionally `peak_window_bins`: the image the mask multiplies; the input
+//! is the power either way). Every key is also accepted with the `radar_slam.` prefix
 //! (`radar_slam.width_px`); when both spellings are present they must agree.
 
 use std::fmt;
@@ -58,6 +60,24 @@ impl fmt::Display for Representation {
     }
 }
 
+/// The image a mask model's output multiplies (`gates`). Its input is the power image
+/// either way.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum GatedImage {
+    /// The power itself (`power / 255`; `gates` absent or `raw`).
+    #[default]
+    Raw,
+    /// The classical mask's image: per azimuth the `k_strongest` strongest bins (no CFAR),
+    /// of those only each return's peak within `peak_window_bins` when that is > 0, the rest
+    /// 0 (`gates = classical`): the model only removes returns the hand-made mask kept.
+    Classical {
+        /// Bins kept per azimuth (`k_strongest`).
+        k_strongest: usize,
+        /// Peak window along range in bins (`peak_window_bins`, 0 or absent: off).
+        peak_window_bins: usize,
+    },
+}
+
 /// The metadata a radar-slam model carries.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ModelMetadata {
@@ -77,6 +97,8 @@ pub struct ModelMetadata {
     pub descriptor_dim: Option<usize>,
     /// A line saying on what data the model was trained, if the model says.
     pub trained_on: Option<String>,
+    /// Mask models: the image the mask multiplies (the power unless the model says).
+    pub gates: GatedImage,
 }
 
 /// What the caller needs from a model; `None` fields are not checked.
@@ -146,6 +168,22 @@ impl ModelMetadata {
         };
         let cell_px = optional_count("cell_px")?;
         let descriptor_dim = optional_count("descriptor_dim")?;
+        let gates = match get("gates")?.as_deref() {
+            None | Some("") | Some("raw") => GatedImage::Raw,
+            Some("classical") => GatedImage::Classical {
+                k_strongest: optional_count("k_strongest")?
+                    .ok_or("`gates` = \"classical\" needs `k_strongest` (bins kept per azimuth)")?,
+                peak_window_bins: match get("peak_window_bins")?.as_deref() {
+                    None | Some("0") => 0,
+                    Some(v) => parse_count("peak_window_bins", v)?,
+                },
+            },
+            Some(other) => {
+                return Err(format!(
+                    "`gates` = {other:?}, expected `raw` or `classical`"
+                ))
+            }
+        };
         Ok(Self {
             kind,
             resolution_m,
@@ -154,6 +192,7 @@ impl ModelMetadata {
             cell_px,
             descriptor_dim,
             trained_on: get("trained_on")?.filter(|s| !s.is_empty()),
+            gates,
         })
     }
 
@@ -246,6 +285,36 @@ mod tests {
         assert_eq!(m.representation, Representation::Cartesian);
         assert_eq!(m.trained_on.as_deref(), Some("simulated drives"));
         assert_eq!(m.cell_px, None);
+        assert_eq!(m.gates, GatedImage::Raw);
+    }
+
+    #[test]
+    fn a_mask_gating_the_classical_image_needs_its_k() {
+        let mut pairs = MASK.to_vec();
+        pairs.push(("gates", "classical"));
+        let err = ModelMetadata::parse(props(&pairs)).unwrap_err();
+        assert!(err.contains("k_strongest"), "{err}");
+        pairs.push(("k_strongest", "40"));
+        let m = ModelMetadata::parse(props(&pairs)).unwrap();
+        assert_eq!(
+            m.gates,
+            GatedImage::Classical {
+                k_strongest: 40,
+                peak_window_bins: 0
+            }
+        );
+        pairs.push(("peak_window_bins", "20"));
+        let m = ModelMetadata::parse(props(&pairs)).unwrap();
+        assert_eq!(
+            m.gates,
+            GatedImage::Classical {
+                k_strongest: 40,
+                peak_window_bins: 20
+            }
+        );
+        pairs[5] = ("gates", "cfar");
+        let err = ModelMetadata::parse(props(&pairs)).unwrap_err();
+        assert!(err.contains("expected `raw` or `classical`"), "{err}");
     }
 
     #[test]

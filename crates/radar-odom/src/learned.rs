@@ -4,14 +4,16 @@
 use std::path::Path;
 
 use ndarray::{s, Array2, Array4};
-use radar_nn::{Expectation, LoadOptions, MaskModel, Representation};
+use radar_nn::{Expectation, GatedImage, LoadOptions, MaskModel, Representation};
 
 use crate::error::OdomError;
-use crate::mask::ImageMask;
+use crate::mask::{ClassicalMaskConfig, ImageMask};
 
 /// A Cartesian mask model: single input (`image *= model(image)`) or dual input (the
 /// matched pair `(earlier, later)` in channels 0 and 1, each multiplied by its output
-/// channel).
+/// channel). A model with `gates = classical` (DESIGN.md section 5) sees the power image and
+/// its mask multiplies the classical k-strongest mask's image instead
+/// ([`ImageMask::apply_gate`]).
 pub struct LearnedMask {
     model: MaskModel,
     input: Array4<f32>,
@@ -81,6 +83,34 @@ impl ImageMask for LearnedMask {
 
     fn inputs(&self) -> usize {
         self.input.shape()[1]
+    }
+
+    fn gates(&self) -> Option<ClassicalMaskConfig> {
+        match self.model.metadata().gates {
+            GatedImage::Raw => None,
+            GatedImage::Classical {
+                k_strongest,
+                peak_window_bins,
+            } => Some(ClassicalMaskConfig {
+                k_strongest,
+                peak_window_bins,
+                ..ClassicalMaskConfig::default()
+            }),
+        }
+    }
+
+    fn apply_gate(
+        &mut self,
+        power: &Array2<f32>,
+        image: &mut Array2<f32>,
+    ) -> Result<(), OdomError> {
+        if self.inputs() != 1 {
+            return Err(OdomError::InvalidInput(
+                "a dual-input mask model gates a pair of scans, not one".into(),
+            ));
+        }
+        self.load_channel(0, power)?;
+        self.run_into(&mut [image])
     }
 
     fn apply_pair(

@@ -115,6 +115,26 @@ pub trait ImageMask: Send {
         1
     }
 
+    /// `Some(c)`: this mask is computed from the power image and multiplies the image of
+    /// the classical mask `c` ([`Self::apply_gate`]), which replaces the configured polar
+    /// mask; `None` (default): it multiplies the image it is given ([`Self::apply`]).
+    fn gates(&self) -> Option<ClassicalMaskConfig> {
+        None
+    }
+
+    /// Masks that [`Self::gates`] a classical image: multiplies `image` in place by the
+    /// mask computed from `power` (same size). The default refuses: the mask gates nothing.
+    fn apply_gate(
+        &mut self,
+        power: &Array2<f32>,
+        image: &mut Array2<f32>,
+    ) -> Result<(), OdomError> {
+        let _ = (power, image);
+        Err(OdomError::InvalidInput(
+            "this mask does not gate a classical image".into(),
+        ))
+    }
+
     /// Masks the pair `(earlier, later)` of one match in place. The default masks each
     /// image alone with [`Self::apply`].
     fn apply_pair(

@@ -182,6 +182,11 @@ pub struct DenseOdometry {
     /// (motion-compensated path only).
     polar_full: Vec<f32>,
     image_mask: Option<Box<dyn ImageMask>>,
+    /// The polar mask applied before conversion: `config.mask`, or the classical mask an
+    /// image mask gates ([`ImageMask::gates`]).
+    polar_mask: MaskConfig,
+    /// The power image a gating mask is computed from (empty otherwise).
+    gate_input: Array2<f32>,
     polar: Vec<f32>,
     image: Array2<f32>,
     previous: Option<Stamp>,
@@ -229,7 +234,8 @@ impl DenseOdometry {
     }
 
     /// Builds the odometry with a Cartesian-domain mask (e.g. a learned model), applied after
-    /// the polar mask of `config.mask` (use `raw` or `learned` there for the model alone).
+    /// the polar mask of `config.mask` (use `raw` or `learned` there for the model alone), or
+    /// the image mask gates the classical image it asks for ([`ImageMask::gates`]).
     pub fn with_image_mask(
         config: DenseOdometryConfig,
         mask: Box<dyn ImageMask>,
@@ -259,6 +265,17 @@ impl DenseOdometry {
             _ => None,
         };
         let w = matcher.width_px();
+        let gated = image_mask.as_ref().and_then(|m| m.gates());
+        if gated.is_some() && image_mask.as_ref().is_some_and(|m| m.inputs() != 1) {
+            return Err(OdomError::Config(
+                "a mask that gates the classical image must be single-input".into(),
+            ));
+        }
+        let gate_input = Array2::zeros(if gated.is_some() { (w, w) } else { (0, 0) });
+        let polar_mask = match gated {
+            Some(c) => MaskConfig::Classical(c),
+            None => config.mask.clone(),
+        };
         let pair = if image_mask.as_ref().is_some_and(|m| m.inputs() == 2) {
             (w, w)
         } else {
@@ -270,6 +287,8 @@ impl DenseOdometry {
             compensated,
             polar_full: Vec::new(),
             image_mask,
+            polar_mask,
+            gate_input,
             polar: Vec::new(),
             image: Array2::zeros((w, w)),
             previous: None,
@@ -369,6 +388,33 @@ impl DenseOdometry {
             self.polar = vec![0.0; g.rows() * g.used_bins()];
             self.grid = Some(g);
         }
+        if self
+            .image_mask
+            .as_ref()
+            .is_some_and(|m| m.gates().is_some())
+        {
+            // a gate is computed from the power image and multiplies the classical one
+            self.convert(scan, &MaskConfig::Raw)?;
+            std::mem::swap(&mut self.image, &mut self.gate_input);
+            let polar_mask = self.polar_mask.clone();
+            self.convert(scan, &polar_mask)?;
+            if let Some(m) = self.image_mask.as_mut() {
+                m.apply_gate(&self.gate_input, &mut self.image)?;
+            }
+            return Ok(());
+        }
+        let polar_mask = self.polar_mask.clone();
+        self.convert(scan, &polar_mask)?;
+        if let Some(m) = self.image_mask.as_mut().filter(|m| m.inputs() == 1) {
+            m.apply(&mut self.image)?;
+        }
+        Ok(())
+    }
+
+    /// Masks `scan` in polar with `mask` and converts it into [`Self::last_image`]
+    /// (motion-compensated with the previous estimate's velocity when configured).
+    fn convert(&mut self, scan: &PolarScan, mask: &MaskConfig) -> Result<(), OdomError> {
+        let res = self.config.matcher.resolution_m;
         let Some(grid) = self.grid.as_mut() else {
             return Err(OdomError::InvalidInput("no Cartesian grid".into()));
         };
@@ -392,7 +438,6 @@ impl DenseOdometry {
             let bins = grid.used_bins().min(scan.bins);
             self.polar_full.resize(scan.rows() * bins, 0.0);
             let pool = ((res / scan.range_resolution).round() as usize).max(1);
-            let mask = &self.config.mask;
             // the mask keeps a few dozen bins per azimuth: smooth those alone
             self.polar_full
                 .par_chunks_exact_mut(bins)
@@ -416,7 +461,7 @@ impl DenseOdometry {
             disk_mask(&mut self.image);
         } else {
             let used = grid.used_bins();
-            apply_polar_mask(&self.config.mask, scan, 0, used, &mut self.polar)?;
+            apply_polar_mask(mask, scan, 0, used, &mut self.polar)?;
             let near = near.min(used);
             if near > 0 {
                 for row in self.polar.chunks_exact_mut(used) {
@@ -424,9 +469,6 @@ impl DenseOdometry {
                 }
             }
             grid.convert(&self.polar, &mut self.image)?;
-        }
-        if let Some(m) = self.image_mask.as_mut().filter(|m| m.inputs() == 1) {
-            m.apply(&mut self.image)?;
         }
         Ok(())
     }

@@ -113,3 +113,129 @@ fn dual_mask_sees_the_pair(cfg: &DenseOdometryConfig, model: &std::path::Path) {
 fn later_value(x0: f32, x1: f32) -> f32 {
     x1 / (1.0 + (-(-2.0 * x0 + 5.0 * x1 - 1.0)).exp())
 }
+
+/// A mask that gates the classical image: keeps the classical returns where the power image
+/// is bright, computed from what the odometry hands it.
+struct BrightGate {
+    /// (non-zero power pixels, non-zero classical pixels) of the last call.
+    seen: std::sync::Arc<std::sync::Mutex<(usize, usize)>>,
+}
+
+impl radar_odom::ImageMask for BrightGate {
+    fn apply(&mut self, _: &mut ndarray::Array2<f32>) -> Result<(), OdomError> {
+        panic!("a gating mask is applied through apply_gate");
+    }
+
+    fn gates(&self) -> Option<radar_odom::ClassicalMaskConfig> {
+        Some(radar_odom::ClassicalMaskConfig {
+            k_strongest: 5,
+            ..Default::default()
+        })
+    }
+
+    fn apply_gate(
+        &mut self,
+        power: &ndarray::Array2<f32>,
+        image: &mut ndarray::Array2<f32>,
+    ) -> Result<(), OdomError> {
+        let count = |a: &ndarray::Array2<f32>| a.iter().filter(|&&v| v > 0.0).count();
+        *self.seen.lock().unwrap() = (count(power), count(image));
+        image.zip_mut_with(power, |v, &p| *v *= if p > 0.4 { 1.0 } else { 0.0 });
+        Ok(())
+    }
+}
+
+#[test]
+fn a_gating_mask_sees_the_power_and_multiplies_the_classical_image_it_asks_for() {
+    // no motion compensation: the same conversion in every run below
+    let cfg = DenseOdometryConfig {
+        motion_compensation: None,
+        ..Default::default()
+    };
+    let world = World::random(23, 400, 60.0);
+    let scan = world.scan(&Pose2::identity(), 1500, 0);
+    let image_with = |mask: MaskConfig| {
+        let mut c = cfg.clone();
+        c.mask = mask;
+        let mut odo = DenseOdometry::new(c).unwrap();
+        odo.process(&scan).unwrap();
+        odo.last_image().clone()
+    };
+    let power = image_with(MaskConfig::Raw);
+    let classical = image_with(MaskConfig::Classical(radar_odom::ClassicalMaskConfig {
+        k_strongest: 5,
+        ..Default::default()
+    }));
+    let seen = std::sync::Arc::new(std::sync::Mutex::new((0, 0)));
+    // the configured polar mask (raw here) is replaced by the classical one the gate asks for
+    let mut c = cfg.clone();
+    c.mask = MaskConfig::Raw;
+    let mut odo =
+        DenseOdometry::with_image_mask(c, Box::new(BrightGate { seen: seen.clone() })).unwrap();
+    odo.process(&scan).unwrap();
+    let gated = odo.last_image();
+    let (n_power, n_classical) = *seen.lock().unwrap();
+    println!("gate saw {n_power} power pixels and {n_classical} classical ones");
+    assert!(n_power > 2 * n_classical && n_classical > 100);
+    let expected = &classical * &power.mapv(|p| if p > 0.4 { 1.0 } else { 0.0 });
+    let kept = expected.iter().filter(|&&v| v > 0.0).count();
+    assert!(kept > 50 && kept < n_classical, "{kept} of {n_classical}");
+    let diff = (gated - &expected)
+        .mapv(f32::abs)
+        .fold(0.0f32, |m, &v| m.max(v));
+    assert!(
+        diff < 1e-6,
+        "gated image differs from classical x gate(power) by {diff}"
+    );
+}
+
+/// `mask_gate.onnx` (sigmoid(4 x - 2), `gates = classical`, `k_strongest = 5`) loaded through
+/// the configuration: the odometry's image is the 5-strongest image times the model's mask of
+/// the power image.
+#[test]
+fn a_model_that_gates_the_classical_image_says_so_in_its_metadata() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = DenseOdometryConfig {
+        motion_compensation: None,
+        ..Default::default()
+    };
+    let spec = TestModelSpec {
+        width_px: cfg.matcher.width_px(),
+        resolution_m: cfg.matcher.resolution_m,
+        ..Default::default()
+    };
+    let Some(models) = build_or_skip(dir.path(), &spec) else {
+        return;
+    };
+    let scan = World::random(29, 400, 60.0).scan(&Pose2::identity(), 1500, 0);
+    let image_with = |mask: MaskConfig| {
+        let mut c = cfg.clone();
+        c.mask = mask;
+        let mut odo = DenseOdometry::new(c).unwrap();
+        odo.process(&scan).unwrap();
+        odo.last_image().clone()
+    };
+    let power = image_with(MaskConfig::Raw);
+    let classical = image_with(MaskConfig::Classical(radar_odom::ClassicalMaskConfig {
+        k_strongest: 5,
+        ..Default::default()
+    }));
+    let gated = image_with(MaskConfig::Learned {
+        model: models.join("mask_gate.onnx"),
+    });
+    let expected =
+        &classical * &power.mapv(|x| 1.0 / (1.0 + (-(4.0 * x.clamp(0.0, 1.0) - 2.0)).exp()));
+    let diff = (&gated - &expected)
+        .mapv(f32::abs)
+        .fold(0.0f32, |m, &v| m.max(v));
+    let on = |a: &ndarray::Array2<f32>| a.iter().filter(|&&v| v > 0.0).count();
+    println!(
+        "{} power pixels, {} classical, {} gated; max diff {diff}",
+        on(&power),
+        on(&classical),
+        on(&gated)
+    );
+    assert_eq!(on(&gated), on(&classical));
+    assert!(on(&power) > 2 * on(&classical));
+    assert!(diff < 1e-5, "{diff}");
+}
