@@ -382,8 +382,9 @@ class ScanCache:
         if disk:
             os.makedirs(os.path.dirname(disk), exist_ok=True)
             img = img.astype(np.float16).astype(np.float32)  # the same values from disk or not
-            np.save(disk + ".tmp.npy", img.astype(np.float16))
-            os.replace(disk + ".tmp.npy", disk)
+            tmp = f"{disk}.{os.getpid()}.tmp.npy"  # runs sharing a cache must not share a temporary
+            np.save(tmp, img.astype(np.float16))
+            os.replace(tmp, disk)
         self._remember(key, img)
         return img
 
