@@ -393,7 +393,10 @@ impl DenseOdometry {
             .as_ref()
             .is_some_and(|m| m.gates().is_some())
         {
-            // a gate is computed from the power image and multiplies the classical one
+            // a gate is computed from the power image and multiplies the classical one; both
+            // motion-compensated alike, so that the mask lies on the returns it gates (the
+            // training code's images are not compensated; an uncompensated input measured
+            // worse in traffic: h901 / h902 at 20 vehicles 1.33 / 1.74 -> 1.62 / 2.55 %)
             self.convert(scan, &MaskConfig::Raw)?;
             std::mem::swap(&mut self.image, &mut self.gate_input);
             let polar_mask = self.polar_mask.clone();
