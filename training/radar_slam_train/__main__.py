@@ -38,6 +38,8 @@ def main(argv=None) -> int:
         p.add_argument("--val-every", type=int, default=50)
         p.add_argument("--val-pairs", type=int, default=16)
         p.add_argument("--trained-on", default="", help="the model's trained_on line (default: pairs and dataset names)")
+        p.add_argument("--input-gain", type=float, default=1.0,
+                       help="first-layer weight scale at initialisation (20: unit-scale activations on power / 255)")
     k.add_argument("--cell", type=int, default=8, help="cell_px: one keypoint per cell x cell pixels")
     k.add_argument("--descriptor-dim", type=int, default=16, help="D, the descriptor length")
     k.add_argument("--alpha", type=float, default=10.0, help="loss |t - t_gt| + alpha |R R_gt^T - I|")
@@ -46,7 +48,6 @@ def main(argv=None) -> int:
     m.add_argument("--dual", action="store_true", help="dual input: the pair (earlier, later) together")
     m.add_argument("--supervision", choices=["pose", "labels"], default="pose",
                    help="pose: through the differentiable pose estimator (default); labels: BCE on the simulator's static labels")
-    m.add_argument("--input-gain", type=float, default=1.0, help="first-layer weight scale at initialisation (20: unit-scale activations on power / 255)")
     m.add_argument("--stem", type=int, default=1, help="run the U-Net on the input max-pooled stem x stem (faster)")
     m.add_argument("--gates", choices=["raw", "classical"], default="raw",
                    help="what the mask (of the power) multiplies: the power, or the classical k-strongest mask's image")
@@ -107,6 +108,7 @@ def main(argv=None) -> int:
             alpha=args.alpha,
             temperature=args.temperature,
             rotate_deg=args.rotate_deg,
+            input_gain=args.input_gain,
             checkpoint_every=args.checkpoint_every,
             val_every=args.val_every,
             val_pairs=args.val_pairs,

@@ -65,6 +65,7 @@ class KeypointTrainConfig:
     # off by default, the shipped keypoint model was trained without it)
     clip_grad_norm: float = 0.0
     seed: int = 0
+    input_gain: float = 1.0  # first-layer weight scale at initialisation (unet.init_params)
     alpha: float = 10.0  # loss |t - t_gt| + alpha |R R_gt^T - I|
     temperature: float = 0.01  # descriptor softmax (radar-keypoints RegistrationConfig default)
     search_radius_m: float = 4.0  # the Rust registration's first search radius
@@ -81,7 +82,9 @@ class KeypointTrainConfig:
 
 
 def init_params(cfg: KeypointTrainConfig):
-    return unet.init_params(jax.random.PRNGKey(cfg.seed), 1, cfg.channels, out_channels=2 + cfg.descriptor_dim)
+    return unet.init_params(
+        jax.random.PRNGKey(cfg.seed), 1, cfg.channels, out_channels=2 + cfg.descriptor_dim, input_gain=cfg.input_gain
+    )
 
 
 def heads(params, x, levels: int):
