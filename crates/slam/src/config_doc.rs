@@ -12,7 +12,7 @@ use crate::{Result, SlamConfig, SlamError};
 pub const DOCS: &[(&str, &str)] = &[
     ("odometry", "Frame-to-frame odometry, on the caller's thread."),
     ("odometry.method", "\"dense\" (Masking by Moving correlation) or \"keypoints\" (keypoint matching + weighted SVD)."),
-    ("odometry.dense", "Dense odometry (method = \"dense\"): see radar_odom::DenseOdometryConfig for each key. A learned mask: [odometry.dense.mask] kind = \"learned\", model = \"models/mask_labels_small.onnx\" (label-supervised) or \"models/mask_mbym_small.onnx\" (pose-supervised); shipped models and their measured figures: models/README.md."),
+    ("odometry.dense", "Dense odometry (method = \"dense\"): see radar_odom::DenseOdometryConfig for each key. A learned mask: [odometry.dense.mask] kind = \"learned\", model = \"models/mask_labels_small.onnx\" (label-supervised) or \"models/mask_mbym_small.onnx\" (pose-supervised), or \"models/mask_gate_small.onnx\" (pose-supervised, gates the classical mask: its metadata says gates = classical and the odometry matches the k-strongest image times its mask); shipped models and their measured figures: models/README.md."),
     ("odometry.keypoints", "Keypoint odometry (method = \"keypoints\"): see radar_keypoints::odometry::KeypointOdometryConfig. The learned front end (Under the Radar): model = \"models/keypoints_utr_small.onnx\" (also read by `radar-slam odometry --method keypoints --config <this file>`); its measured figures: models/README.md."),
     ("keyframes", "When a scan becomes a keyframe: a pose-graph node and a loop-closure query."),
     ("keyframes.min_distance_m", "New keyframe once the path since the last one is at least this long, metres."),
