@@ -399,19 +399,25 @@ impl DenseOdometry {
             // worse in traffic: h901 / h902 at 20 vehicles 1.33 / 1.74 -> 1.62 / 2.55 %)
             self.convert(scan, &MaskConfig::Raw)?;
             std::mem::swap(&mut self.image, &mut self.gate_input);
-            let polar_mask = self.polar_mask.clone();
-            self.convert(scan, &polar_mask)?;
+            self.convert_polar_mask(scan)?;
             if let Some(m) = self.image_mask.as_mut() {
                 m.apply_gate(&self.gate_input, &mut self.image)?;
             }
             return Ok(());
         }
-        let polar_mask = self.polar_mask.clone();
-        self.convert(scan, &polar_mask)?;
+        self.convert_polar_mask(scan)?;
         if let Some(m) = self.image_mask.as_mut().filter(|m| m.inputs() == 1) {
             m.apply(&mut self.image)?;
         }
         Ok(())
+    }
+
+    /// [`Self::convert`] with the odometry's polar mask (moved out and back: no clone per scan).
+    fn convert_polar_mask(&mut self, scan: &PolarScan) -> Result<(), OdomError> {
+        let mask = std::mem::replace(&mut self.polar_mask, MaskConfig::Raw);
+        let converted = self.convert(scan, &mask);
+        self.polar_mask = mask;
+        converted
     }
 
     /// Masks `scan` in polar with `mask` and converts it into [`Self::last_image`]

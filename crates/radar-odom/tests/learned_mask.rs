@@ -145,6 +145,27 @@ impl radar_odom::ImageMask for BrightGate {
     }
 }
 
+/// The Cartesian image the odometry builds from `scan` with `mask` in `cfg`.
+fn first_image(
+    cfg: &DenseOdometryConfig,
+    mask: MaskConfig,
+    scan: &radar_io::PolarScan,
+) -> ndarray::Array2<f32> {
+    let mut c = cfg.clone();
+    c.mask = mask;
+    let mut odo = DenseOdometry::new(c).unwrap();
+    odo.process(scan).unwrap();
+    odo.last_image().clone()
+}
+
+/// The classical mask the gates below ask for.
+fn five_strongest() -> MaskConfig {
+    MaskConfig::Classical(radar_odom::ClassicalMaskConfig {
+        k_strongest: 5,
+        ..Default::default()
+    })
+}
+
 #[test]
 fn a_gating_mask_sees_the_power_and_multiplies_the_classical_image_it_asks_for() {
     // no motion compensation: the same conversion in every run below
@@ -154,18 +175,9 @@ fn a_gating_mask_sees_the_power_and_multiplies_the_classical_image_it_asks_for()
     };
     let world = World::random(23, 400, 60.0);
     let scan = world.scan(&Pose2::identity(), 1500, 0);
-    let image_with = |mask: MaskConfig| {
-        let mut c = cfg.clone();
-        c.mask = mask;
-        let mut odo = DenseOdometry::new(c).unwrap();
-        odo.process(&scan).unwrap();
-        odo.last_image().clone()
-    };
+    let image_with = |mask: MaskConfig| first_image(&cfg, mask, &scan);
     let power = image_with(MaskConfig::Raw);
-    let classical = image_with(MaskConfig::Classical(radar_odom::ClassicalMaskConfig {
-        k_strongest: 5,
-        ..Default::default()
-    }));
+    let classical = image_with(five_strongest());
     let seen = std::sync::Arc::new(std::sync::Mutex::new((0, 0)));
     // the configured polar mask (raw here) is replaced by the classical one the gate asks for
     let mut c = cfg.clone();
@@ -208,18 +220,9 @@ fn a_model_that_gates_the_classical_image_says_so_in_its_metadata() {
         return;
     };
     let scan = World::random(29, 400, 60.0).scan(&Pose2::identity(), 1500, 0);
-    let image_with = |mask: MaskConfig| {
-        let mut c = cfg.clone();
-        c.mask = mask;
-        let mut odo = DenseOdometry::new(c).unwrap();
-        odo.process(&scan).unwrap();
-        odo.last_image().clone()
-    };
+    let image_with = |mask: MaskConfig| first_image(&cfg, mask, &scan);
     let power = image_with(MaskConfig::Raw);
-    let classical = image_with(MaskConfig::Classical(radar_odom::ClassicalMaskConfig {
-        k_strongest: 5,
-        ..Default::default()
-    }));
+    let classical = image_with(five_strongest());
     let gated = image_with(MaskConfig::Learned {
         model: models.join("mask_gate.onnx"),
     });
