@@ -16,28 +16,54 @@ use crate::error::{KeypointError, Result};
 use crate::frame::{l2_normalise, Frame};
 
 /// Settings of the ring-sector descriptor.
+///
+/// The defaults were chosen on cross-session recall in traffic (`radar-map`'s `recall`
+/// example, seven simulated days on three worlds, 4-20 vehicles): a bus alongside lights up
+/// one near ring and shadows the far ones over a wide sector, and with one norm over the
+/// whole embedding that ring decided the match (recall@1 0.71-0.95 with 20 rings, 6
+/// harmonics, one norm; 0.93-1.0 with the defaults). [`RingSectorConfig::LEGACY`] is the
+/// earlier setting, which maps built before it still use.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct RingSectorConfig {
-    /// Number of range rings between 0 and `max_range_m`. Default 20.
+    /// Number of range rings between 0 and `max_range_m`. Default 40 (2 m each).
     pub rings: usize,
     /// Number of azimuth sectors over the full turn. Default 60 (6 degrees each).
     pub sectors: usize,
     /// Outer radius, metres. Default 80.
     pub max_range_m: f64,
-    /// Fourier harmonics of the sector profile kept per ring (excluding the mean). Default 6.
+    /// Fourier harmonics of the sector profile kept per ring (excluding the mean).
+    /// Default 14.
     pub harmonics: usize,
+    /// Give every ring the same weight: each ring's part of the embedding (and its profile
+    /// in [`RingSectorDescriptor::yaw_to`]) is L2-normalised on its own, so no single ring
+    /// (a vehicle alongside, the shadow it casts) outweighs the rest. Default true.
+    pub ring_normalised: bool,
 }
 
 impl Default for RingSectorConfig {
     fn default() -> Self {
         Self {
-            rings: 20,
+            rings: 40,
             sectors: 60,
             max_range_m: 80.0,
-            harmonics: 6,
+            harmonics: 14,
+            ring_normalised: true,
         }
     }
+}
+
+impl RingSectorConfig {
+    /// The descriptor before ring normalisation (20 rings, 6 harmonics, one norm over the
+    /// whole embedding): what maps written before `place_recognition.embedding_rings`
+    /// existed were described with.
+    pub const LEGACY: RingSectorConfig = RingSectorConfig {
+        rings: 20,
+        sectors: 60,
+        max_range_m: 80.0,
+        harmonics: 6,
+        ring_normalised: false,
+    };
 }
 
 impl RingSectorConfig {
@@ -146,18 +172,30 @@ impl RingSectorDescriptor {
             self.config.sectors,
             self.config.harmonics,
         );
+        // the DFT's twiddles: harmonic h at sector s turns by (h * s mod ns) / ns
+        let twiddles: Vec<(f64, f64)> = (0..ns)
+            .map(|j| {
+                let a = 2.0 * std::f64::consts::PI * j as f64 / ns as f64;
+                (a.cos(), a.sin())
+            })
+            .collect();
         let mut out = Vec::with_capacity(nr * (nh + 1));
         for r in 0..nr {
             let ring = &self.cells[r * ns..(r + 1) * ns];
+            let start = out.len();
             out.push(ring.iter().sum::<f32>() / ns as f32);
             for h in 1..=nh {
                 let (mut re, mut im) = (0.0f64, 0.0f64);
                 for (s, &v) in ring.iter().enumerate() {
-                    let a = 2.0 * std::f64::consts::PI * (h * s) as f64 / ns as f64;
-                    re += v as f64 * a.cos();
-                    im -= v as f64 * a.sin();
+                    let (c, si) = twiddles[(h * s) % ns];
+                    re += v as f64 * c;
+                    im -= v as f64 * si;
                 }
                 out.push(((re * re + im * im).sqrt() / ns as f64) as f32);
+            }
+            if self.config.ring_normalised {
+                // an empty ring (nothing above the azimuth means) stays zero
+                l2_normalise(&mut out[start..]);
             }
         }
         let mean = out.iter().sum::<f32>() / out.len() as f32;
@@ -175,12 +213,20 @@ impl RingSectorDescriptor {
         if other.config.rings != nr || other.config.sectors != ns {
             return None;
         }
+        let normalised = self.config.ring_normalised;
         let centred = |cells: &[f32]| -> Vec<f64> {
             let mut v = Vec::with_capacity(cells.len());
             for r in 0..nr {
                 let ring = &cells[r * ns..(r + 1) * ns];
                 let m = ring.iter().map(|&x| x as f64).sum::<f64>() / ns as f64;
+                let start = v.len();
                 v.extend(ring.iter().map(|&x| x as f64 - m));
+                if normalised {
+                    let n = v[start..].iter().map(|x| x * x).sum::<f64>().sqrt();
+                    if n > 1e-12 {
+                        v[start..].iter_mut().for_each(|x| *x /= n);
+                    }
+                }
             }
             v
         };
@@ -189,13 +235,15 @@ impl RingSectorDescriptor {
             .sqrt()
             .max(1e-12);
         // A point at sector s in `other` appears at sector s + k here: C(k) = sum a[s] b[s - k].
+        // sum_s a[s] b[s - k] per ring, as two runs without wrapping indices
         let corr: Vec<f64> = (0..ns)
             .map(|k| {
                 let mut c = 0.0;
                 for r in 0..nr {
-                    for s in 0..ns {
-                        c += a[r * ns + s] * b[r * ns + (s + ns - k) % ns];
-                    }
+                    let (ar, br) = (&a[r * ns..(r + 1) * ns], &b[r * ns..(r + 1) * ns]);
+                    let head: f64 = ar[k..].iter().zip(&br[..ns - k]).map(|(x, y)| x * y).sum();
+                    let tail: f64 = ar[..k].iter().zip(&br[ns - k..]).map(|(x, y)| x * y).sum();
+                    c += head + tail;
                 }
                 c / norm
             })
@@ -268,6 +316,74 @@ mod tests {
             .collect()
     }
 
+    /// A grid of smooth random profiles, ring-major.
+    fn grid(config: &RingSectorConfig, seed: u64) -> RingSectorDescriptor {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+        let cells = (0..config.rings * config.sectors)
+            .map(|_| rng.gen_range(0.0..0.1f32))
+            .collect();
+        RingSectorDescriptor {
+            config: config.clone(),
+            cells,
+        }
+    }
+
+    #[test]
+    fn a_ring_ten_times_brighter_does_not_move_the_ring_normalised_embedding() {
+        for (config, normalised) in [
+            (RingSectorConfig::default(), true),
+            (RingSectorConfig::LEGACY, false),
+        ] {
+            let a = grid(&config, 3);
+            let mut b = a.clone();
+            // a bus alongside: one near ring lit up
+            let ns = config.sectors;
+            b.cells[2 * ns..3 * ns].iter_mut().for_each(|v| *v *= 10.0);
+            let similarity = cosine(&a.embedding(), &b.embedding());
+            let (_, correlation) = a.yaw_to(&b).unwrap();
+            if normalised {
+                assert!(similarity > 1.0 - 1e-5, "{similarity}");
+                assert!(correlation > 1.0 - 1e-9, "{correlation}");
+                // and it still tells two places apart
+                let other = grid(&config, 4);
+                let (_, c) = a.yaw_to(&other).unwrap();
+                assert!(cosine(&a.embedding(), &other.embedding()) < 0.999 && c < 0.5);
+            } else {
+                assert!(similarity < 0.9, "{similarity}");
+                assert!(correlation < 0.9, "{correlation}");
+            }
+        }
+    }
+
+    #[test]
+    fn yaw_to_finds_a_circular_sector_shift_and_the_embedding_ignores_it() {
+        for config in [RingSectorConfig::default(), RingSectorConfig::LEGACY] {
+            let a = grid(&config, 5);
+            let ns = config.sectors;
+            for shift in [0, 1, 17, ns - 1] {
+                // `b`'s sector s is `a`'s sector s - shift: a point of b appears `shift`
+                // sectors earlier in a, i.e. b's frame is turned by -shift sectors in a's
+                let mut b = a.clone();
+                for r in 0..config.rings {
+                    for s in 0..ns {
+                        b.cells[r * ns + s] = a.cells[r * ns + (s + ns - shift) % ns];
+                    }
+                }
+                let (yaw, c) = a.yaw_to(&b).unwrap();
+                let mut expected = -(shift as f64) * 2.0 * std::f64::consts::PI / ns as f64;
+                if expected <= -std::f64::consts::PI {
+                    expected += 2.0 * std::f64::consts::PI;
+                }
+                assert!(
+                    (yaw - expected).abs() < 1e-9,
+                    "{shift}: {yaw} vs {expected}"
+                );
+                assert!(c > 1.0 - 1e-9, "{c}");
+                assert!(cosine(&a.embedding(), &b.embedding()) > 1.0 - 1e-5);
+            }
+        }
+    }
+
     #[test]
     fn ring_sector_cells_are_bit_identical_to_the_per_bin_sum() {
         let mut rng = rand_pcg::Pcg64::seed_from_u64(8);
@@ -296,6 +412,7 @@ mod tests {
                 sectors: 13,
                 max_range_m: 200.0,
                 harmonics: 3,
+                ring_normalised: false,
             },
         ] {
             let cells = RingSectorDescriptor::from_scan(&scan, &config)

@@ -7,11 +7,13 @@
 //! beside it.
 //!
 //! `cargo run -p radar-map --example recall -- <map> <mapping dataset> <query dataset>
-//! <out prefix>` writes `<prefix>.csv` (N, recall) and `<prefix>.svg`, and prints recall@1.
+//! <out prefix>` writes `<prefix>.csv` (N, recall), `<prefix>.svg`, `<prefix>_queries.csv`
+//! (each query's rank of the first correct candidate, 0 when none in the first 25, and the
+//! distances to the nearest and to the top-ranked keyframe), and prints recall@1.
 
 use std::path::Path;
 
-use radar_keypoints::place::{RingSectorConfig, RingSectorDescriptor};
+use radar_keypoints::place::RingSectorDescriptor;
 use radar_map::Map;
 use radar_pose_graph::PlaceIndex;
 use radar_slam::{KeypointPlaces, PlaceRecognition};
@@ -49,10 +51,7 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(radar_map::LocalisationConfig::default().rerank_candidates);
-    let ring = RingSectorConfig {
-        max_range_m: map.place_recognition.embedding_max_range_m,
-        ..RingSectorConfig::default()
-    };
+    let ring = map.place_recognition.ring_sector();
     let grids: Vec<RingSectorDescriptor> = map
         .keyframes
         .iter()
@@ -62,6 +61,9 @@ fn main() {
     let mut hits = [0usize; MAX_N];
     let (mut queries, mut no_truth) = (0usize, 0usize);
     let started = std::time::Instant::now();
+    // per query: rank (1-based) of the first correct candidate after re-ranking and by the
+    // embedding alone (0: none in the first MAX_N), distance to the nearest database keyframe
+    let mut per_query = String::from("query,rerank_rank,embedding_rank,nearest_m,top1_m\n");
     for (i, w) in wb.iter().enumerate() {
         let p = w.pose.translation.vector;
         if !db.iter().any(|q| (q - p).norm() <= 5.0) {
@@ -84,6 +86,24 @@ fn main() {
             .chain(top.iter().skip(rerank).map(|&(id, _)| id))
             .collect();
         queries += 1;
+        let rank = |order: &[usize]| {
+            order
+                .iter()
+                .take(MAX_N)
+                .position(|id| (db[*id] - p).norm() <= 5.0)
+                .map_or(0, |r| r + 1)
+        };
+        let nearest = db
+            .iter()
+            .map(|q| (q - p).norm())
+            .fold(f64::INFINITY, f64::min);
+        let embedding_order: Vec<usize> = top.iter().map(|&(id, _)| id).collect();
+        per_query.push_str(&format!(
+            "{i},{},{},{nearest:.2},{:.2}\n",
+            rank(&reranked),
+            rank(&embedding_order),
+            (db[reranked[0]] - p).norm()
+        ));
         for (order, counts) in [
             (
                 top.iter().map(|&(id, _)| id).collect::<Vec<_>>(),
@@ -111,6 +131,7 @@ fn main() {
         csv.push_str(&format!("{},{r:.4}\n", n + 1));
     }
     std::fs::write(format!("{}.csv", a[4]), csv).unwrap();
+    std::fs::write(format!("{}_queries.csv", a[4]), per_query).unwrap();
     // a plain SVG line plot, recall against N
     let (w, h, m) = (480.0, 320.0, 40.0);
     let lo = (recall[0] - 0.05).clamp(0.0, 0.9).min(0.9);

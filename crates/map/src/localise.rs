@@ -283,10 +283,7 @@ impl Localiser {
         for k in &map.keyframes {
             index.add(&k.embedding);
         }
-        let ring = RingSectorConfig {
-            max_range_m: map.place_recognition.embedding_max_range_m,
-            ..RingSectorConfig::default()
-        };
+        let ring = map.place_recognition.ring_sector();
         Ok(Localiser {
             map,
             config,

@@ -661,9 +661,17 @@ impl Map {
                 };
                 let mut value: serde_json::Value = serde_json::from_str(&text).map_err(bad)?;
                 // maps written before the key existed registered their scans in slant range
+                // ... and described their places with the earlier ring-sector embedding
                 if let Some(obj) = value.as_object_mut() {
                     obj.entry("slant_height_m")
                         .or_insert(serde_json::json!(0.0));
+                    let legacy = radar_keypoints::RingSectorConfig::LEGACY;
+                    obj.entry("embedding_rings")
+                        .or_insert(serde_json::json!(legacy.rings));
+                    obj.entry("embedding_harmonics")
+                        .or_insert(serde_json::json!(legacy.harmonics));
+                    obj.entry("embedding_ring_normalised")
+                        .or_insert(serde_json::json!(legacy.ring_normalised));
                 }
                 serde_json::from_value(value).map_err(bad)?
             }

@@ -12,7 +12,11 @@ use radar_slam::{KeypointPlaces, PlaceRecognition, PlaceRecognitionConfig};
 
 /// A map of `n` keyframes from a short simulated drive (every 4th scan), session `name`.
 fn simulated_map(n: usize, name: &str) -> Map {
-    let config = PlaceRecognitionConfig::default();
+    simulated_map_with(n, name, PlaceRecognitionConfig::default())
+}
+
+/// [`simulated_map`] described with `config`.
+fn simulated_map_with(n: usize, name: &str, config: PlaceRecognitionConfig) -> Map {
     let sim = Simulator::new(SimConfig::quick(n as f64 + 1.0, 5, 2.0)).unwrap();
     let mut places = KeypointPlaces::new(&config).unwrap();
     let mut map = Map::new(config);
@@ -118,6 +122,61 @@ fn a_schema_1_map_loads_with_zero_twists() {
     let mut zeroed = map.clone();
     zeroed.keyframes.iter_mut().for_each(|k| k.twist = [0.0; 3]);
     assert_same(&zeroed, &back);
+}
+
+#[test]
+fn a_map_written_before_the_embedding_settings_existed_is_queried_with_its_own_embedding() {
+    let legacy = radar_keypoints::RingSectorConfig::LEGACY;
+    let config = PlaceRecognitionConfig::default().with_embedding(&legacy);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("old.map");
+    let map = simulated_map_with(3, "old", config.clone());
+    map.save(&path).unwrap();
+    // what a writer before the keys existed left in meta.place_recognition
+    let conn = rusqlite::Connection::open(&path).unwrap();
+    let text: String = conn
+        .query_row(
+            "SELECT value FROM meta WHERE key = 'place_recognition'",
+            [],
+            |r| r.get(0),
+        )
+        .unwrap();
+    let mut value: serde_json::Value = serde_json::from_str(&text).unwrap();
+    for key in [
+        "embedding_rings",
+        "embedding_harmonics",
+        "embedding_ring_normalised",
+    ] {
+        assert!(
+            value.as_object_mut().unwrap().remove(key).is_some(),
+            "{key}"
+        );
+    }
+    conn.execute(
+        "UPDATE meta SET value = ?1 WHERE key = 'place_recognition'",
+        [value.to_string()],
+    )
+    .unwrap();
+    drop(conn);
+    let back = Map::load(&path).unwrap();
+    assert_eq!(back.place_recognition, config);
+    assert_eq!(back.place_recognition.ring_sector(), legacy);
+    // a query described with the loaded settings compares with the stored embeddings; the
+    // current default would describe the same scan with another embedding altogether
+    let sim = Simulator::new(SimConfig::quick(4.0, 5, 2.0)).unwrap();
+    let scan = sim.scan(0).scan;
+    let again = KeypointPlaces::new(&back.place_recognition)
+        .unwrap()
+        .describe(&scan, [0.0; 3])
+        .unwrap()
+        .embedding;
+    assert_eq!(again, back.keyframes[0].embedding);
+    let current = KeypointPlaces::new(&PlaceRecognitionConfig::default())
+        .unwrap()
+        .describe(&scan, [0.0; 3])
+        .unwrap()
+        .embedding;
+    assert_ne!(current.len(), again.len());
 }
 
 #[test]

@@ -31,6 +31,17 @@ pub struct PlaceRecognitionConfig {
     pub bin_decimation: usize,
     /// Range covered by the place embedding's rings, metres. Default 80.0.
     pub embedding_max_range_m: f64,
+    /// Range rings of the place embedding (`radar_keypoints::RingSectorConfig::rings`).
+    /// Default 40 (2 m each).
+    pub embedding_rings: usize,
+    /// Fourier harmonics per ring in the place embedding
+    /// (`RingSectorConfig::harmonics`). Default 14.
+    pub embedding_harmonics: usize,
+    /// Every ring of the place embedding normalised on its own, so a vehicle alongside
+    /// cannot outweigh the rest (`RingSectorConfig::ring_normalised`). Default true. A map
+    /// stores the embedding settings it was built with; maps written before these keys
+    /// existed are read with the earlier 20 rings, 6 harmonics, no ring normalisation.
+    pub embedding_ring_normalised: bool,
     /// Registration acceptance: at least this many inlier keypoint matches. Default 30.
     pub min_inliers: usize,
     /// Registration acceptance: at most this weighted RMS inlier residual, metres.
@@ -46,6 +57,9 @@ impl Default for PlaceRecognitionConfig {
             slant_height_m: 0.0,
             bin_decimation: 8,
             embedding_max_range_m: 80.0,
+            embedding_rings: 40,
+            embedding_harmonics: 14,
+            embedding_ring_normalised: true,
             min_inliers: 30,
             max_residual_m: 0.6,
         }
@@ -67,6 +81,30 @@ impl PlaceRecognitionConfig {
                 ..defaults.registration.clone()
             },
             ..defaults
+        }
+    }
+
+    /// The place embedding's ring-sector settings.
+    pub fn ring_sector(&self) -> radar_keypoints::RingSectorConfig {
+        radar_keypoints::RingSectorConfig {
+            rings: self.embedding_rings,
+            harmonics: self.embedding_harmonics,
+            max_range_m: self.embedding_max_range_m,
+            ring_normalised: self.embedding_ring_normalised,
+            ..radar_keypoints::RingSectorConfig::default()
+        }
+    }
+
+    /// These settings with the place embedding of `ring` (its rings, harmonics, range and
+    /// normalisation; the sector count is the descriptor's fixed 60), e.g.
+    /// `RingSectorConfig::LEGACY` to query a map described before ring normalisation.
+    pub fn with_embedding(&self, ring: &radar_keypoints::RingSectorConfig) -> Self {
+        PlaceRecognitionConfig {
+            embedding_rings: ring.rings,
+            embedding_harmonics: ring.harmonics,
+            embedding_max_range_m: ring.max_range_m,
+            embedding_ring_normalised: ring.ring_normalised,
+            ..self.clone()
         }
     }
 
@@ -95,6 +133,9 @@ impl PlaceRecognitionConfig {
                 return Err(format!("place_recognition.{key} must be > 0, got {v}"));
             }
         }
+        self.ring_sector()
+            .validate()
+            .map_err(|e| format!("place_recognition.embedding_*: {e}"))?;
         if self.width_px < 16 {
             return Err(format!(
                 "place_recognition.width_px must be >= 16, got {}",

@@ -102,12 +102,7 @@ impl KeypointPlaces {
         config.validate().map_err(SlamError::Config)?;
         let closer = LoopCloser::new(config.closer_config())
             .map_err(|e| SlamError::Config(format!("place_recognition: {e}")))?;
-        let ring = RingSectorConfig {
-            max_range_m: config.embedding_max_range_m,
-            ..RingSectorConfig::default()
-        };
-        ring.validate()
-            .map_err(|e| SlamError::Config(format!("place_recognition: {e}")))?;
+        let ring = config.ring_sector();
         Ok(KeypointPlaces {
             config: config.clone(),
             ring,

@@ -29,12 +29,13 @@ pub struct LoopClosureConfig {
     /// Query (and index) every this many keyframes; the others are only graph nodes.
     /// Default 2.
     pub query_every_keyframes: usize,
-    /// Candidates below this cosine similarity are not registered. Default 0.95 (the
-    /// ring-sector embedding of different places in a city reaches ~0.93-0.95, the same
-    /// place seen again 0.92-0.99 on world model v3; verification at any rotation, now
-    /// compensating each scan's sweep, refuses the look-alikes: 0 false closures on 8
-    /// simulated drives at 0.95, and a kidnapped drive on v3 relocalises, which at the
-    /// earlier 0.97 it did not).
+    /// Candidates below this cosine similarity are not registered. Default 0.91. On the
+    /// ring-normalised embedding (`place_recognition.embedding_ring_normalised`) the same
+    /// place seen again on another simulated day (4-20 vehicles, three worlds) has its best
+    /// match at 0.88-0.94 (median), different places at most 0.89-0.91: at 0.91, 83 % of
+    /// queries still have their true match above the bar and 2.4 % a false one, where the
+    /// earlier embedding at 0.95 kept 56 % with 2.7 % false. Verification at any rotation,
+    /// compensating each scan's sweep, refuses the look-alikes that pass.
     pub min_similarity: f32,
     /// A registration needs at least this inlier weight (keypoint registration: the inlier
     /// share of the match weight, in [0, 1]). Default 0.8.
@@ -53,7 +54,9 @@ pub struct LoopClosureConfig {
     /// Growth of the proximity radius with the path travelled since the candidate (the
     /// odometry drift to allow for). Default 0.05 (5 %).
     pub proximity_drift_fraction: f64,
-    /// Proximity candidates need at least this embedding similarity. Default 0.9.
+    /// Proximity candidates need at least this embedding similarity. Default 0.88 (a
+    /// permissive floor: the candidates are already near the estimate and verified; on six
+    /// simulated drives 0.88 gave 16-348 closures, none false, and 0.85 one false closure).
     pub proximity_min_similarity: f32,
     /// A registration below the strong thresholds but with at least this inlier weight (and
     /// at most `weak_max_residual_m`) is accepted only when closures within
@@ -105,14 +108,14 @@ impl Default for LoopClosureConfig {
             exclude_recent_s: 30.0,
             candidates: 2,
             query_every_keyframes: 2,
-            min_similarity: 0.95,
+            min_similarity: 0.91,
             min_inlier_weight: 0.8,
             max_residual_m: 0.3,
             max_offset_m: 40.0,
             proximity_candidates: 2,
             proximity_radius_m: 15.0,
             proximity_drift_fraction: 0.05,
-            proximity_min_similarity: 0.9,
+            proximity_min_similarity: 0.88,
             weak_min_inlier_weight: 0.6,
             weak_max_residual_m: 0.36,
             weak_max_offset_m: 30.0,
