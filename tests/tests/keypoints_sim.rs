@@ -73,60 +73,73 @@ fn full_loop_drift_and_place_recognition() {
         d.count,
         gt.len() as f64 / secs
     );
-    // Place recognition.
-    let cfg = RingSectorConfig::default();
+    // Place recognition, the default embedding beside the earlier one (thresholds on each
+    // one's own cosine scale).
     let scans: Vec<_> = sim.iter().collect();
-    let emb: Vec<Vec<f32>> = scans
-        .iter()
-        .map(|s| place_embedding(&s.scan, &cfg).unwrap())
-        .collect();
     let stamps: Vec<i64> = scans.iter().map(|s| s.scan.mid_timestamp()).collect();
     let positions: Vec<_> = scans.iter().map(|s| s.pose.translation.vector).collect();
     let mut closer = LoopCloser::new(LoopClosureConfig::default()).unwrap();
-    let mut top: Vec<(usize, Option<(usize, f32)>)> = Vec::new();
-    for q in 0..scans.len() {
-        let best = (0..q)
-            .filter(|&c| stamps[q] - stamps[c] >= 30_000_000)
-            .map(|c| {
-                (
-                    c,
-                    emb[q].iter().zip(&emb[c]).map(|(a, b)| a * b).sum::<f32>(),
-                )
-            })
-            .max_by(|a, b| a.1.total_cmp(&b.1));
-        top.push((q, best));
-    }
-    let opts = radar_eval::PlaceRecognitionOptions::default();
-    for threshold in [-1.0f32, 0.95, 0.97, 0.98, 0.99] {
-        let queries: Vec<_> = top
-            .iter()
-            .map(|&(q, b)| radar_eval::PlaceQuery {
-                query: q,
-                matched: b.filter(|x| x.1 >= threshold).map(|x| x.0),
-            })
-            .collect();
-        let r = radar_eval::place_recognition(&positions, &stamps, &queries, &opts).unwrap();
-        eprintln!("embedding threshold {threshold}: {r:?}");
-    }
-    // With metric verification of the top-1 candidate.
-    let mut verified = Vec::new();
     let mut frames = std::collections::HashMap::new();
-    for &(q, b) in &top {
-        let matched = b.and_then(|(c, _)| {
-            let fq = frames
-                .entry(q)
-                .or_insert_with(|| closer.frame(&scans[q].scan).unwrap())
-                .clone();
-            let fc = frames
-                .entry(c)
-                .or_insert_with(|| closer.frame(&scans[c].scan).unwrap())
-                .clone();
-            closer.register_frames(&fc, &fq, None).ok().map(|_| c)
-        });
-        verified.push(radar_eval::PlaceQuery { query: q, matched });
+    let opts = radar_eval::PlaceRecognitionOptions::default();
+    for (name, cfg, thresholds) in [
+        (
+            "ring-normalised",
+            RingSectorConfig::default(),
+            [-1.0f32, 0.9, 0.91, 0.92, 0.93],
+        ),
+        (
+            "legacy",
+            RingSectorConfig::LEGACY,
+            [-1.0f32, 0.95, 0.97, 0.98, 0.99],
+        ),
+    ] {
+        let emb: Vec<Vec<f32>> = scans
+            .iter()
+            .map(|s| place_embedding(&s.scan, &cfg).unwrap())
+            .collect();
+        let mut top: Vec<(usize, Option<(usize, f32)>)> = Vec::new();
+        for q in 0..scans.len() {
+            let best = (0..q)
+                .filter(|&c| stamps[q] - stamps[c] >= 30_000_000)
+                .map(|c| {
+                    (
+                        c,
+                        emb[q].iter().zip(&emb[c]).map(|(a, b)| a * b).sum::<f32>(),
+                    )
+                })
+                .max_by(|a, b| a.1.total_cmp(&b.1));
+            top.push((q, best));
+        }
+        for threshold in thresholds {
+            let queries: Vec<_> = top
+                .iter()
+                .map(|&(q, b)| radar_eval::PlaceQuery {
+                    query: q,
+                    matched: b.filter(|x| x.1 >= threshold).map(|x| x.0),
+                })
+                .collect();
+            let r = radar_eval::place_recognition(&positions, &stamps, &queries, &opts).unwrap();
+            eprintln!("{name} embedding, threshold {threshold}: {r:?}");
+        }
+        // With metric verification of the top-1 candidate.
+        let mut verified = Vec::new();
+        for &(q, b) in &top {
+            let matched = b.and_then(|(c, _)| {
+                let fq = frames
+                    .entry(q)
+                    .or_insert_with(|| closer.frame(&scans[q].scan).unwrap())
+                    .clone();
+                let fc = frames
+                    .entry(c)
+                    .or_insert_with(|| closer.frame(&scans[c].scan).unwrap())
+                    .clone();
+                closer.register_frames(&fc, &fq, None).ok().map(|_| c)
+            });
+            verified.push(radar_eval::PlaceQuery { query: q, matched });
+        }
+        let r = radar_eval::place_recognition(&positions, &stamps, &verified, &opts).unwrap();
+        eprintln!("{name} embedding, verified top-1: {r:?}");
     }
-    let r = radar_eval::place_recognition(&positions, &stamps, &verified, &opts).unwrap();
-    eprintln!("verified top-1: {r:?}");
 }
 
 #[test]
