@@ -3,8 +3,9 @@
 //! - **Classical** ([`RingSectorDescriptor`], [`place_embedding`]): a polar ring-sector
 //!   grid (Scan Context for radar) of the power above each azimuth's mean; the embedding
 //!   is made rotation-invariant by keeping, per ring, the ring mean (ring key) and the
-//!   magnitudes of the first Fourier harmonics of the sector profile; centred and
-//!   L2-normalised so cosine similarity is a correlation. The grid itself also gives the
+//!   magnitudes of the first Fourier harmonics of the sector profile, each ring's part
+//!   L2-normalised on its own (by default, so one ring cannot outweigh the rest); centred
+//!   and L2-normalised so cosine similarity is a correlation. The grid itself also gives the
 //!   coarse relative yaw of two scans from its best circular shift ([`RingSectorDescriptor::yaw_to`]).
 //! - **Learned** ([`max_pooled_embedding`]): per-channel max over the dense descriptor map,
 //!   L2-normalised.
@@ -20,9 +21,10 @@ use crate::frame::{l2_normalise, Frame};
 /// The defaults were chosen on cross-session recall in traffic (`radar-map`'s `recall`
 /// example, seven simulated days on three worlds, 4-20 vehicles): a bus alongside lights up
 /// one near ring and shadows the far ones over a wide sector, and with one norm over the
-/// whole embedding that ring decided the match (recall@1 0.71-0.95 with 20 rings, 6
-/// harmonics, one norm; 0.93-1.0 with the defaults). [`RingSectorConfig::LEGACY`] is the
-/// earlier setting, which maps built before it still use.
+/// whole embedding that ring decided the match. Recall@1 within 5 m, re-ranked as the
+/// localiser does: 0.818-0.969 with [`RingSectorConfig::LEGACY`] (20 rings, 6 harmonics,
+/// one norm), 0.966-1.000 with the defaults. Maps built before the defaults still use
+/// `LEGACY`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct RingSectorConfig {
@@ -64,9 +66,7 @@ impl RingSectorConfig {
         harmonics: 6,
         ring_normalised: false,
     };
-}
 
-impl RingSectorConfig {
     /// Checks every field; the error names the field and value.
     pub fn validate(&self) -> Result<()> {
         if self.rings == 0 || self.sectors < 4 {
@@ -165,7 +165,8 @@ impl RingSectorDescriptor {
     }
 
     /// The rotation-invariant embedding: per ring the mean and the magnitudes of harmonics
-    /// `1..=harmonics` of the sector profile; centred and L2-normalised.
+    /// `1..=harmonics` of the sector profile (that ring's part L2-normalised on its own
+    /// when `ring_normalised`); centred and L2-normalised.
     pub fn embedding(&self) -> Vec<f32> {
         let (nr, ns, nh) = (
             self.config.rings,
@@ -194,7 +195,7 @@ impl RingSectorDescriptor {
                 out.push(((re * re + im * im).sqrt() / ns as f64) as f32);
             }
             if self.config.ring_normalised {
-                // an empty ring (nothing above the azimuth means) stays zero
+                // an empty ring (nothing above the azimuth means) is left as it is
                 l2_normalise(&mut out[start..]);
             }
         }
@@ -207,10 +208,10 @@ impl RingSectorDescriptor {
     /// Coarse yaw of `other`'s frame in this scan's frame (the yaw of `T_self_other`),
     /// radians in `(-pi, pi]`, from the best circular sector shift (parabolic sub-sector
     /// refinement), with the normalised correlation at that shift. `None` when the grids
-    /// have different shapes.
+    /// were built with different settings.
     pub fn yaw_to(&self, other: &RingSectorDescriptor) -> Option<(f64, f64)> {
         let (nr, ns) = (self.config.rings, self.config.sectors);
-        if other.config.rings != nr || other.config.sectors != ns {
+        if other.config != self.config {
             return None;
         }
         let normalised = self.config.ring_normalised;
@@ -234,8 +235,8 @@ impl RingSectorDescriptor {
         let norm = (a.iter().map(|x| x * x).sum::<f64>() * b.iter().map(|x| x * x).sum::<f64>())
             .sqrt()
             .max(1e-12);
-        // A point at sector s in `other` appears at sector s + k here: C(k) = sum a[s] b[s - k].
-        // sum_s a[s] b[s - k] per ring, as two runs without wrapping indices
+        // A point at sector s in `other` appears at sector s + k here: C(k) = sum a[s] b[s - k]
+        // over each ring, summed as two runs without wrapping indices.
         let corr: Vec<f64> = (0..ns)
             .map(|k| {
                 let mut c = 0.0;
@@ -316,7 +317,7 @@ mod tests {
             .collect()
     }
 
-    /// A grid of smooth random profiles, ring-major.
+    /// A grid of independent uniform cells, ring-major.
     fn grid(config: &RingSectorConfig, seed: u64) -> RingSectorDescriptor {
         let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
         let cells = (0..config.rings * config.sectors)
@@ -344,14 +345,91 @@ mod tests {
             if normalised {
                 assert!(similarity > 1.0 - 1e-5, "{similarity}");
                 assert!(correlation > 1.0 - 1e-9, "{correlation}");
-                // and it still tells two places apart
+                // and the correlation still tells two places apart
                 let other = grid(&config, 4);
                 let (_, c) = a.yaw_to(&other).unwrap();
-                assert!(cosine(&a.embedding(), &other.embedding()) < 0.999 && c < 0.5);
+                assert!(c < 0.5, "another place correlates {c}");
             } else {
                 assert!(similarity < 0.9, "{similarity}");
                 assert!(correlation < 0.9, "{correlation}");
             }
+        }
+    }
+
+    /// The embedding and correlation as first written (direct trigonometry, wrapped
+    /// indices), with ring normalisation as in the library.
+    fn reference(a: &RingSectorDescriptor, b: &RingSectorDescriptor) -> (Vec<f64>, Vec<f64>) {
+        let c = &a.config;
+        let (nr, ns, nh) = (c.rings, c.sectors, c.harmonics);
+        let mut e = Vec::new();
+        for r in 0..nr {
+            let ring = &a.cells[r * ns..(r + 1) * ns];
+            let mut block = vec![ring.iter().map(|&v| v as f64).sum::<f64>() / ns as f64];
+            for h in 1..=nh {
+                let (mut re, mut im) = (0.0f64, 0.0f64);
+                for (s, &v) in ring.iter().enumerate() {
+                    let ang = 2.0 * std::f64::consts::PI * (h * s) as f64 / ns as f64;
+                    re += v as f64 * ang.cos();
+                    im -= v as f64 * ang.sin();
+                }
+                block.push((re * re + im * im).sqrt() / ns as f64);
+            }
+            if c.ring_normalised {
+                let n = block.iter().map(|x| x * x).sum::<f64>().sqrt();
+                block.iter_mut().for_each(|x| *x /= n);
+            }
+            e.extend(block);
+        }
+        let centred = |cells: &[f32]| -> Vec<f64> {
+            let mut v = Vec::new();
+            for r in 0..nr {
+                let ring: Vec<f64> = cells[r * ns..(r + 1) * ns]
+                    .iter()
+                    .map(|&x| x as f64)
+                    .collect();
+                let m = ring.iter().sum::<f64>() / ns as f64;
+                let mut ring: Vec<f64> = ring.iter().map(|x| x - m).collect();
+                if c.ring_normalised {
+                    let n = ring.iter().map(|x| x * x).sum::<f64>().sqrt();
+                    ring.iter_mut().for_each(|x| *x /= n);
+                }
+                v.extend(ring);
+            }
+            v
+        };
+        let (x, y) = (centred(&a.cells), centred(&b.cells));
+        let norm =
+            (x.iter().map(|v| v * v).sum::<f64>() * y.iter().map(|v| v * v).sum::<f64>()).sqrt();
+        let corr = (0..ns)
+            .map(|k| {
+                let mut acc = 0.0;
+                for r in 0..nr {
+                    for s in 0..ns {
+                        acc += x[r * ns + s] * y[r * ns + (s + ns - k) % ns];
+                    }
+                }
+                acc / norm
+            })
+            .collect();
+        (e, corr)
+    }
+
+    #[test]
+    fn the_embedding_and_correlation_match_their_direct_formulas() {
+        for config in [RingSectorConfig::default(), RingSectorConfig::LEGACY] {
+            let (a, b) = (grid(&config, 11), grid(&config, 12));
+            let (mut e, corr) = reference(&a, &b);
+            let mean = e.iter().sum::<f64>() / e.len() as f64;
+            e.iter_mut().for_each(|v| *v -= mean);
+            let n = e.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let got = a.embedding();
+            assert_eq!(got.len(), e.len());
+            for (g, r) in got.iter().zip(&e) {
+                assert!((*g as f64 - r / n).abs() < 1e-6, "{g} vs {}", r / n);
+            }
+            let best = corr.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            let (_, c) = a.yaw_to(&b).unwrap();
+            assert!((c - best).abs() < 1e-12, "{c} vs {best}");
         }
     }
 

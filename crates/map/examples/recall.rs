@@ -98,25 +98,18 @@ fn main() {
             .map(|q| (q - p).norm())
             .fold(f64::INFINITY, f64::min);
         let embedding_order: Vec<usize> = top.iter().map(|&(id, _)| id).collect();
+        let (reranked_at, embedding_at) = (rank(&reranked), rank(&embedding_order));
         per_query.push_str(&format!(
-            "{i},{},{},{nearest:.2},{:.2}\n",
-            rank(&reranked),
-            rank(&embedding_order),
+            "{i},{reranked_at},{embedding_at},{nearest:.2},{:.2}\n",
             (db[reranked[0]] - p).norm()
         ));
-        for (order, counts) in [
-            (
-                top.iter().map(|&(id, _)| id).collect::<Vec<_>>(),
-                &mut embedding_hits,
-            ),
-            (reranked, &mut hits),
+        // recall@N counts the query for every N from its rank on
+        for (at, counts) in [
+            (embedding_at, &mut embedding_hits),
+            (reranked_at, &mut hits),
         ] {
-            if let Some(r) = order
-                .iter()
-                .take(MAX_N)
-                .position(|id| (db[*id] - p).norm() <= 5.0)
-            {
-                for h in counts.iter_mut().skip(r) {
+            if at > 0 {
+                for h in counts.iter_mut().skip(at - 1) {
                     *h += 1;
                 }
             }

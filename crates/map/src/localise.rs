@@ -49,8 +49,9 @@ pub struct LocalisationConfig {
     /// The embedding's nearest this many map keyframes are re-ranked by the ring-sector
     /// grid's correlation at its best circular shift (Scan Context's second stage, on the
     /// compact scans) before the first `candidates` are registered; 0 = embedding order.
-    /// Cross-session recall@1 on held-out worlds 311-313: 0.69 / 0.92 / 0.91 by the
-    /// embedding alone, 0.95 / 0.99 / 0.99 re-ranking 50. Default 50.
+    /// Cross-session recall@1 on held-out worlds 311-313 (the ring-normalised embedding):
+    /// 0.91 / 1.00 / 1.00 by the embedding alone, 0.99 / 1.00 / 1.00 re-ranking 50 (the
+    /// earlier embedding: 0.69 / 0.92 / 0.91 and 0.95 / 0.99 / 0.99). Default 50.
     pub rerank_candidates: usize,
     /// Agreeing hypotheses from successive searches needed for a fix. Default 2.
     pub confirmations: usize,

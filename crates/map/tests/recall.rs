@@ -20,10 +20,10 @@ fn traversal(world_seed: u64, seed: u64, seconds: f64, traffic: f64, offset_m: f
     .unwrap()
 }
 
-/// Recall@1 as the localiser ranks (the embedding's 50 nearest re-ordered by the ring-sector
-/// grid correlation on the compact scans) and by the embedding alone: the share
-/// of `queries`' scans whose best `database` scan (every 2nd) lies within 5 m of it in the
-/// world, over the queries with a database scan within 5 m.
+/// Recall@1 as the localiser ranks (the embedding's nearest `rerank_candidates` re-ordered
+/// by the ring-sector grid correlation on the compact scans) and by the embedding alone: the
+/// share of `queries`' scans whose best `database` scan (every 2nd) lies within 5 m of it in
+/// the world, over the queries with a database scan within 5 m.
 fn recall_at_1(
     config: &PlaceRecognitionConfig,
     database: &Simulator,
@@ -58,7 +58,7 @@ fn recall_at_1(
             .map(|(i, d)| (radar_keypoints::place::cosine(&d.0, &q.embedding), i))
             .collect();
         ranked.sort_by(|a, b| b.0.total_cmp(&a.0));
-        ranked.truncate(50);
+        ranked.truncate(radar_map::LocalisationConfig::default().rerank_candidates);
         let correct = |i: usize| (db[i].2 - p).norm() <= 5.0;
         embedding_hits += correct(ranked[0].1) as usize;
         let qg = grid(&q.place);
@@ -80,28 +80,43 @@ fn recall_at_1(
     )
 }
 
+/// (re-ranked, embedding alone) recall@1 of the default and of the legacy embedding.
+type Recalls = ((f64, f64), (f64, f64));
+
 #[test]
 fn a_scan_in_heavy_traffic_finds_its_place_on_a_quiet_day_s_map() {
-    let legacy = radar_keypoints::RingSectorConfig::LEGACY;
-    let old = PlaceRecognitionConfig::default().with_embedding(&legacy);
-    let mut recalls = Vec::new();
+    let legacy_config = PlaceRecognitionConfig::default()
+        .with_embedding(&radar_keypoints::RingSectorConfig::LEGACY);
+    let mut recalls: Vec<Recalls> = Vec::new();
     for world in [61, 62] {
         // the map's day: 4 vehicles; the query's: 20, started 15 m along the route
         let mapping = traversal(world, 1, 40.0, 4.0, 0.0);
         let day2 = traversal(world, 2, 25.0, 20.0, 15.0);
         let new = recall_at_1(&PlaceRecognitionConfig::default(), &mapping, &day2);
-        let old = recall_at_1(&old, &mapping, &day2);
+        let legacy = recall_at_1(&legacy_config, &mapping, &day2);
         eprintln!(
             "world {world}: recall@1 {:.3} (embedding alone {:.3}); legacy embedding {:.3} ({:.3})",
-            new.0, new.1, old.0, old.1
+            new.0, new.1, legacy.0, legacy.1
         );
-        recalls.push((new.0, old.0));
+        assert!(
+            new.0 >= 0.93,
+            "world {world}: recall@1 {:.3} in traffic",
+            new.0
+        );
+        recalls.push((new, legacy));
     }
-    let mean = |f: fn(&(f64, f64)) -> f64| recalls.iter().map(f).sum::<f64>() / 2.0;
-    let (new, old) = (mean(|r| r.0), mean(|r| r.1));
+    let mean =
+        |pick: fn(&Recalls) -> f64| recalls.iter().map(pick).sum::<f64>() / recalls.len() as f64;
+    let (new, legacy) = (mean(|r| r.0 .0), mean(|r| r.1 .0));
+    let (new_alone, legacy_alone) = (mean(|r| r.0 .1), mean(|r| r.1 .1));
     assert!(new >= 0.95, "recall@1 {new:.3} in traffic ({recalls:?})");
     assert!(
-        new >= old + 0.05,
-        "ring-normalised {new:.3} vs legacy {old:.3}"
+        new >= legacy + 0.05,
+        "re-ranked: ring-normalised {new:.3} vs legacy {legacy:.3}"
+    );
+    // the embedding itself, before re-ranking (0.65 / 0.84 against 0.14 / 0.40 measured)
+    assert!(
+        new_alone >= legacy_alone + 0.2,
+        "embedding alone: ring-normalised {new_alone:.3} vs legacy {legacy_alone:.3}"
     );
 }

@@ -12,6 +12,9 @@ use crate::graph::GraphBackend;
 use crate::place_index::PlaceSearch;
 use crate::{Result, SlamError};
 
+/// Azimuth sectors of the place embedding's ring-sector grid (6 degrees each).
+pub const EMBEDDING_SECTORS: usize = 60;
+
 /// Place recognition for loop closure.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -84,21 +87,24 @@ impl PlaceRecognitionConfig {
         }
     }
 
-    /// The place embedding's ring-sector settings.
+    /// The place embedding's ring-sector settings; the sector count is fixed at
+    /// [`EMBEDDING_SECTORS`] (every map so far was described with it).
     pub fn ring_sector(&self) -> radar_keypoints::RingSectorConfig {
         radar_keypoints::RingSectorConfig {
             rings: self.embedding_rings,
+            sectors: EMBEDDING_SECTORS,
             harmonics: self.embedding_harmonics,
             max_range_m: self.embedding_max_range_m,
             ring_normalised: self.embedding_ring_normalised,
-            ..radar_keypoints::RingSectorConfig::default()
         }
     }
 
     /// These settings with the place embedding of `ring` (its rings, harmonics, range and
-    /// normalisation; the sector count is the descriptor's fixed 60), e.g.
-    /// `RingSectorConfig::LEGACY` to query a map described before ring normalisation.
+    /// normalisation), e.g. `RingSectorConfig::LEGACY` to query a map described before
+    /// ring normalisation. `ring.sectors` must be [`EMBEDDING_SECTORS`] (the configuration
+    /// has no key for it).
     pub fn with_embedding(&self, ring: &radar_keypoints::RingSectorConfig) -> Self {
+        debug_assert_eq!(ring.sectors, EMBEDDING_SECTORS);
         PlaceRecognitionConfig {
             embedding_rings: ring.rings,
             embedding_harmonics: ring.harmonics,
@@ -133,9 +139,20 @@ impl PlaceRecognitionConfig {
                 return Err(format!("place_recognition.{key} must be > 0, got {v}"));
             }
         }
-        self.ring_sector()
-            .validate()
-            .map_err(|e| format!("place_recognition.embedding_*: {e}"))?;
+        if !(1..=1000).contains(&self.embedding_rings) {
+            return Err(format!(
+                "place_recognition.embedding_rings must be in 1..=1000, got {}",
+                self.embedding_rings
+            ));
+        }
+        // with no harmonic a normalised ring is a constant and the embedding all zeros
+        if !(1..EMBEDDING_SECTORS / 2).contains(&self.embedding_harmonics) {
+            return Err(format!(
+                "place_recognition.embedding_harmonics must be in 1..{}, got {}",
+                EMBEDDING_SECTORS / 2,
+                self.embedding_harmonics
+            ));
+        }
         if self.width_px < 16 {
             return Err(format!(
                 "place_recognition.width_px must be >= 16, got {}",

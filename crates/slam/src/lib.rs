@@ -50,7 +50,7 @@ pub use config::{
 };
 pub use config_doc::documented_default_toml;
 pub use error::{Result, SlamError};
-pub use frontends::{NoPlaceRecognition, PlaceRecognitionConfig};
+pub use frontends::{NoPlaceRecognition, PlaceRecognitionConfig, EMBEDDING_SECTORS};
 pub use keyframes::KeyframeConfig;
 pub use keypoint_frontend::{KeypointPlaces, SweptScan};
 pub use loop_detection::LoopClosureConfig;

@@ -29,13 +29,15 @@ pub struct LoopClosureConfig {
     /// Query (and index) every this many keyframes; the others are only graph nodes.
     /// Default 2.
     pub query_every_keyframes: usize,
-    /// Candidates below this cosine similarity are not registered. Default 0.91. On the
-    /// ring-normalised embedding (`place_recognition.embedding_ring_normalised`) the same
-    /// place seen again on another simulated day (4-20 vehicles, three worlds) has its best
-    /// match at 0.88-0.94 (median), different places at most 0.89-0.91: at 0.91, 83 % of
-    /// queries still have their true match above the bar and 2.4 % a false one, where the
-    /// earlier embedding at 0.95 kept 56 % with 2.7 % false. Verification at any rotation,
-    /// compensating each scan's sweep, refuses the look-alikes that pass.
+    /// Candidates below this cosine similarity are not registered. Default 0.91, for the
+    /// ring-normalised embedding (`place_recognition.embedding_ring_normalised`): over the
+    /// queries of five simulated days (4-20 vehicles, three worlds) the similarity of each
+    /// query's best true match (within 5 m) has median 0.94 and 10th percentile 0.90, its
+    /// best false one (beyond 30 m) median 0.89; at 0.91, 83 % of queries keep their true
+    /// match above the bar and 2.4 % have a false one above it, where the earlier
+    /// embedding at 0.95 kept 56 % with 2.7 % false. Verification at any rotation,
+    /// compensating each scan's sweep, refuses the look-alikes that pass. A configuration
+    /// with `RingSectorConfig::LEGACY`'s embedding needs the earlier 0.95.
     pub min_similarity: f32,
     /// A registration needs at least this inlier weight (keypoint registration: the inlier
     /// share of the match weight, in [0, 1]). Default 0.8.
@@ -56,7 +58,8 @@ pub struct LoopClosureConfig {
     pub proximity_drift_fraction: f64,
     /// Proximity candidates need at least this embedding similarity. Default 0.88 (a
     /// permissive floor: the candidates are already near the estimate and verified; on six
-    /// simulated drives 0.88 gave 16-348 closures, none false, and 0.85 one false closure).
+    /// simulated drives 0.88 gave 4-348 closures, none false, and 0.85 one false closure;
+    /// the earlier embedding used 0.9).
     pub proximity_min_similarity: f32,
     /// A registration below the strong thresholds but with at least this inlier weight (and
     /// at most `weak_max_residual_m`) is accepted only when closures within
