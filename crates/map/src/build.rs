@@ -63,6 +63,9 @@ pub struct SessionData {
     pub edges: Vec<MapEdge>,
     /// Scan index of each keyframe within the session.
     pub keyframe_frames: Vec<usize>,
+    /// The place recognition settings its keyframes were described with (a map takes only
+    /// sessions described as its own keyframes are).
+    pub place_recognition: PlaceRecognitionConfig,
 }
 
 impl SessionRecorder {
@@ -204,6 +207,7 @@ impl SessionRecorder {
             keyframes,
             edges,
             keyframe_frames: frames,
+            place_recognition: self.config,
         })
     }
 }
@@ -264,17 +268,9 @@ impl Map {
     /// first session, which defines the map frame): its keyframes get new ids after the
     /// map's, map-frame poses, and the session's id. Returns the new session's id.
     pub fn add_session(&mut self, data: SessionData, t_map_session: &Pose2) -> Result<u32> {
+        self.check_description(&data)?;
         let sid = self.sessions.len() as u32;
         let base = self.keyframes.len() as u32;
-        if let (Some(a), Some(b)) = (self.keyframes.first(), data.keyframes.first()) {
-            if a.embedding.len() != b.embedding.len() {
-                return Err(MapError::Invalid(format!(
-                    "session embeddings have {} values, the map's {}: describe the session with the map's place_recognition",
-                    b.embedding.len(),
-                    a.embedding.len()
-                )));
-            }
-        }
         self.sessions.push(Session {
             id: sid,
             ..data.session
@@ -295,6 +291,22 @@ impl Map {
             });
         }
         Ok(sid)
+    }
+
+    /// Refuses a session whose keyframes were described with other place recognition
+    /// settings than the map's (their embeddings or compact scans would not compare with
+    /// the map's, even where their lengths agree), naming the keys that differ.
+    fn check_description(&self, data: &SessionData) -> Result<()> {
+        let differ = self
+            .place_recognition
+            .description_differences(&data.place_recognition);
+        if differ.is_empty() {
+            return Ok(());
+        }
+        Err(MapError::Invalid(format!(
+            "the session was described with other place_recognition settings than the map ({}): describe it with the map's place_recognition",
+            differ.join(", ")
+        )))
     }
 }
 
@@ -407,6 +419,7 @@ impl Map {
         config: &MergeConfig,
     ) -> Result<MergeReport> {
         config.validate()?;
+        self.check_description(&data)?;
         let (thin_radius_m, thin_yaw_deg) = (config.thin_radius_m, config.thin_yaw_deg);
         let n = data.keyframes.len();
         if map_poses.len() != n {

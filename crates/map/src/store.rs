@@ -1,9 +1,9 @@
 //! The map and its file: one SQLite database, versioned schema, written atomically.
 //!
-//! ## File format (schema version 2)
+//! ## File format (schema version 3)
 //!
 //! ```sql
-//! meta(key TEXT PRIMARY KEY, value TEXT)          -- format = 'radar-map', schema_version = '2',
+//! meta(key TEXT PRIMARY KEY, value TEXT)          -- format = 'radar-map', schema_version = '3',
 //!                                                 -- conventions, place_recognition (JSON)
 //! sessions(id INTEGER PRIMARY KEY, name TEXT, source TEXT, scans INTEGER,
 //!          first_radar_timestamp INTEGER, last_radar_timestamp INTEGER)
@@ -24,8 +24,12 @@
 //! (inverse covariance over x, y, yaw). Timestamps are UNIX microseconds. `sqlite3 map.db
 //! 'select * from sessions'` reads it.
 //!
-//! Version 1 (before the twist columns) is read as version 2 with zero twists: its
-//! keyframes are registered without their own motion compensation.
+//! Version 1 (before the twist columns) is read with zero twists: its keyframes are
+//! registered without their own motion compensation. Version 2 (before the place
+//! embedding's settings were stored in `meta.place_recognition`) is read with the earlier
+//! embedding (`radar_keypoints::RingSectorConfig::LEGACY`) and slant height 0, so its
+//! queries still compare with its stored embeddings; version 3 must carry every key. A
+//! build that reads only older versions refuses a newer map with a version error.
 //!
 //! Memory: [`Map::load`] decodes the sessions, poses, embeddings and edges and leaves each
 //! keyframe's compact scan in the file ([`KeyframeScan::Stored`], read by [`Map::scan`]
@@ -49,7 +53,7 @@ use serde::Serialize;
 use crate::error::{MapError, Result};
 
 /// The schema version this build writes and the newest it reads.
-pub const SCHEMA_VERSION: i64 = 2;
+pub const SCHEMA_VERSION: i64 = 3;
 
 /// The `meta.format` value of a radar map.
 pub const FORMAT: &str = "radar-map";
@@ -661,8 +665,8 @@ impl Map {
                 };
                 let mut value: serde_json::Value = serde_json::from_str(&text).map_err(bad)?;
                 // maps written before the key existed registered their scans in slant range
-                // ... and described their places with the earlier ring-sector embedding
-                if let Some(obj) = value.as_object_mut() {
+                // 0 and described their places with the earlier ring-sector embedding
+                if let (true, Some(obj)) = (version <= 2, value.as_object_mut()) {
                     obj.entry("slant_height_m")
                         .or_insert(serde_json::json!(0.0));
                     let legacy = radar_keypoints::RingSectorConfig::LEGACY;
@@ -672,6 +676,19 @@ impl Map {
                         .or_insert(serde_json::json!(legacy.harmonics));
                     obj.entry("embedding_ring_normalised")
                         .or_insert(serde_json::json!(legacy.ring_normalised));
+                }
+                // from version 3 the writer stores every key: one missing is damage, not
+                // a default (the settings decide what the stored embeddings mean)
+                if let (true, Some(obj)) = (version >= 3, value.as_object()) {
+                    let all = serde_json::to_value(PlaceRecognitionConfig::default())
+                        .expect("the settings serialise");
+                    let keys = all.as_object().expect("the settings are an object").keys();
+                    if let Some(k) = keys.into_iter().find(|k| !obj.contains_key(*k)) {
+                        return Err(MapError::format(
+                            path,
+                            format!("meta.place_recognition: missing key `{k}`"),
+                        ));
+                    }
                 }
                 serde_json::from_value(value).map_err(bad)?
             }

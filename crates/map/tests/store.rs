@@ -117,7 +117,10 @@ fn a_schema_1_map_loads_with_zero_twists() {
     .unwrap();
     drop(conn);
     let back = Map::load(&path).unwrap();
-    assert_eq!(back.summary(None).unwrap().schema_version, 2);
+    assert_eq!(
+        back.summary(None).unwrap().schema_version,
+        radar_map::SCHEMA_VERSION
+    );
     assert!(back.keyframes.iter().all(|k| k.twist == [0.0; 3]));
     let mut zeroed = map.clone();
     zeroed.keyframes.iter_mut().for_each(|k| k.twist = [0.0; 3]);
@@ -157,6 +160,21 @@ fn a_map_written_before_the_embedding_settings_existed_is_queried_with_its_own_e
         [value.to_string()],
     )
     .unwrap();
+    // ... under the schema version it wrote; the current version requires every key
+    let set_version = |v: &str| {
+        conn.execute(
+            "UPDATE meta SET value = ?1 WHERE key = 'schema_version'",
+            [v],
+        )
+        .unwrap()
+    };
+    set_version(&radar_map::SCHEMA_VERSION.to_string());
+    let err = Map::load(&path).unwrap_err().to_string();
+    assert!(
+        err.contains("place_recognition: missing key `embedding_"),
+        "{err}"
+    );
+    set_version("2");
     drop(conn);
     let back = Map::load(&path).unwrap();
     assert_eq!(back.place_recognition, config);
@@ -378,4 +396,52 @@ fn a_damaged_scan_is_an_error_naming_the_file_and_keyframe() {
         e.contains("street.map") && e.contains("changed since it was loaded"),
         "{e}"
     );
+}
+
+#[test]
+fn a_session_described_otherwise_is_refused_even_when_its_embeddings_are_as_long() {
+    // 20 normalised rings x 6 harmonics and the earlier embedding both give 140 values
+    let legacy = radar_keypoints::RingSectorConfig::LEGACY;
+    let old = PlaceRecognitionConfig::default().with_embedding(&legacy);
+    let normalised = PlaceRecognitionConfig {
+        embedding_ring_normalised: true,
+        ..old.clone()
+    };
+    let session_of = |config: &PlaceRecognitionConfig| {
+        let m = simulated_map_with(3, "day 2", config.clone());
+        radar_map::SessionData {
+            session: m.sessions[0].clone(),
+            keyframe_frames: (0..m.keyframes.len()).map(|i| 4 * i).collect(),
+            keyframes: m.keyframes,
+            edges: m.edges,
+            place_recognition: config.clone(),
+        }
+    };
+    let mut map = simulated_map_with(3, "day 1", old.clone());
+    let before = map.clone();
+    let other = session_of(&normalised);
+    assert_eq!(
+        other.keyframes[0].embedding.len(),
+        map.keyframes[0].embedding.len()
+    );
+    let err = map
+        .add_session(other, &Pose2::identity())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("embedding_ring_normalised") && !err.contains("embedding_rings"),
+        "{err}"
+    );
+    assert_eq!(map, before, "a refused session changes nothing");
+    // acceptance bars are not part of the description
+    let same = PlaceRecognitionConfig {
+        min_inliers: 12,
+        ..old.clone()
+    };
+    assert_eq!(
+        map.add_session(session_of(&same), &Pose2::identity())
+            .unwrap(),
+        1
+    );
+    assert_eq!(map.keyframes.len(), 6);
 }

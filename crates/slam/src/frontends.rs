@@ -114,6 +114,47 @@ impl PlaceRecognitionConfig {
         }
     }
 
+    /// The keys whose values differ between `self` and `other` among those that decide
+    /// what a keyframe's stored description is (its embedding and compact scan: image
+    /// geometry, bin decimation, embedding settings); the registration's acceptance bars
+    /// (`min_inliers`, `max_residual_m`) are not among them. Empty when descriptions made
+    /// with either can be compared.
+    pub fn description_differences(&self, other: &Self) -> Vec<&'static str> {
+        let mut keys = Vec::new();
+        let mut differ = |key, same: bool| {
+            if !same {
+                keys.push(key)
+            }
+        };
+        differ("resolution_m", self.resolution_m == other.resolution_m);
+        differ("width_px", self.width_px == other.width_px);
+        differ(
+            "slant_height_m",
+            self.slant_height_m == other.slant_height_m,
+        );
+        differ(
+            "bin_decimation",
+            self.bin_decimation == other.bin_decimation,
+        );
+        differ(
+            "embedding_max_range_m",
+            self.embedding_max_range_m == other.embedding_max_range_m,
+        );
+        differ(
+            "embedding_rings",
+            self.embedding_rings == other.embedding_rings,
+        );
+        differ(
+            "embedding_harmonics",
+            self.embedding_harmonics == other.embedding_harmonics,
+        );
+        differ(
+            "embedding_ring_normalised",
+            self.embedding_ring_normalised == other.embedding_ring_normalised,
+        );
+        keys
+    }
+
     /// Checks value ranges, naming the key.
     pub fn validate(&self) -> std::result::Result<(), String> {
         if !(self.resolution_m.is_finite() && self.resolution_m > 0.0) {
