@@ -203,6 +203,7 @@ impl SessionRecorder {
                 scans: self.scans,
                 first_radar_timestamp: self.first_radar_timestamp.unwrap_or(0),
                 last_radar_timestamp: self.last_radar_timestamp,
+                surveyed: false,
             },
             keyframes,
             edges,
@@ -221,8 +222,9 @@ impl SessionData {
     /// `survey` holds `(radar_timestamp, T_ref_scan)` in any one frame; each keyframe's pose
     /// becomes `T_ref_first^-1 T_ref_keyframe` (the session frame stays its first scan), and
     /// each odometry edge's measurement the surveyed relative pose, with its information
-    /// unchanged (the graph agrees with the survey; a later merge moves these keyframes as
-    /// little as the odometry's uncertainty allows). Loop-closure edges stay as measured.
+    /// unchanged (the graph agrees with the survey), and the session is marked
+    /// [`Session::surveyed`]: a later merge holds these keyframes at their surveyed poses
+    /// ([`crate::OptimiseConfig::surveyed_std_m`]). Loop-closure edges stay as measured.
     /// Errors when the survey lacks the session's first scan or a keyframe's timestamp.
     pub fn use_surveyed_poses(&mut self, survey: &[(TimestampUs, Pose2)]) -> Result<()> {
         let index: std::collections::HashMap<TimestampUs, Pose2> = survey.iter().copied().collect();
@@ -259,6 +261,7 @@ impl SessionData {
                 e.measurement = poses[e.source as usize].inverse() * poses[e.target as usize];
             }
         }
+        self.session.surveyed = true;
         Ok(())
     }
 }

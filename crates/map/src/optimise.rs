@@ -8,6 +8,14 @@
 //! robust solve the `pgo` command and the benchmarks use). The first session's first
 //! keyframe (id 0) is fixed: it defines the map frame. Closures rejected as inconsistent
 //! are removed from the map.
+//!
+//! Keyframes of surveyed sessions ([`crate::Session::surveyed`]: poses from a reference
+//! trajectory) are held by a prior at their stored pose with the survey's accuracy
+//! ([`OptimiseConfig::surveyed_std_m`], [`OptimiseConfig::surveyed_std_deg`]): SLAM
+//! sessions merged later carry their odometry's bias (about -0.3 % in scale with a few
+//! vehicles, a yaw bias that grows with traffic), which without the priors moved a
+//! surveyed map's keyframes by up to 0.69 m in nine merges of a 230 m drive (README
+//! "Maps").
 
 use nalgebra::Matrix3;
 use radar_pose_graph::{
@@ -30,6 +38,11 @@ pub struct OptimiseConfig {
     /// A closure whose chi2 at the robust solution exceeds this is inconsistent and removed.
     /// Default 16.27 (the 99.9 % quantile of chi2 with 3 degrees of freedom).
     pub chi2_threshold: f64,
+    /// Position accuracy of surveyed keyframes, metres (the standard deviation of the prior
+    /// that holds each of them). Default 0.02.
+    pub surveyed_std_m: f64,
+    /// Heading accuracy of surveyed keyframes, degrees. Default 0.05.
+    pub surveyed_std_deg: f64,
 }
 
 impl Default for OptimiseConfig {
@@ -38,6 +51,8 @@ impl Default for OptimiseConfig {
             max_iterations: 100,
             dcs_phi: 1.0,
             chi2_threshold: 16.27,
+            surveyed_std_m: 0.02,
+            surveyed_std_deg: 0.05,
         }
     }
 }
@@ -53,6 +68,8 @@ impl OptimiseConfig {
         for (k, v) in [
             ("dcs_phi", self.dcs_phi),
             ("chi2_threshold", self.chi2_threshold),
+            ("surveyed_std_m", self.surveyed_std_m),
+            ("surveyed_std_deg", self.surveyed_std_deg),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(MapError::Invalid(format!(
@@ -79,6 +96,8 @@ pub struct OptimiseReport {
     pub rejected: usize,
     /// Keyframes not connected to the first one by any edge (kept where they were).
     pub disconnected: usize,
+    /// Keyframes of surveyed sessions, held at their surveyed poses by priors.
+    pub held: usize,
     /// Largest keyframe displacement, metres.
     pub max_moved_m: f64,
     /// Wall time, seconds.
@@ -154,6 +173,21 @@ impl Map {
                         Matrix3::from_diagonal_element(HOLD_INFORMATION),
                     )
                     .map_err(pg)?;
+            }
+        }
+        let survey = Matrix3::from_diagonal(&nalgebra::Vector3::new(
+            config.surveyed_std_m.powi(-2),
+            config.surveyed_std_m.powi(-2),
+            config.surveyed_std_deg.to_radians().powi(-2),
+        ));
+        for (i, k) in self.keyframes.iter().enumerate() {
+            let surveyed = self
+                .sessions
+                .get(k.session as usize)
+                .is_some_and(|s| s.surveyed);
+            if surveyed && i != 0 {
+                report.held += 1;
+                graph.add_prior(NodeId(i), k.pose, survey).map_err(pg)?;
             }
         }
         report.initial_chi2 = graph.chi2(ResidualForm::G2o);
@@ -240,6 +274,7 @@ mod tests {
                 scans: 10,
                 first_radar_timestamp: 0,
                 last_radar_timestamp: 0,
+                surveyed: false,
             });
         }
         let mut truth = Vec::new();
@@ -314,6 +349,72 @@ mod tests {
         assert!(again.max_moved_m < 1e-6, "{again:?}");
     }
 
+    /// A street surveyed as session 0 (`surveyed` as given) and two SLAM sessions over it
+    /// whose edges between its keyframes carry their odometry's bias (1 % short, 0.1 deg
+    /// left per edge), as a merge derives them. Returns the map and the truth.
+    fn surveyed_street(surveyed: bool) -> (Map, Vec<Pose2>) {
+        let mut map = Map::new(Default::default());
+        for id in 0..3 {
+            map.sessions.push(Session {
+                id,
+                name: format!("s{id}"),
+                source: "synthetic".into(),
+                scans: 10,
+                first_radar_timestamp: 0,
+                last_radar_timestamp: 0,
+                surveyed: surveyed && id == 0,
+            });
+        }
+        let truth: Vec<Pose2> = (0..10)
+            .map(|i| Pose2::new(nalgebra::Vector2::new(2.5 * i as f64, 0.0), 0.0))
+            .collect();
+        for (i, t) in truth.iter().enumerate() {
+            map.keyframes.push(keyframe(i as u32, 0, *t));
+        }
+        for i in 1..10u32 {
+            let (a, b) = (truth[i as usize - 1], truth[i as usize]);
+            map.edges
+                .push(edge(EdgeKind::Odometry, i - 1, i, a.inverse() * b));
+            for _ in 1..3 {
+                let biased = Pose2::new(
+                    nalgebra::Vector2::new(2.5 * 0.99, 0.0),
+                    -0.1f64.to_radians(),
+                );
+                map.edges
+                    .push(edge(EdgeKind::InterSession, i - 1, i, biased));
+            }
+        }
+        (map, truth)
+    }
+
+    #[test]
+    fn surveyed_keyframes_hold_against_biased_sessions() {
+        let worst = |map: &Map, truth: &[Pose2]| {
+            map.keyframes
+                .iter()
+                .zip(truth)
+                .map(|(k, t)| (k.pose.translation.vector - t.translation.vector).norm())
+                .fold(0.0, f64::max)
+        };
+        let (mut slam, truth) = surveyed_street(false);
+        let report = slam.optimise(&OptimiseConfig::default()).unwrap();
+        assert_eq!(report.held, 0);
+        // two of three measurements of each edge are biased: the street bends and shrinks
+        assert!(worst(&slam, &truth) > 0.1, "{report:?}");
+        let (mut surveyed, truth) = surveyed_street(true);
+        let report = surveyed.optimise(&OptimiseConfig::default()).unwrap();
+        assert_eq!(report.held, 9, "{report:?}");
+        let moved = worst(&surveyed, &truth);
+        assert!(
+            moved < 0.01,
+            "surveyed keyframes moved {moved:.4} m: {report:?}"
+        );
+        // the held keyframes keep the biased edges' residuals: they are not rejected as
+        // closures (they are consistent within their own uncertainty) and still in the map
+        assert_eq!(report.rejected, 0);
+        assert_eq!(surveyed.edges.len(), 27);
+    }
+
     #[test]
     fn bad_settings_name_the_key() {
         let (mut map, _) = two_sessions();
@@ -323,5 +424,11 @@ mod tests {
         };
         let err = map.optimise(&bad).unwrap_err().to_string();
         assert!(err.contains("optimise.chi2_threshold"), "{err}");
+        let bad = OptimiseConfig {
+            surveyed_std_m: 0.0,
+            ..OptimiseConfig::default()
+        };
+        let err = map.optimise(&bad).unwrap_err().to_string();
+        assert!(err.contains("optimise.surveyed_std_m"), "{err}");
     }
 }

@@ -6,7 +6,8 @@
 //! meta(key TEXT PRIMARY KEY, value TEXT)          -- format = 'radar-map', schema_version = '3',
 //!                                                 -- conventions, place_recognition (JSON)
 //! sessions(id INTEGER PRIMARY KEY, name TEXT, source TEXT, scans INTEGER,
-//!          first_radar_timestamp INTEGER, last_radar_timestamp INTEGER)
+//!          first_radar_timestamp INTEGER, last_radar_timestamp INTEGER,
+//!          surveyed INTEGER)  -- 1: keyframe poses from a reference trajectory
 //! keyframes(id INTEGER PRIMARY KEY, session INTEGER REFERENCES sessions(id),
 //!           radar_timestamp INTEGER, timestamp INTEGER, x REAL, y REAL, yaw REAL,
 //!           embedding BLOB,   -- f32 little-endian, L2-normalised
@@ -26,7 +27,8 @@
 //!
 //! Version 1 (before the twist columns) is read with zero twists: its keyframes are
 //! registered without their own motion compensation. Version 2 (before the place
-//! embedding's settings were stored in `meta.place_recognition`) is read with the earlier
+//! embedding's settings were stored in `meta.place_recognition`, and before sessions were
+//! marked `surveyed`: none is) is read with the earlier
 //! embedding (`radar_keypoints::RingSectorConfig::LEGACY`) and slant height 0, so its
 //! queries still compare with its stored embeddings; version 3 must carry every key. A
 //! build that reads only older versions refuses a newer map with a version error.
@@ -73,6 +75,10 @@ pub struct Session {
     pub first_radar_timestamp: TimestampUs,
     /// First-row timestamp of its last scan, UNIX us.
     pub last_radar_timestamp: TimestampUs,
+    /// Its keyframe poses come from a reference trajectory (`map build --poses`: an INS, a
+    /// survey, a dataset's ground truth), not from its own SLAM estimate: a merge holds
+    /// them ([`crate::OptimiseConfig::surveyed_std_m`]) and fits later sessions to them.
+    pub surveyed: bool,
 }
 
 /// A map keyframe: where it is, what it looks like, and what registration needs.
@@ -526,7 +532,7 @@ impl Map {
             let mut ins = tx
                 .prepare(
                     "INSERT INTO sessions (id, name, source, scans, first_radar_timestamp, \
-                     last_radar_timestamp) VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+                     last_radar_timestamp, surveyed) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
                 )
                 .map_err(sql("preparing sessions"))?;
             for s in &self.sessions {
@@ -536,7 +542,8 @@ impl Map {
                     s.source,
                     s.scans as i64,
                     s.first_radar_timestamp,
-                    s.last_radar_timestamp
+                    s.last_radar_timestamp,
+                    s.surveyed as i64
                 ])
                 .map_err(sql("writing a session"))?;
             }
@@ -694,11 +701,21 @@ impl Map {
             }
             None => return Err(MapError::format(path, "meta.place_recognition missing")),
         };
-        let mut st_sessions = conn
-            .prepare(
-                "SELECT id, name, source, scans, first_radar_timestamp, last_radar_timestamp \
-                 FROM sessions ORDER BY id",
+        // maps written before the column existed marked no session surveyed
+        let has_surveyed: bool = conn
+            .query_row(
+                "SELECT COUNT(*) FROM pragma_table_info('sessions') WHERE name = 'surveyed'",
+                [],
+                |r| r.get::<_, i64>(0),
             )
+            .map_err(sql("reading the sessions table's columns"))?
+            > 0;
+        let surveyed = if has_surveyed { "surveyed" } else { "0" };
+        let mut st_sessions = conn
+            .prepare(&format!(
+                "SELECT id, name, source, scans, first_radar_timestamp, last_radar_timestamp, \
+                 {surveyed} FROM sessions ORDER BY id"
+            ))
             .map_err(sql("reading sessions"))?;
         let sessions = st_sessions
             .query_map([], |r| {
@@ -709,6 +726,7 @@ impl Map {
                     scans: r.get::<_, i64>(3)? as usize,
                     first_radar_timestamp: r.get(4)?,
                     last_radar_timestamp: r.get(5)?,
+                    surveyed: r.get::<_, i64>(6)? != 0,
                 })
             })
             .and_then(|rows| rows.collect::<rusqlite::Result<Vec<_>>>())
@@ -870,7 +888,8 @@ const SCHEMA: &str = "
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE sessions (
     id INTEGER PRIMARY KEY, name TEXT NOT NULL, source TEXT NOT NULL, scans INTEGER NOT NULL,
-    first_radar_timestamp INTEGER NOT NULL, last_radar_timestamp INTEGER NOT NULL);
+    first_radar_timestamp INTEGER NOT NULL, last_radar_timestamp INTEGER NOT NULL,
+    surveyed INTEGER NOT NULL);
 CREATE TABLE keyframes (
     id INTEGER PRIMARY KEY, session INTEGER NOT NULL REFERENCES sessions(id),
     radar_timestamp INTEGER NOT NULL, timestamp INTEGER NOT NULL,

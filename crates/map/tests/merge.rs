@@ -308,3 +308,63 @@ fn a_reversed_drive_over_the_mapped_stretch_is_thinned_but_still_joins_the_graph
     assert!(o.max_moved_m < 1.5, "{o:?}");
     assert!(o.initial_chi2 < 60.0 && o.rejected == 0, "{o:?}");
 }
+
+#[test]
+fn a_surveyed_map_keeps_its_accuracy_when_a_busy_day_is_merged_into_it() {
+    // measured (README "Maps"): nine merges of 30 s drives into a surveyed map moved its
+    // keyframes up to 0.82 m before surveyed sessions were held, 0.035 m after
+    let config = SlamConfig::default();
+    let day1 = traversal(11, 20.0, 0.0, false, 4.0);
+    let gt_day1: Vec<(TimestampUs, Pose2)> = (0..day1.len())
+        .map(|k| (day1.scan_times(k).0, day1.scan_pose(k)))
+        .collect();
+    let (mut session, _) =
+        radar_map::map_session(scans(&day1), &config, "day1", "simulated").unwrap();
+    session.use_surveyed_poses(&gt_day1).unwrap();
+    assert!(session.session.surveyed);
+    let mut surveyed = Map::new(config.place_recognition.clone());
+    surveyed.add_session(session, &Pose2::identity()).unwrap();
+    let t_world_map = day1.scan_pose(0);
+    // a busy day: 12 vehicles bias its odometry, and with it the edges it adds
+    let day2 = traversal(12, 20.0, 5.0, false, 12.0);
+    let gt = truth(&[&day1, &day2]);
+    let n1 = surveyed.keyframes.len();
+    let mut slam = surveyed.clone();
+    slam.sessions[0].surveyed = false;
+    let merge = |map: Map| {
+        radar_map::update_map(
+            scans(&day2),
+            &config,
+            map,
+            &LocalisationConfig::default(),
+            &MergeConfig::default(),
+            "day2",
+            "simulated",
+        )
+        .unwrap()
+    };
+    let held = merge(surveyed);
+    let free = merge(slam);
+    let o = held.report.optimisation.as_ref().unwrap();
+    assert_eq!(o.held, n1 - 1, "{o:?}");
+    assert!(held.report.inter_session_edges >= 5, "{:?}", held.report);
+    let worst = |m: &Map| {
+        keyframe_errors(m, &gt, &t_world_map)[..n1]
+            .iter()
+            .fold(0.0f64, |a, &b| a.max(b))
+    };
+    let (w_held, w_free) = (worst(&held.map), worst(&free.map));
+    eprintln!(
+        "day-1 keyframes' worst error against the world: held {w_held:.3} m, free {w_free:.3} m"
+    );
+    assert!(
+        w_held < 0.05,
+        "surveyed keyframes moved to {w_held:.3} m off"
+    );
+    assert!(w_held < w_free, "{w_held:.3} vs {w_free:.3} m");
+    // the day-2 keyframes it added are fitted to the survey
+    let day2_errors = &keyframe_errors(&held.map, &gt, &t_world_map)[n1..];
+    if !day2_errors.is_empty() {
+        assert!(mean(day2_errors) < 0.5, "{day2_errors:?}");
+    }
+}

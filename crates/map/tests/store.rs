@@ -27,6 +27,7 @@ fn simulated_map_with(n: usize, name: &str, config: PlaceRecognitionConfig) -> M
         scans: sim.len(),
         first_radar_timestamp: sim.scan_times(0).0,
         last_radar_timestamp: sim.scan_times(sim.len() - 1).0,
+        surveyed: false,
     });
     let p0 = sim.scan_pose(0);
     for (i, k) in (0..sim.len()).step_by(4).take(n).enumerate() {
@@ -444,4 +445,20 @@ fn a_session_described_otherwise_is_refused_even_when_its_embeddings_are_as_long
         1
     );
     assert_eq!(map.keyframes.len(), 6);
+}
+
+#[test]
+fn a_surveyed_session_is_stored_and_older_files_have_none() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("surveyed.map");
+    let mut map = simulated_map(3, "survey");
+    map.sessions[0].surveyed = true;
+    map.save(&path).unwrap();
+    let back = Map::load(&path).unwrap();
+    assert!(back.sessions[0].surveyed);
+    assert_same(&map, &back);
+    // what a writer before the column left
+    edit(&path, "ALTER TABLE sessions DROP COLUMN surveyed");
+    let back = Map::load(&path).unwrap();
+    assert!(!back.sessions[0].surveyed);
 }

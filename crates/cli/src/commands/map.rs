@@ -336,13 +336,18 @@ fn info(path: &Path, json: bool) -> anyhow::Result<()> {
     );
     for x in &s.sessions {
         say!(
-            "  session {} {:?}: {} keyframes over {:.0} m, {} scans from {}",
+            "  session {} {:?}: {} keyframes over {:.0} m, {} scans from {}{}",
             x.session.id,
             x.session.name,
             x.keyframes,
             x.path_m,
             x.session.scans,
-            x.session.source
+            x.session.source,
+            if x.session.surveyed {
+                " (surveyed poses)"
+            } else {
+                ""
+            }
         );
     }
     Ok(())

@@ -201,8 +201,8 @@ impl Sink for MapLocaliser {
             ));
             if let Some(o) = &report.optimisation {
                 lines.push(format!(
-                    "map: re-optimised {} keyframes / {} edges: chi2 {:.1} -> {:.1}, {} closures rejected, largest move {:.2} m, {:.2} s",
-                    o.nodes, o.edges, o.initial_chi2, o.final_chi2, o.rejected, o.max_moved_m, o.time_s
+                    "map: re-optimised {} keyframes / {} edges: chi2 {:.1} -> {:.1}, {} closures rejected, largest move {:.2} m, {} surveyed keyframes held, {:.2} s",
+                    o.nodes, o.edges, o.initial_chi2, o.final_chi2, o.rejected, o.max_moved_m, o.held, o.time_s
                 ));
             }
             files.push(this.path.display().to_string());

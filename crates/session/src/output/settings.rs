@@ -256,6 +256,14 @@ const MERGE_DOCS: &[(&str, &str)] = &[
         "merge.optimise.chi2_threshold",
         "A closure whose chi2 at the robust solution exceeds this is removed (99.9 % of chi2, 3 dof).",
     ),
+    (
+        "merge.optimise.surveyed_std_m",
+        "Position accuracy of surveyed keyframes (map build --poses), metres: the prior holding each.",
+    ),
+    (
+        "merge.optimise.surveyed_std_deg",
+        "Heading accuracy of surveyed keyframes, degrees.",
+    ),
 ];
 
 /// One line of documentation per `[localisation]` key (the rustdoc of [`LocalisationConfig`]).
