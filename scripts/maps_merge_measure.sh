@@ -11,8 +11,9 @@
 # e.g. nice bash scripts/maps_merge_measure.sh /tmp/maps-merge 401 30   (about 3 minutes, dev)
 # Environment: RADAR_SLAM (default target/debug/radar-slam), PYTHON (default python3),
 # REVERSED_AT (which traversal is reversed, default 6), RUN_CONFIG (a run configuration for
-# the merging runs, e.g. one with `[merge] reoptimise = false`). Simulated drives already in <out dir>
-# are reused. Results of worlds 401 and 402: README "Maps".
+# the merging runs, e.g. one with `[merge] reoptimise = false`), SURVEYED=1 (the first map from the
+# first drive's ground truth, `map build --poses gt`: a surveyed map, held by later merges).
+# Simulated drives already in <out dir> are reused. Results of worlds 401-403: README "Maps".
 set -euo pipefail
 out=$1; w=$2; secs=${3:-30}
 bin=${RADAR_SLAM:-target/debug/radar-slam}
@@ -41,7 +42,11 @@ done
 sim "$out/query" 599 6 12
 map=$out/merged.map
 rm -f "$map"
-$bin run "$out/t1" -o "$out/run1" -q --save-map "$map" >/dev/null
+if [ "${SURVEYED:-0}" = 1 ]; then
+  $bin map build "$out/t1" -o "$map" --poses gt >/dev/null
+else
+  $bin run "$out/t1" -o "$out/run1" -q --save-map "$map" >/dev/null
+fi
 cp "$map" "$out/one_session.map"
 report() { # step
   local step=$1
