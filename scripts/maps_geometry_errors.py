@@ -6,7 +6,8 @@ join). Each session's `source` in the map must be the simulated dataset it came 
     python3 scripts/maps_geometry_errors.py <map.db> [<edge count after each merge step>,...]
 
 With the edge counts (`sum(edges)` of `radar-slam map info --json` after each step of
-`scripts/maps_merge_measure.sh`) the edges are grouped by the merge that added them;
+`scripts/maps_merge_measure.sh`) the edges are grouped by the merge that added them
+(approximately when later merges removed closures as inconsistent: the counts shift);
 without, all edges are one group.
 """
 import csv

@@ -269,7 +269,11 @@ impl SessionData {
 impl Map {
     /// Adds a session whose frame is at `t_map_session` in the map frame (identity for the
     /// first session, which defines the map frame): its keyframes get new ids after the
-    /// map's, map-frame poses, and the session's id. Returns the new session's id.
+    /// map's, map-frame poses, and the session's id. Returns the new session's id. A
+    /// surveyed session ([`Session::surveyed`]) is held at `t_map_session * survey` by every
+    /// later re-optimisation, so `t_map_session` must come from the same survey (exact), not
+    /// from an estimate. Refuses a session described with other place recognition settings
+    /// than the map's, naming the keys.
     pub fn add_session(&mut self, data: SessionData, t_map_session: &Pose2) -> Result<u32> {
         self.check_description(&data)?;
         let sid = self.sessions.len() as u32;
@@ -461,6 +465,8 @@ impl Map {
         let sid = self.sessions.len() as u32;
         self.sessions.push(Session {
             id: sid,
+            // its keyframes are at their localised poses, not at a survey's
+            surveyed: false,
             ..data.session
         });
         let mut new_id = vec![None; n];

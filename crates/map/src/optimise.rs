@@ -10,12 +10,14 @@
 //! are removed from the map.
 //!
 //! Keyframes of surveyed sessions ([`crate::Session::surveyed`]: poses from a reference
-//! trajectory) are held by a prior at their stored pose with the survey's accuracy
-//! ([`OptimiseConfig::surveyed_std_m`], [`OptimiseConfig::surveyed_std_deg`]): SLAM
-//! sessions merged later carry their odometry's bias (about -0.3 % in scale with a few
-//! vehicles, a yaw bias that grows with traffic), which without the priors moved a
-//! surveyed map's keyframes by up to 0.69 m in nine merges of a 230 m drive (README
-//! "Maps").
+//! trajectory, in the map frame) keep their surveyed poses: in the solve each is held by a
+//! prior there with the survey's accuracy ([`OptimiseConfig::surveyed_std_m`],
+//! [`OptimiseConfig::surveyed_std_deg`]), so the other sessions are fitted to the survey,
+//! and its stored pose is not rewritten from the solution (the next merge's prior is the
+//! survey again, not the last solution: no creep over many merges). SLAM sessions carry
+//! their odometry's bias (about -0.3 % in scale with a few vehicles, a yaw bias that grows
+//! with traffic), which without this moved a surveyed 230 m map's keyframes by up to 0.82 m
+//! in nine merges (README "Maps", world 401).
 
 use nalgebra::Matrix3;
 use radar_pose_graph::{
@@ -66,10 +68,18 @@ impl OptimiseConfig {
             ));
         }
         for (k, v) in [
-            ("dcs_phi", self.dcs_phi),
-            ("chi2_threshold", self.chi2_threshold),
             ("surveyed_std_m", self.surveyed_std_m),
             ("surveyed_std_deg", self.surveyed_std_deg),
+        ] {
+            if !(v.is_finite() && v >= 1e-6) {
+                return Err(MapError::Invalid(format!(
+                    "optimise.{k} must be >= 1e-6, got {v}"
+                )));
+            }
+        }
+        for (k, v) in [
+            ("dcs_phi", self.dcs_phi),
+            ("chi2_threshold", self.chi2_threshold),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(MapError::Invalid(format!(
@@ -88,15 +98,17 @@ pub struct OptimiseReport {
     pub nodes: usize,
     /// Edges in the graph.
     pub edges: usize,
-    /// chi2 (`sum e^T Omega e` over all edges) at the stored poses.
+    /// chi2 (`sum e^T Omega e` over all edges, and the surveyed keyframes' priors) at the
+    /// stored poses.
     pub initial_chi2: f64,
-    /// chi2 at the solution, over the edges kept.
+    /// chi2 at the solution, over the edges kept and the priors.
     pub final_chi2: f64,
     /// Closures removed from the map as inconsistent with the rest.
     pub rejected: usize,
     /// Keyframes not connected to the first one by any edge (kept where they were).
     pub disconnected: usize,
-    /// Keyframes of surveyed sessions, held at their surveyed poses by priors.
+    /// Keyframes of surveyed sessions, held at their surveyed poses (priors in the solve;
+    /// their stored poses unchanged).
     pub held: usize,
     /// Largest keyframe displacement, metres.
     pub max_moved_m: f64,
@@ -163,8 +175,17 @@ impl Map {
                 }
             }
         }
+        let surveyed: Vec<bool> = self
+            .keyframes
+            .iter()
+            .map(|k| {
+                self.sessions
+                    .get(k.session as usize)
+                    .is_some_and(|s| s.surveyed)
+            })
+            .collect();
         for (i, k) in self.keyframes.iter().enumerate() {
-            if !reached[i] {
+            if !reached[i] && !surveyed[i] {
                 report.disconnected += 1;
                 graph
                     .add_prior(
@@ -181,11 +202,7 @@ impl Map {
             config.surveyed_std_deg.to_radians().powi(-2),
         ));
         for (i, k) in self.keyframes.iter().enumerate() {
-            let surveyed = self
-                .sessions
-                .get(k.session as usize)
-                .is_some_and(|s| s.surveyed);
-            if surveyed && i != 0 {
+            if surveyed[i] && i != 0 {
                 report.held += 1;
                 graph.add_prior(NodeId(i), k.pose, survey).map_err(pg)?;
             }
@@ -206,7 +223,10 @@ impl Map {
             .optimise_rejecting_outliers(&optimiser, &rejection)
             .map_err(pg)?;
         report.final_chi2 = graph.chi2(ResidualForm::G2o);
-        for (k, p) in self.keyframes.iter_mut().zip(graph.poses()) {
+        for ((k, p), held) in self.keyframes.iter_mut().zip(graph.poses()).zip(&surveyed) {
+            if *held {
+                continue;
+            }
             let moved = (p.translation.vector - k.pose.translation.vector).norm();
             report.max_moved_m = report.max_moved_m.max(moved);
             k.pose = *p;
@@ -404,11 +424,13 @@ mod tests {
         let (mut surveyed, truth) = surveyed_street(true);
         let report = surveyed.optimise(&OptimiseConfig::default()).unwrap();
         assert_eq!(report.held, 9, "{report:?}");
-        let moved = worst(&surveyed, &truth);
-        assert!(
-            moved < 0.01,
-            "surveyed keyframes moved {moved:.4} m: {report:?}"
-        );
+        assert_eq!(worst(&surveyed, &truth), 0.0, "{report:?}");
+        // ... and again: the prior is the survey, not the last solution, so merge after
+        // merge nothing creeps (re-centred priors would ratchet along the shared bias)
+        for _ in 0..5 {
+            surveyed.optimise(&OptimiseConfig::default()).unwrap();
+        }
+        assert_eq!(worst(&surveyed, &truth), 0.0);
         // the held keyframes keep the biased edges' residuals: they are not rejected as
         // closures (they are consistent within their own uncertainty) and still in the map
         assert_eq!(report.rejected, 0);

@@ -26,9 +26,9 @@
 //! 'select * from sessions'` reads it.
 //!
 //! Version 1 (before the twist columns) is read with zero twists: its keyframes are
-//! registered without their own motion compensation. Version 2 (before the place
-//! embedding's settings were stored in `meta.place_recognition`, and before sessions were
-//! marked `surveyed`: none is) is read with the earlier
+//! registered without their own motion compensation. Version 2 (before sessions were
+//! marked `surveyed`: none is) without the place embedding's settings in
+//! `meta.place_recognition` (files written before they were stored) is read with the earlier
 //! embedding (`radar_keypoints::RingSectorConfig::LEGACY`) and slant height 0, so its
 //! queries still compare with its stored embeddings; version 3 must carry every key. A
 //! build that reads only older versions refuses a newer map with a version error.
@@ -274,7 +274,8 @@ pub struct SessionSummary {
 /// What `radar-slam map info` prints.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct MapSummary {
-    /// Schema version of the file.
+    /// Schema version of the map as held (this build's [`SCHEMA_VERSION`]: an older file is
+    /// read into it, and written as it when saved).
     pub schema_version: i64,
     /// Sessions with their keyframe counts.
     pub sessions: Vec<SessionSummary>,
@@ -673,7 +674,7 @@ impl Map {
                 let mut value: serde_json::Value = serde_json::from_str(&text).map_err(bad)?;
                 // maps written before the key existed registered their scans in slant range
                 // 0 and described their places with the earlier ring-sector embedding
-                if let (true, Some(obj)) = (version <= 2, value.as_object_mut()) {
+                if let Some(obj) = value.as_object_mut().filter(|_| version <= 2) {
                     obj.entry("slant_height_m")
                         .or_insert(serde_json::json!(0.0));
                     let legacy = radar_keypoints::RingSectorConfig::LEGACY;
@@ -686,11 +687,11 @@ impl Map {
                 }
                 // from version 3 the writer stores every key: one missing is damage, not
                 // a default (the settings decide what the stored embeddings mean)
-                if let (true, Some(obj)) = (version >= 3, value.as_object()) {
+                if let Some(obj) = value.as_object().filter(|_| version >= 3) {
                     let all = serde_json::to_value(PlaceRecognitionConfig::default())
                         .expect("the settings serialise");
-                    let keys = all.as_object().expect("the settings are an object").keys();
-                    if let Some(k) = keys.into_iter().find(|k| !obj.contains_key(*k)) {
+                    let mut keys = all.as_object().expect("the settings are an object").keys();
+                    if let Some(k) = keys.find(|k| !obj.contains_key(*k)) {
                         return Err(MapError::format(
                             path,
                             format!("meta.place_recognition: missing key `{k}`"),
@@ -701,7 +702,7 @@ impl Map {
             }
             None => return Err(MapError::format(path, "meta.place_recognition missing")),
         };
-        // maps written before the column existed marked no session surveyed
+        // before version 3 no session was marked surveyed; from 3 the column is the schema
         let has_surveyed: bool = conn
             .query_row(
                 "SELECT COUNT(*) FROM pragma_table_info('sessions') WHERE name = 'surveyed'",
@@ -710,6 +711,9 @@ impl Map {
             )
             .map_err(sql("reading the sessions table's columns"))?
             > 0;
+        if version >= 3 && !has_surveyed {
+            return Err(MapError::format(path, "sessions.surveyed missing"));
+        }
         let surveyed = if has_surveyed { "surveyed" } else { "0" };
         let mut st_sessions = conn
             .prepare(&format!(

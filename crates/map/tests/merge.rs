@@ -312,7 +312,7 @@ fn a_reversed_drive_over_the_mapped_stretch_is_thinned_but_still_joins_the_graph
 #[test]
 fn a_surveyed_map_keeps_its_accuracy_when_a_busy_day_is_merged_into_it() {
     // measured (README "Maps"): nine merges of 30 s drives into a surveyed map moved its
-    // keyframes up to 0.82 m before surveyed sessions were held, 0.035 m after
+    // keyframes by up to 0.82 m before surveyed sessions were held
     let config = SlamConfig::default();
     let day1 = traversal(11, 20.0, 0.0, false, 4.0);
     let gt_day1: Vec<(TimestampUs, Pose2)> = (0..day1.len())
@@ -362,9 +362,8 @@ fn a_surveyed_map_keeps_its_accuracy_when_a_busy_day_is_merged_into_it() {
         "surveyed keyframes moved to {w_held:.3} m off"
     );
     assert!(w_held < w_free, "{w_held:.3} vs {w_free:.3} m");
-    // the day-2 keyframes it added are fitted to the survey
+    // the day-2 keyframes it added (past the mapped stretch) are fitted to the survey
+    assert!(held.report.added > 0, "{:?}", held.report);
     let day2_errors = &keyframe_errors(&held.map, &gt, &t_world_map)[n1..];
-    if !day2_errors.is_empty() {
-        assert!(mean(day2_errors) < 0.5, "{day2_errors:?}");
-    }
+    assert!(mean(day2_errors) < 0.3, "{day2_errors:?}");
 }

@@ -457,8 +457,18 @@ fn a_surveyed_session_is_stored_and_older_files_have_none() {
     let back = Map::load(&path).unwrap();
     assert!(back.sessions[0].surveyed);
     assert_same(&map, &back);
-    // what a writer before the column left
+    // from version 3 the column is the schema: its absence is damage, named
     edit(&path, "ALTER TABLE sessions DROP COLUMN surveyed");
+    let err = Map::load(&path).unwrap_err().to_string();
+    assert!(
+        err.contains("surveyed.map") && err.contains("sessions.surveyed missing"),
+        "{err}"
+    );
+    // what a version 2 writer left: no session surveyed
+    edit(
+        &path,
+        "UPDATE meta SET value = '2' WHERE key = 'schema_version'",
+    );
     let back = Map::load(&path).unwrap();
     assert!(!back.sessions[0].surveyed);
 }

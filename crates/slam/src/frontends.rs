@@ -120,39 +120,39 @@ impl PlaceRecognitionConfig {
     /// (`min_inliers`, `max_residual_m`) are not among them. Empty when descriptions made
     /// with either can be compared.
     pub fn description_differences(&self, other: &Self) -> Vec<&'static str> {
-        let mut keys = Vec::new();
-        let mut differ = |key, same: bool| {
-            if !same {
-                keys.push(key)
-            }
-        };
-        differ("resolution_m", self.resolution_m == other.resolution_m);
-        differ("width_px", self.width_px == other.width_px);
-        differ(
-            "slant_height_m",
-            self.slant_height_m == other.slant_height_m,
-        );
-        differ(
-            "bin_decimation",
-            self.bin_decimation == other.bin_decimation,
-        );
-        differ(
-            "embedding_max_range_m",
-            self.embedding_max_range_m == other.embedding_max_range_m,
-        );
-        differ(
-            "embedding_rings",
-            self.embedding_rings == other.embedding_rings,
-        );
-        differ(
-            "embedding_harmonics",
-            self.embedding_harmonics == other.embedding_harmonics,
-        );
-        differ(
-            "embedding_ring_normalised",
-            self.embedding_ring_normalised == other.embedding_ring_normalised,
-        );
-        keys
+        // every field named, so a new one needs a decision here
+        let PlaceRecognitionConfig {
+            resolution_m,
+            width_px,
+            slant_height_m,
+            bin_decimation,
+            embedding_max_range_m,
+            embedding_rings,
+            embedding_harmonics,
+            embedding_ring_normalised,
+            min_inliers: _,
+            max_residual_m: _,
+        } = other;
+        let same = [
+            ("resolution_m", self.resolution_m == *resolution_m),
+            ("width_px", self.width_px == *width_px),
+            ("slant_height_m", self.slant_height_m == *slant_height_m),
+            ("bin_decimation", self.bin_decimation == *bin_decimation),
+            (
+                "embedding_max_range_m",
+                self.embedding_max_range_m == *embedding_max_range_m,
+            ),
+            ("embedding_rings", self.embedding_rings == *embedding_rings),
+            (
+                "embedding_harmonics",
+                self.embedding_harmonics == *embedding_harmonics,
+            ),
+            (
+                "embedding_ring_normalised",
+                self.embedding_ring_normalised == *embedding_ring_normalised,
+            ),
+        ];
+        same.iter().filter(|(_, s)| !s).map(|(k, _)| *k).collect()
     }
 
     /// Checks value ranges, naming the key.
