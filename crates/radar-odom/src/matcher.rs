@@ -90,6 +90,18 @@ pub struct MatcherConfig {
     /// correlation peaks so that the soft-argmax interpolates between cells instead of
     /// locking onto one.
     pub smoothing_m: f64,
+    /// Masked normalised cross-correlation (default true): each translation's correlation
+    /// is divided by the two images' energies inside the overlap of their supports at that
+    /// shift (`sqrt(E1(s) E2(s))`, relative to zero shift), not by their whole energies.
+    /// Both images are cut to the same sensor-fixed disk, so a shift moves returns of each
+    /// out of the other's disk and the plain correlation falls off away from zero shift: a
+    /// pull towards standing still. On two 30 s straight simulated drives without traffic
+    /// the plain correlation read the motion 4.5 / 3.0 mm short per scan with the 50 m disk
+    /// (15.6 / 11.1 mm with 30 m, 1.5 / 0.8 mm with 80 m); normalised 2.0 / 0.7 mm. Drift on
+    /// 23 of 24 simulated drive and traffic levels better or equal. Costs two FFTs per image
+    /// and two inverse FFTs per match, about 7 % of the odometry's time (README "Traffic
+    /// robustness").
+    pub overlap_normalisation: bool,
     /// Sub-cell refinement (default true): on each axis where the softmax at `beta` is
     /// narrower than one cell (so the soft-argmax is locked to a cell centre), the pose is
     /// the vertex of the parabola through the peak cell and its neighbours instead.
@@ -117,6 +129,7 @@ impl Default for MatcherConfig {
             mode: MatchMode::Fast,
             fast: FastModeConfig::default(),
             smoothing_m: 0.4,
+            overlap_normalisation: true,
             subcell_refinement: true,
             min_std_xy_m: 0.01,
             min_std_yaw_rad: 1e-4,
@@ -217,6 +230,8 @@ struct Reference {
     spectrum: Vec<Complex32>,
     energy: f64,
     loaded: bool,
+    /// Spectrum of the squared smoothed image (overlap normalisation), or empty.
+    squared: Vec<Complex32>,
 }
 
 /// Per-thread buffers.
@@ -259,7 +274,25 @@ pub struct DenseMatcher {
     /// Smoothing and rotation of the later image per candidate yaw (and of the reference,
     /// unrotated).
     rotation: SmoothRotation,
+    /// Overlap normalisation buffers, when it is on.
+    overlap: Option<OverlapNormalisation>,
 }
+
+/// The overlap normalisation of [`MatcherConfig::overlap_normalisation`]: the spectrum of
+/// the smoothed support disk, and per match the factor of every correlation cell.
+struct OverlapNormalisation {
+    disk: Vec<Complex32>,
+    product: Vec<Complex32>,
+    e1: Vec<f32>,
+    e2: Vec<f32>,
+    /// `sqrt(E1(0) E2(0) / (E1(s) E2(s)))` per cell of the current match; empty when the
+    /// reference has no squared spectrum.
+    factor: Vec<f32>,
+}
+
+/// The overlap energy below which a shift's normalisation stops growing, as a share of the
+/// zero-shift overlap (so a shift with little overlap is amplified at most twice).
+const MIN_OVERLAP_SHARE: f64 = 0.25;
 
 impl DenseMatcher {
     /// Plans FFTs and allocates buffers for `config`'s grid.
@@ -274,6 +307,7 @@ impl DenseMatcher {
             spectrum: vec![Complex32::new(0.0, 0.0); fft.spectrum_len()],
             energy: 0.0,
             loaded: false,
+            squared: Vec::new(),
         };
         let rotation = SmoothRotation::new(w, config.smoothing_m / config.resolution_m);
         let workspaces = (0..rayon::current_num_threads() + 1)
@@ -286,8 +320,26 @@ impl DenseMatcher {
                 })
             })
             .collect();
+        let overlap = if config.overlap_normalisation {
+            // the support as the images see it: the disk, smoothed alike
+            let ones = vec![1f32; w * w];
+            let mut padded = vec![0f32; n * n];
+            rotation.rotate_into(&ones, 0.0, &mut rotation.scratch(), &mut padded, n);
+            let mut disk = vec![Complex32::new(0.0, 0.0); fft.spectrum_len()];
+            fft.forward(&padded, &mut fft.workspace(), &mut disk)?;
+            Some(OverlapNormalisation {
+                product: disk.clone(),
+                disk,
+                e1: vec![0.0; n * n],
+                e2: vec![0.0; n * n],
+                factor: Vec::new(),
+            })
+        } else {
+            None
+        };
         Ok(Self {
             config,
+            overlap,
             rotation,
             reference: make_ref(),
             next_reference: make_ref(),
@@ -341,6 +393,39 @@ impl DenseMatcher {
         Ok(())
     }
 
+    /// The overlap normalisation's factors of the match between the reference and the
+    /// already loaded `next_reference` (empty when either lacks its squared spectrum):
+    /// `E1(s)` is the reference's energy inside the later image's support shifted by `s`,
+    /// `E2(s)` the later image's energy inside the reference's support, both correlations
+    /// in the convention of the planes.
+    fn overlap_factors(&mut self) -> Result<(), OdomError> {
+        let Some(o) = self.overlap.as_mut() else {
+            return Ok(());
+        };
+        o.factor.clear();
+        let (r2, l2) = (&self.reference.squared, &self.next_reference.squared);
+        if r2.len() != o.disk.len() || l2.len() != o.disk.len() {
+            return Ok(());
+        }
+        let mut guard = self.workspaces[0]
+            .lock()
+            .map_err(|_| OdomError::InvalidInput("matcher workspace poisoned".into()))?;
+        let ws = &mut *guard;
+        for (p, (r, d)) in o.product.iter_mut().zip(r2.iter().zip(&o.disk)) {
+            *p = r * d.conj();
+        }
+        self.fft.inverse(&mut o.product, &mut ws.fft, &mut o.e1)?;
+        for (p, (d, l)) in o.product.iter_mut().zip(o.disk.iter().zip(l2)) {
+            *p = d * l.conj();
+        }
+        self.fft.inverse(&mut o.product, &mut ws.fft, &mut o.e2)?;
+        let zero = (o.e1[0] as f64 * o.e2[0] as f64).max(1e-30);
+        o.factor.extend(o.e1.iter().zip(&o.e2).map(|(a, b)| {
+            (zero / (*a as f64 * *b as f64).max(MIN_OVERLAP_SHARE * zero)).sqrt() as f32
+        }));
+        Ok(())
+    }
+
     /// Smooths `image` (unrotated, like every candidate) into `target`'s spectrum.
     fn load_into(&mut self, image: &Array2<f32>, target: Target) -> Result<(), OdomError> {
         let flat = image
@@ -361,6 +446,16 @@ impl DenseMatcher {
         self.fft
             .forward(&self.padded, &mut ws.fft, &mut target.spectrum)?;
         target.loaded = true;
+        target.squared.clear();
+        if self.overlap.is_some() {
+            // the squared image's spectrum: its energy inside another support, per shift
+            for v in self.padded.iter_mut() {
+                *v *= *v;
+            }
+            target.squared = vec![Complex32::new(0.0, 0.0); self.fft.spectrum_len()];
+            self.fft
+                .forward(&self.padded, &mut ws.fft, &mut target.squared)?;
+        }
         Ok(())
     }
 
@@ -445,6 +540,7 @@ impl DenseMatcher {
             .copy_from_slice(&spectrum.0.spectrum);
         self.reference.energy = spectrum.0.energy;
         self.reference.loaded = spectrum.0.loaded;
+        self.reference.squared.clone_from(&spectrum.0.squared);
         Ok(())
     }
 
@@ -482,6 +578,12 @@ impl DenseMatcher {
             .as_slice()
             .ok_or_else(|| OdomError::InvalidInput("image is not in standard layout".into()))?;
         let k = self.volume.thetas().len();
+        let normalised = self.overlap.is_some();
+        if normalised {
+            // the later image's spectra first: its squared one gives the overlaps
+            self.load_into(later, Target::Next)?;
+            self.overlap_factors()?;
+        }
         self.volume.begin();
         self.selected.fill(false);
         let beta_min = self.config.beta.min(self.config.beta_cov);
@@ -584,7 +686,9 @@ impl DenseMatcher {
         let planes_evaluated = self.volume.evaluated_count();
 
         // the later image's unrotated spectrum, for [`Self::promote_later`]
-        self.load_into(later, Target::Next)?;
+        if !normalised {
+            self.load_into(later, Target::Next)?;
+        }
 
         Ok(MatchResult {
             pose: Pose2::new(Vector2::new(p.x, p.y), p.z),
@@ -604,6 +708,7 @@ impl DenseMatcher {
         let workspaces = &self.workspaces;
         let selected = &self.selected;
         let thetas = &self.thetas;
+        let overlap: &[f32] = self.overlap.as_ref().map_or(&[], |o| &o.factor);
         self.volume
             .planes_mut()
             .filter(|(k, _)| selected[*k])
@@ -631,7 +736,7 @@ impl DenseMatcher {
                     };
                     let (mut m, mut arg) = (f32::NEG_INFINITY, 0usize);
                     for (i, v) in plane.iter_mut().enumerate() {
-                        *v *= s;
+                        *v *= s * overlap.get(i).copied().unwrap_or(1.0);
                         if *v > m {
                             m = *v;
                             arg = i;

@@ -190,3 +190,34 @@ fn motion_compensated_path_matches_a_static_pair() {
         }
     }
 }
+
+#[test]
+fn overlap_normalisation_removes_the_pull_of_the_image_disk_towards_standing_still() {
+    // returns fill the whole sensor range, beyond the matcher's 50 m disk: moving 2.5 m
+    // forward takes some out of the disk in front... and brings others in behind, which
+    // the plain correlation, falling off away from zero shift, reads as a shorter step
+    let motion = Pose2::new(nalgebra::Vector2::new(2.5, 0.0), 0.0);
+    let bias = |normalised: bool| {
+        let mut cfg = config(MatchMode::Fast, 0.4);
+        cfg.matcher.overlap_normalisation = normalised;
+        let errors: Vec<f64> = (0..6)
+            .map(|seed| {
+                let world = World::random(100 + seed, 4000, 64.0);
+                xyyaw(&run_pair(&cfg, &world, &motion).pose).0 - 2.5
+            })
+            .collect();
+        errors.iter().sum::<f64>() / errors.len() as f64
+    };
+    let (plain, normalised) = (bias(false), bias(true));
+    println!(
+        "mean x error over 6 worlds: plain {plain:+.4} m, overlap-normalised {normalised:+.4} m"
+    );
+    assert!(
+        plain < 0.0,
+        "the plain correlation reads short: {plain:+.4}"
+    );
+    assert!(
+        normalised.abs() < 0.5 * plain.abs(),
+        "plain {plain:+.4}, normalised {normalised:+.4}"
+    );
+}
