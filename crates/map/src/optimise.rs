@@ -281,10 +281,8 @@ mod tests {
         }
     }
 
-    /// Session 0 along a street (stored at the truth), session 1 in the next lane stored with
-    /// a drift, joined by true inter-session closures and one false one; session 2 joined to
-    /// nothing.
-    fn two_sessions() -> (Map, Vec<Pose2>) {
+    /// An empty map with sessions 0-2, session 0 `surveyed` as given.
+    fn three_sessions(surveyed: bool) -> Map {
         let mut map = Map::new(Default::default());
         for id in 0..3 {
             map.sessions.push(Session {
@@ -294,9 +292,17 @@ mod tests {
                 scans: 10,
                 first_radar_timestamp: 0,
                 last_radar_timestamp: 0,
-                surveyed: false,
+                surveyed: surveyed && id == 0,
             });
         }
+        map
+    }
+
+    /// Session 0 along a street (stored at the truth), session 1 in the next lane stored with
+    /// a drift, joined by true inter-session closures and one false one; session 2 joined to
+    /// nothing.
+    fn two_sessions() -> (Map, Vec<Pose2>) {
+        let mut map = three_sessions(false);
         let mut truth = Vec::new();
         for lane in 0..2u32 {
             for i in 0..10 {
@@ -373,18 +379,7 @@ mod tests {
     /// whose edges between its keyframes carry their odometry's bias (1 % short, 0.1 deg
     /// left per edge), as a merge derives them. Returns the map and the truth.
     fn surveyed_street(surveyed: bool) -> (Map, Vec<Pose2>) {
-        let mut map = Map::new(Default::default());
-        for id in 0..3 {
-            map.sessions.push(Session {
-                id,
-                name: format!("s{id}"),
-                source: "synthetic".into(),
-                scans: 10,
-                first_radar_timestamp: 0,
-                last_radar_timestamp: 0,
-                surveyed: surveyed && id == 0,
-            });
-        }
+        let mut map = three_sessions(surveyed);
         let truth: Vec<Pose2> = (0..10)
             .map(|i| Pose2::new(nalgebra::Vector2::new(2.5 * i as f64, 0.0), 0.0))
             .collect();

@@ -452,7 +452,10 @@ impl DenseMatcher {
             for v in self.padded.iter_mut() {
                 *v *= *v;
             }
-            target.squared = vec![Complex32::new(0.0, 0.0); self.fft.spectrum_len()];
+            // reuses the buffer: one per reference, not one per scan
+            target
+                .squared
+                .resize(self.fft.spectrum_len(), Complex32::new(0.0, 0.0));
             self.fft
                 .forward(&self.padded, &mut ws.fft, &mut target.squared)?;
         }
