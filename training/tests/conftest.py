@@ -50,9 +50,10 @@ def kill_and_resume(command, args, tmp_path, steps):
         if proc.poll() is not None:
             break
         time.sleep(0.05)
-    killed_at = int(np.load(ckpt)["step"])
     proc.send_signal(signal.SIGKILL)
     proc.wait()
+    # Read after the kill: the run may write one more checkpoint between the poll and the signal.
+    killed_at = int(np.load(ckpt)["step"])
     assert proc.returncode == -signal.SIGKILL, "the run finished before it could be killed"
     assert not out.exists() and 2 <= killed_at < steps
     res = subprocess.run(cmd + ["--out", str(out)], check=True, env=env, capture_output=True, text=True)
