@@ -72,6 +72,10 @@ pub enum HealthReason {
     /// wide search a speed beyond them): the step is the prediction (or the wide search's
     /// answer) with the covariance of a lost track, the prior and compensation state are reset.
     ImplausibleMotion,
+    /// (doubtful) The match's peak lay beyond the vehicle's reach of the constant-velocity
+    /// prediction (traffic moving with us); the pose was read from the cells within reach
+    /// (see [`crate::reach`]).
+    HeldToReach,
     /// (doubtful) The scan is timed before the previous one: the sensor's clock jumped back
     /// (a restart). Matched without a motion prior; its step never feeds the motion model.
     ClockJump,
@@ -79,7 +83,7 @@ pub enum HealthReason {
 
 impl HealthReason {
     /// Every reason, in column order (for counting and documentation).
-    pub const ALL: [HealthReason; 11] = [
+    pub const ALL: [HealthReason; 12] = [
         HealthReason::None,
         HealthReason::Blank,
         HealthReason::Saturated,
@@ -90,6 +94,7 @@ impl HealthReason {
         HealthReason::PriorDisagreement,
         HealthReason::Recovered,
         HealthReason::ImplausibleMotion,
+        HealthReason::HeldToReach,
         HealthReason::ClockJump,
     ];
 
@@ -106,6 +111,7 @@ impl HealthReason {
             HealthReason::PriorDisagreement => "prior_disagreement",
             HealthReason::Recovered => "recovered",
             HealthReason::ImplausibleMotion => "implausible_motion",
+            HealthReason::HeldToReach => "held_to_reach",
             HealthReason::ClockJump => "clock_jump",
         }
     }

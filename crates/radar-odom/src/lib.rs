@@ -30,6 +30,7 @@ pub mod matcher;
 pub mod mode;
 pub mod motion;
 pub mod odometry;
+pub mod reach;
 mod shear;
 pub mod volume;
 pub mod window;
@@ -50,5 +51,6 @@ pub use matcher::{
 };
 pub use mode::ModeSelectionConfig;
 pub use odometry::{DenseOdometry, DenseOdometryConfig};
+pub use reach::ReachConfig;
 pub use volume::{Cell, CorrelationVolume, SoftmaxMoments, VolumeWindow};
 pub use window::{FusedIncrement, WindowConfig, WindowMeasurement};

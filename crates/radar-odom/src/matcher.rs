@@ -17,9 +17,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::OdomError;
 use crate::fft2::{Fft2, Fft2Work};
-use crate::mode::{select_mode, ModeSelectionConfig};
+use crate::mode::{select_mode, ModeChoice, ModeSelectionConfig};
 use crate::shear::{ShearScratch, SmoothRotation};
-use crate::volume::CorrelationVolume;
+use crate::volume::{CorrelationVolume, VolumeWindow};
 
 /// How much of the correlation volume a match computes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -636,7 +636,6 @@ impl DenseMatcher {
             MatchMode::Exact => None,
             MatchMode::Fast => Some(tail),
         };
-        let peak = self.volume.max().map(|(g, _)| g as f64).unwrap_or(0.0);
         let choice = if self.config.mode_selection.enabled {
             select_mode(
                 &self.volume,
@@ -647,9 +646,44 @@ impl DenseMatcher {
         } else {
             None
         };
-        // the refined peak is the global maximum's: only used when that is the chosen mode
-        let global_chosen = choice.as_ref().is_none_or(|c| c.chosen == 0);
-        let window = choice.as_ref().map(|c| &c.window);
+        let m = self.estimate(gate, choice.as_ref().map(|c| &c.window), choice.as_ref())?;
+
+        // the later image's unrotated spectrum, for [`Self::promote_later`]
+        if !normalised {
+            self.load_into(later, Target::Next)?;
+        }
+        Ok(m)
+    }
+
+    /// The pose and covariance of the last match about the strongest peak of the volume
+    /// inside `window` (e.g. what the vehicle can have reached since the prediction) that
+    /// no cell within `radius_m` (and the window's yaw half-width) of it exceeds: the
+    /// soft-argmax at `beta` and the spread at `beta_cov` over those cells, sub-cell
+    /// refined only when the peak is the volume's maximum. `peak_correlation` stays the
+    /// whole volume's. `None` when the window holds no peak of its own (only the flank of
+    /// one outside it).
+    pub fn estimate_within(&self, window: &VolumeWindow, radius_m: f64) -> Option<MatchResult> {
+        let gate = match self.config.mode {
+            MatchMode::Exact => None,
+            MatchMode::Fast => Some(self.config.fast.tail),
+        };
+        let about = VolumeWindow {
+            centre: self.volume.peak_within(window, radius_m)?,
+            radius_m,
+            radius_rad: window.radius_rad,
+        };
+        self.estimate(gate, Some(&about), None).ok()
+    }
+
+    /// The match's estimate from the volume: the softmax moments within `window` (all of
+    /// the volume without one), the other modes' share of `choice` added to the covariance.
+    fn estimate(
+        &self,
+        gate: Option<f64>,
+        window: Option<&VolumeWindow>,
+        choice: Option<&ModeChoice>,
+    ) -> Result<MatchResult, OdomError> {
+        let peak = self.volume.max().map(|(g, _)| g as f64).unwrap_or(0.0);
         let empty = || OdomError::InvalidInput("empty correlation volume".into());
         let pose_m = self
             .volume
@@ -660,7 +694,14 @@ impl DenseMatcher {
             .softmax_moments_within(self.config.beta_cov, gate, window)
             .ok_or_else(empty)?;
         let mut p = pose_m.mean;
-        if self.config.subcell_refinement && global_chosen {
+        // the refined peak is the global maximum's: only used when it is inside the window
+        // (always without one, or when mode selection chose the strongest mode)
+        let global_inside = match (choice, window) {
+            (Some(c), _) => c.chosen == 0,
+            (None, None) => true,
+            (None, Some(w)) => self.volume.max_pose().is_some_and(|g| w.contains(&g)),
+        };
+        if self.config.subcell_refinement && global_inside {
             // where the softmax has collapsed below the grid, the soft-argmax is locked to a
             // cell centre: take the parabolic sub-cell peak on those axes instead
             if let Some(r) = self.volume.refined_peak() {
@@ -678,7 +719,7 @@ impl DenseMatcher {
             }
         }
         let mut covariance = cov_m.spread_about(&p);
-        if let Some(c) = &choice {
+        if let Some(c) = choice {
             covariance += c.ambiguity(self.config.beta_cov, &p);
         }
         let fxy = self.config.min_std_xy_m.powi(2);
@@ -686,18 +727,11 @@ impl DenseMatcher {
         covariance[(0, 0)] += fxy;
         covariance[(1, 1)] += fxy;
         covariance[(2, 2)] += fyaw;
-        let planes_evaluated = self.volume.evaluated_count();
-
-        // the later image's unrotated spectrum, for [`Self::promote_later`]
-        if !normalised {
-            self.load_into(later, Target::Next)?;
-        }
-
         Ok(MatchResult {
             pose: Pose2::new(Vector2::new(p.x, p.y), p.z),
             covariance,
             peak_correlation: peak,
-            planes_evaluated,
+            planes_evaluated: self.volume.evaluated_count(),
         })
     }
 

@@ -173,14 +173,14 @@ pub fn select_mode(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use nalgebra::Vector2;
     use rayon::prelude::*;
 
     /// A 3-plane volume on a 64 x 64 grid at 0.5 m/px with two Gaussian peaks in the middle
     /// plane: the world's at (6, 0.5) m and a stronger one at (0, 3) m (a car alongside).
-    fn two_peaks(world: f32, car: f32) -> CorrelationVolume {
+    pub(crate) fn two_peaks(world: f32, car: f32) -> CorrelationVolume {
         let n = 64;
         let mut v = CorrelationVolume::new(n, 0.5, vec![-0.01, 0.0, 0.01]);
         v.begin();

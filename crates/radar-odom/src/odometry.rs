@@ -19,6 +19,7 @@ use crate::local_map::{LocalMap, LocalMapConfig};
 use crate::mask::{apply_polar_mask, kept_bins, ImageMask, MaskConfig};
 use crate::matcher::{DenseMatcher, MatchResult, MatcherConfig};
 use crate::motion::{MotionCompensatedGrid, MotionCompensationConfig, Velocity};
+use crate::reach::ReachConfig;
 use crate::window::{fuse, WindowConfig, WindowMeasurement, WindowTrack};
 
 mod recovery;
@@ -98,6 +99,10 @@ pub struct DenseOdometryConfig {
     /// returns that kept their place in the sensor frame since the keyframe while the motion
     /// prior moved at least 3 m are dropped before matching (see [`crate::co_moving`]).
     pub co_moving: CoMovingConfig,
+    /// The vehicle's reach (TOML section `[reach]`, default on): a match whose pose is
+    /// farther from the constant-velocity prediction than the vehicle can accelerate is
+    /// read from the volume's cells within reach (see [`crate::reach`]).
+    pub reach: ReachConfig,
 }
 
 impl Default for DenseOdometryConfig {
@@ -114,6 +119,7 @@ impl Default for DenseOdometryConfig {
             local_map: LocalMapConfig::default(),
             window: WindowConfig::default(),
             co_moving: CoMovingConfig::default(),
+            reach: ReachConfig::default(),
         }
     }
 }
@@ -139,6 +145,7 @@ impl DenseOdometryConfig {
         self.local_map.validate()?;
         self.window.validate()?;
         self.co_moving.validate()?;
+        self.reach.validate()?;
         if !(self.slant_height_m.is_finite() && self.slant_height_m.abs() < 20.0) {
             return Err(OdomError::Config(format!(
                 "slant_height_m = {} must be within +-20 m",
@@ -218,6 +225,10 @@ pub struct DenseOdometry {
     window: Option<WindowTrack>,
     /// Co-moving return mask: the keyframe's image.
     co_moving: Option<CoMovingMask>,
+    /// Whether the last match was held to the vehicle's reach, and whether its step is the
+    /// prediction (no peak within reach).
+    held_to_reach: bool,
+    predicted_in_reach: bool,
 }
 
 impl DenseOdometry {
@@ -314,6 +325,8 @@ impl DenseOdometry {
                 .co_moving
                 .enabled
                 .then(|| CoMovingMask::new(config.co_moving, config.matcher.resolution_m)),
+            held_to_reach: false,
+            predicted_in_reach: false,
             config,
         })
     }
@@ -546,8 +559,12 @@ impl DenseOdometry {
                 (pose, covariance, h)
             }
             None => {
-                let m = self.match_usable(prior.as_ref())?;
+                let m = self.match_usable(prior.as_ref(), dt)?;
                 let (m, health) = self.assess(m, prior, dt)?;
+                let health = match self.held_to_reach {
+                    true => FrameHealth::doubtful(HealthReason::HeldToReach).worst(health),
+                    false => health,
+                };
                 // scan k is the consecutive reference of the next match
                 self.previous_image.assign(&self.image);
                 self.bridge = Pose2::identity();
@@ -564,7 +581,11 @@ impl DenseOdometry {
         self.previous = Some(stamp);
         // the motion prior and compensation only ever carry a plausible velocity (and none
         // across a clock jump, whose time step is unknown)
-        self.last_motion = (!clock_jump && self.plausible(&pose, dt)).then_some((pose, dt));
+        // a step that is the prediction (no peak within reach) keeps the velocity it was
+        // predicted with
+        if !(self.predicted_in_reach && self.last_motion.is_some() && !clock_jump) {
+            self.last_motion = (!clock_jump && self.plausible(&pose, dt)).then_some((pose, dt));
+        }
         self.health = Some(health);
         Ok(Some(RelativePose {
             source_timestamp: stamp.mid,
@@ -579,7 +600,9 @@ impl DenseOdometry {
 
     /// Matches the usable scan k (in [`Self::last_image`]) against its reference, giving
     /// `T_{k-1,k}`; `step` is the predicted `T_{k-1,k}`.
-    fn match_usable(&mut self, step: Option<&Pose2>) -> Result<MatchResult, OdomError> {
+    fn match_usable(&mut self, step: Option<&Pose2>, dt_us: i64) -> Result<MatchResult, OdomError> {
+        self.held_to_reach = false;
+        self.predicted_in_reach = false;
         let bridged = self.bridged(step);
         let m = match self.image_mask.as_mut().filter(|m| m.inputs() == 2) {
             Some(mask) => {
@@ -594,9 +617,13 @@ impl DenseOdometry {
                 std::mem::swap(&mut self.pair_previous, &mut self.pair_pending);
                 self.unbridge(m)
             }
-            None if self.config.keyframe.enabled => return self.match_keyframe(step),
+            None if self.config.keyframe.enabled => return self.match_keyframe(step, dt_us),
             None => {
-                let m = self.matcher.match_next(&self.image, bridged.as_ref())?;
+                let m = self
+                    .matcher
+                    .match_to_reference(&self.image, bridged.as_ref())?;
+                let m = self.within_reach(m, bridged.as_ref(), dt_us);
+                self.matcher.promote_later();
                 self.unbridge(m)
             }
         };
@@ -606,7 +633,11 @@ impl DenseOdometry {
     /// Matches [`Self::last_image`] against the keyframe and returns `T_{k-1,k}` with its
     /// covariance; a match outside the gate of the `step` prediction is redone against the
     /// previous (usable) scan. Scan k becomes the keyframe when it is far enough from it.
-    fn match_keyframe(&mut self, step: Option<&Pose2>) -> Result<MatchResult, OdomError> {
+    fn match_keyframe(
+        &mut self,
+        step: Option<&Pose2>,
+        dt_us: i64,
+    ) -> Result<MatchResult, OdomError> {
         let cfg = self.config.keyframe;
         let prior = self.keyframe.prior(step);
         if let (Some(mask), Some(p)) = (self.co_moving.as_ref(), prior.as_ref()) {
@@ -631,6 +662,9 @@ impl DenseOdometry {
             .match_to_reference(&self.image, prior.as_ref())?;
         let increment = self.keyframe.increment(&m.pose);
         let result = if self.keyframe.passes_gate(&cfg, &increment, step) {
+            // a gross failure fails the gate (and the consecutive match below decides); one
+            // that passes it may still be beyond the vehicle's reach
+            let m = self.within_reach(m, prior.as_ref(), dt_us);
             self.last_keyframe_match = Some(KeyframeMatch {
                 in_keyframe: m.pose,
                 previous_in_keyframe,
@@ -677,6 +711,7 @@ impl DenseOdometry {
             let m = self
                 .matcher
                 .match_to_reference(&self.image, bridged.as_ref())?;
+            let m = self.within_reach(m, bridged.as_ref(), dt_us);
             self.promote_keyframe(None)?;
             self.last_keyframe_match = Some(KeyframeMatch {
                 in_keyframe: m.pose,
@@ -685,6 +720,37 @@ impl DenseOdometry {
             self.unbridge(m)
         };
         Ok(result)
+    }
+
+    /// `m`, or, when its pose is beyond the vehicle's reach of `prior` (its prediction in
+    /// the match's frame), the matcher's estimate within reach ([`crate::reach`]). Only
+    /// when the prior spans one step (no unusable scans bridged) of `dt_us`.
+    fn within_reach(&mut self, m: MatchResult, prior: Option<&Pose2>, dt_us: i64) -> MatchResult {
+        if self.bridge != Pose2::identity() {
+            return m;
+        }
+        let reach = &self.config.reach;
+        let Some(w) = prior.and_then(|p| reach.window(p, dt_us as f64 * 1e-6)) else {
+            return m;
+        };
+        let pose = nalgebra::Vector3::new(
+            m.pose.translation.x,
+            m.pose.translation.y,
+            m.pose.rotation.angle(),
+        );
+        if w.contains(&pose) {
+            return m;
+        }
+        self.held_to_reach = true;
+        // no peak within reach (only the flank of the traffic's): the prediction, with the
+        // covariance of one
+        let held = self.matcher.estimate_within(&w, reach.mode_radius_m);
+        self.predicted_in_reach = held.is_none();
+        held.unwrap_or_else(|| MatchResult {
+            pose: *prior.unwrap_or(&m.pose),
+            covariance: self.prediction_covariance(true),
+            ..m
+        })
     }
 
     /// The keyframe match `T_{kf,k}` (`in_keyframe`, with its `covariance`) fused with the

@@ -112,6 +112,60 @@ impl CorrelationVolume {
             .max_by(|a, b| a.0.total_cmp(&b.0))
     }
 
+    /// `(x, y, yaw)` of the volume's maximum cell, metres and radians (`None` when no plane
+    /// is evaluated).
+    pub fn max_pose(&self) -> Option<Vector3<f64>> {
+        let (_, k) = self.max()?;
+        let i = self.plane_argmax[k] as usize;
+        let (x, y) = self.translation_of(i / self.n, i % self.n);
+        Some(Vector3::new(x, y, self.thetas[k]))
+    }
+
+    /// `(x, y, yaw)` of the strongest cell inside `window` that is the volume's maximum
+    /// within `radius_m` and `window.radius_rad` of it (in every evaluated plane), i.e. a
+    /// peak of its own and not a ripple on the flank of one outside the window; `None` when
+    /// the window holds none.
+    pub fn peak_within(&self, window: &VolumeWindow, radius_m: f64) -> Option<Vector3<f64>> {
+        let n = self.n;
+        let nn = n * n;
+        let r = (radius_m / self.resolution_m).floor() as i64;
+        let r2 = (radius_m / self.resolution_m).powi(2);
+        let disk: Vec<(i64, i64)> = (-r..=r)
+            .flat_map(|a| (-r..=r).map(move |b| (a, b)))
+            .filter(|&(a, b)| ((a * a + b * b) as f64) <= r2)
+            .collect();
+        let at = |k: usize, u: i64, v: i64| {
+            self.data
+                [k * nn + (u.rem_euclid(n as i64) * n as i64 + v.rem_euclid(n as i64)) as usize]
+        };
+        let mut best: Option<(f32, Vector3<f64>)> = None;
+        let planes = |yaw: f64| {
+            (0..self.thetas.len()).filter(move |&k| {
+                self.evaluated[k] && (self.thetas[k] - yaw).abs() <= window.radius_rad
+            })
+        };
+        for k in planes(window.centre.z) {
+            for (i, &c) in self.data[k * nn..(k + 1) * nn].iter().enumerate() {
+                if best.is_some_and(|(b, _)| c <= b) {
+                    continue;
+                }
+                let (u, v) = (i / n, i % n);
+                let (x, y) = self.translation_of(u, v);
+                let pose = Vector3::new(x, y, self.thetas[k]);
+                if !window.contains(&pose) {
+                    continue;
+                }
+                let (u, v) = (u as i64, v as i64);
+                let local =
+                    planes(pose.z).all(|q| disk.iter().all(|&(a, b)| at(q, u + a, v + b) <= c));
+                if local {
+                    best = Some((c, pose));
+                }
+            }
+        }
+        best.map(|(_, p)| p)
+    }
+
     /// The volume's peak refined to sub-cell precision, `(x, y, yaw)` in metres and radians.
     ///
     /// Yaw: the vertex of the parabola through the best plane's maximum and its neighbours'
@@ -487,6 +541,15 @@ pub struct VolumeWindow {
     pub radius_m: f64,
     /// Yaw half-width, radians.
     pub radius_rad: f64,
+}
+
+impl VolumeWindow {
+    /// Whether `pose` `(x, y, yaw)` lies inside the window (the test
+    /// [`CorrelationVolume::softmax_moments_within`] applies to cells).
+    pub fn contains(&self, pose: &Vector3<f64>) -> bool {
+        (pose.x - self.centre.x).hypot(pose.y - self.centre.y) <= self.radius_m
+            && (pose.z - self.centre.z).abs() <= self.radius_rad
+    }
 }
 
 /// Offset in `[-0.5, 0.5]` cells of the vertex of the parabola through `(-1, m)`, `(0, c)`,

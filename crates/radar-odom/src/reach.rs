@@ -1,0 +1,160 @@
+//! The vehicle's reach: where scan k can be, given the constant-velocity prediction and how
+//! hard a road vehicle can accelerate, and the match held to it.
+//!
+//! Why: a vehicle driving with us (a car ahead in a queue, a bus alongside) correlates with
+//! itself at zero relative motion, and in heavy traffic its peak can outweigh the static
+//! world's (the world's correlation falls to 0.3 against 0.5-0.7 for the traffic's on a
+//! simulated 20-vehicle loop). The soft-argmax then reads 0-0.4 m for a 2.25 m step, for a
+//! few frames in a row, each of them as confident as a good match (0.15-0.25 m standard
+//! deviation); the keyframe gate only swaps in the consecutive match, which has the same
+//! second peak. Scoring modes with a Gaussian prior cannot fix it at the matcher's
+//! temperature (a 0.3 correlation gap is worth 120 in the log score, a 2 m offset at 0.5 m
+//! about 8). But such a step is physically impossible: 2 m less than the last step in a
+//! quarter of a second is 32 m/s^2, three times an emergency stop. So a match whose pose is
+//! farther from the prediction than the vehicle can reach is re-read from the same volume,
+//! over the cells within reach only ([`crate::DenseMatcher::estimate_within`]); the frame
+//! is flagged `motion_window` (doubtful). A match within reach, i.e. every frame of a drive
+//! without such traffic, is untouched.
+//!
+//! Reach: the constant-velocity step is wrong by at most `a dt^2` when the vehicle
+//! accelerates at `a` over the step's `dt` (8 m/s^2, a full stop on dry tarmac: 0.5 m at
+//! 4 Hz), plus [`ReachConfig::margin_m`] for the error of the last step the prediction
+//! comes from.
+
+use nalgebra::Vector3;
+use radar_io::Pose2;
+use serde::{Deserialize, Serialize};
+
+use crate::error::OdomError;
+use crate::volume::VolumeWindow;
+
+/// Settings of the reach window (TOML section `[reach]`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReachConfig {
+    /// Hold matches to the vehicle's reach (default true).
+    pub enabled: bool,
+    /// The largest acceleration of the vehicle along or across its path, m/s^2 (default
+    /// 8: braking hard on dry tarmac).
+    pub max_accel_mps2: f64,
+    /// Added to the reach for the error of the prediction's own step, metres (default
+    /// 0.25; a normal match's standard deviation is 0.02-0.2 m).
+    pub margin_m: f64,
+    /// Half-width of the reach in yaw about the predicted yaw, degrees (default 3; a car
+    /// entering a turn changes its yaw rate by well under 10 deg/s within a scan).
+    pub yaw_deg: f64,
+    /// The held estimate is the soft-argmax over the cells within this of the strongest
+    /// peak within reach, which none of them exceeds, metres (default 0.75: about twice a
+    /// static peak's width at the default smoothing).
+    pub mode_radius_m: f64,
+}
+
+impl Default for ReachConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            max_accel_mps2: 8.0,
+            margin_m: 0.25,
+            yaw_deg: 3.0,
+            mode_radius_m: 0.75,
+        }
+    }
+}
+
+impl ReachConfig {
+    /// Checks every field; the error names the one that is wrong.
+    pub fn validate(&self) -> Result<(), OdomError> {
+        for (v, name) in [
+            (self.max_accel_mps2, "reach.max_accel_mps2"),
+            (self.margin_m, "reach.margin_m"),
+            (self.yaw_deg, "reach.yaw_deg"),
+            (self.mode_radius_m, "reach.mode_radius_m"),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(OdomError::Config(format!("{name} = {v} must be positive")));
+            }
+        }
+        Ok(())
+    }
+
+    /// The poses scan k can have in the match's frame when `predicted` is its prediction
+    /// there and `dt_s` the predicted step's time span, seconds; `None` when off.
+    pub fn window(&self, predicted: &Pose2, dt_s: f64) -> Option<VolumeWindow> {
+        self.enabled.then(|| VolumeWindow {
+            centre: Vector3::new(
+                predicted.translation.x,
+                predicted.translation.y,
+                predicted.rotation.angle(),
+            ),
+            radius_m: self.max_accel_mps2 * dt_s * dt_s + self.margin_m,
+            radius_rad: self.yaw_deg.to_radians(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mode::tests::two_peaks;
+    use nalgebra::Vector2;
+
+    /// A volume with the static world's peak at (6, 0.5) m and a car's stronger one at
+    /// (0, 3) m: within the reach of a prediction near the world's peak, the estimate is
+    /// the world's; a reach that holds only the car's flank has no peak of its own.
+    #[test]
+    fn within_reach_the_world_peak_wins_over_a_stronger_car_and_a_flank_is_no_peak() {
+        let v = two_peaks(0.30, 0.55);
+        let beta = 400.0;
+        let all = v.softmax_moments(beta, None).unwrap();
+        assert!(
+            all.mean.x < 1.0,
+            "whole volume: the car's peak {:?}",
+            all.mean
+        );
+        let c = ReachConfig::default();
+        let reach = c
+            .window(&Pose2::new(Vector2::new(6.3, 0.2), 0.0), 0.25)
+            .unwrap();
+        let peak = v
+            .peak_within(&reach, c.mode_radius_m)
+            .expect("the world's peak");
+        assert!(
+            (peak.x - 6.0).abs() < 0.3 && (peak.y - 0.5).abs() < 0.3,
+            "{peak:?}"
+        );
+        let about = VolumeWindow {
+            centre: peak,
+            radius_m: c.mode_radius_m,
+            radius_rad: reach.radius_rad,
+        };
+        let m = v.softmax_moments_within(beta, None, Some(&about)).unwrap();
+        assert!(
+            (m.mean.x - 6.0).abs() < 0.2 && (m.mean.y - 0.5).abs() < 0.2,
+            "{:?}",
+            m.mean
+        );
+        // on the car's flank, 1.5-2.5 m from it: rising towards the car, no peak
+        let flank = c
+            .window(&Pose2::new(Vector2::new(0.0, 5.0), 0.0), 0.25)
+            .unwrap();
+        assert_eq!(v.peak_within(&flank, c.mode_radius_m), None);
+    }
+
+    #[test]
+    fn reach_grows_with_the_time_step_and_is_off_when_disabled() {
+        let c = ReachConfig::default();
+        let p = Pose2::new(Vector2::new(2.25, 0.0), 0.01);
+        let w = c.window(&p, 0.25).unwrap();
+        assert!((w.radius_m - 0.75).abs() < 1e-12, "{}", w.radius_m);
+        assert!(w.contains(&Vector3::new(2.8, 0.3, 0.02)));
+        // the co-moving lock: 0.37 m read for a predicted 2.25 m
+        assert!(!w.contains(&Vector3::new(0.37, 0.0, 0.01)));
+        assert!(c.window(&p, 0.5).unwrap().radius_m > 2.0);
+        let off = ReachConfig {
+            enabled: false,
+            ..c
+        };
+        assert!(off.window(&p, 0.25).is_none());
+        assert!(ReachConfig { margin_m: 0.0, ..c }.validate().is_err());
+    }
+}
