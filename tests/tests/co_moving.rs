@@ -109,3 +109,59 @@ fn on_v3_the_smaller_traffic_bias_still_shrinks_with_each_defence() {
     assert!(masked_bias.abs() < bias.abs(), "{masked_bias} vs {bias}");
     assert!(masked_rms < rms, "{masked_rms} vs {rms}");
 }
+
+/// The vehicle's reach (`[reach]`, default on) on a heavy-traffic drive (the 100 s loop of
+/// `radar-slam simulate --seed 9191 --traffic 20`, world model v3), where vehicles moving
+/// with us lock the match for a few frames twice (0-0.4 m read for 2.25 m steps): with it,
+/// fewer steps are more than 1 m off the ground truth (14 -> 5 frames off by > 0.2 m when
+/// measured with the release binary) and the forward error per frame is smaller.
+#[test]
+fn holding_matches_to_the_vehicle_reach_removes_the_co_moving_lock() {
+    let mut gross = [0usize; 2];
+    for seed in [9191] {
+        let sim = Simulator::new(SimConfig {
+            seed,
+            duration_s: Some(100.0),
+            traffic: TrafficConfig {
+                vehicles_in_range: 20.0,
+                ..TrafficConfig::default()
+            },
+            ..SimConfig::default()
+        })
+        .expect("simulator");
+        let scans = sim.scans_parallel(0..sim.len());
+        let gt: HashMap<i64, f64> = sim
+            .ground_truth()
+            .iter()
+            .map(|r| (r.source_radar_timestamp, r.pose.translation.x))
+            .collect();
+        let mut rms = [0.0; 2];
+        for (i, enabled) in [false, true].into_iter().enumerate() {
+            let mut config = DenseOdometryConfig::default();
+            config.reach.enabled = enabled;
+            let mut odometry = DenseOdometry::new(config).expect("odometry config");
+            let mut errors = Vec::new();
+            for s in &scans {
+                if let Some(r) = odometry.process(&s.scan).expect("odometry") {
+                    if let Some(x) = gt.get(&r.source_radar_timestamp) {
+                        errors.push(r.pose.translation.x - x);
+                    }
+                }
+            }
+            let n = errors.len() as f64;
+            rms[i] = (errors.iter().map(|e| e * e).sum::<f64>() / n).sqrt();
+            let g = errors.iter().filter(|e| e.abs() > 1.0).count();
+            gross[i] += g;
+            println!(
+                "seed {seed}, reach {enabled}: forward rms {:.3} m, {g} steps off by > 1 m",
+                rms[i]
+            );
+        }
+        assert!(rms[1] < 0.7 * rms[0], "seed {seed}: rms {rms:?}");
+    }
+    assert!(gross[0] > 0, "the drives show the lock: {gross:?}");
+    assert!(
+        gross[1] < gross[0],
+        "steps off by > 1 m, off / on: {gross:?}"
+    );
+}

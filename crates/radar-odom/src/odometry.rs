@@ -229,6 +229,11 @@ pub struct DenseOdometry {
     /// prediction (no peak within reach).
     held_to_reach: bool,
     predicted_in_reach: bool,
+    /// How many scans in a row were the prediction.
+    predicted_streak: u32,
+    /// Standard deviation of the step the motion prior comes from (its larger translation
+    /// axis), metres: the reach widens by it.
+    last_motion_std_m: f64,
 }
 
 impl DenseOdometry {
@@ -327,6 +332,8 @@ impl DenseOdometry {
                 .then(|| CoMovingMask::new(config.co_moving, config.matcher.resolution_m)),
             held_to_reach: false,
             predicted_in_reach: false,
+            predicted_streak: 0,
+            last_motion_std_m: 0.0,
             config,
         })
     }
@@ -358,6 +365,7 @@ impl DenseOdometry {
     pub fn reset(&mut self) {
         self.previous = None;
         self.last_motion = None;
+        self.predicted_streak = 0;
         self.last_match = None;
         self.keyframe.restart();
         self.last_keyframe_match = None;
@@ -583,8 +591,13 @@ impl DenseOdometry {
         // across a clock jump, whose time step is unknown)
         // a step that is the prediction (no peak within reach) keeps the velocity it was
         // predicted with
+        self.predicted_streak = match self.predicted_in_reach {
+            true => self.predicted_streak + 1,
+            false => 0,
+        };
         if !(self.predicted_in_reach && self.last_motion.is_some() && !clock_jump) {
             self.last_motion = (!clock_jump && self.plausible(&pose, dt)).then_some((pose, dt));
+            self.last_motion_std_m = covariance[(0, 0)].max(covariance[(1, 1)]).max(0.0).sqrt();
         }
         self.health = Some(health);
         Ok(Some(RelativePose {
@@ -730,7 +743,8 @@ impl DenseOdometry {
             return m;
         }
         let reach = &self.config.reach;
-        let Some(w) = prior.and_then(|p| reach.window(p, dt_us as f64 * 1e-6)) else {
+        let std = self.last_motion_std_m;
+        let Some(w) = prior.and_then(|p| reach.window(p, dt_us as f64 * 1e-6, std)) else {
             return m;
         };
         let pose = nalgebra::Vector3::new(
@@ -741,13 +755,21 @@ impl DenseOdometry {
         if w.contains(&pose) {
             return m;
         }
-        self.held_to_reach = true;
-        // no peak within reach (only the flank of the traffic's): the prediction, with the
-        // covariance of one
         let held = self.matcher.estimate_within(&w, reach.mode_radius_m);
+        if held.is_none() && self.predicted_streak >= reach.max_predicted_scans {
+            return m;
+        }
+        self.held_to_reach = true;
+        // no peak within reach (only the flank of the traffic's): the predicted translation
+        // with the match's own yaw (vehicles moving with us pull the translation; the
+        // prediction's yaw would repeat the last step's error), with the covariance of a
+        // prediction
         self.predicted_in_reach = held.is_none();
         held.unwrap_or_else(|| MatchResult {
-            pose: *prior.unwrap_or(&m.pose),
+            pose: Pose2::new(
+                prior.map_or(m.pose.translation.vector, |p| p.translation.vector),
+                m.pose.rotation.angle(),
+            ),
             covariance: self.prediction_covariance(true),
             ..m
         })

@@ -40,9 +40,24 @@ pub struct ReachConfig {
     /// Added to the reach for the error of the prediction's own step, metres (default
     /// 0.25; a normal match's standard deviation is 0.02-0.2 m).
     pub margin_m: f64,
-    /// Half-width of the reach in yaw about the predicted yaw, degrees (default 3; a car
-    /// entering a turn changes its yaw rate by well under 10 deg/s within a scan).
-    pub yaw_deg: f64,
+    /// The largest yaw acceleration of the vehicle, deg/s^2 (default 80; a car entering a
+    /// simulated junction turn reaches 46, i.e. its yaw step changes by 2.9 deg within a
+    /// scan); the reach in yaw is this times `dt^2` plus 1 deg.
+    pub max_yaw_accel_dps2: f64,
+    /// At most this many scans in a row are the prediction (no peak within reach); the
+    /// next is the match as it is (default 8, 2 s at 4 Hz; the longest run on fifteen
+    /// simulated drives at 10-20 vehicles was 6, and a limit of 2 cost 1.04 -> 2.51 % on
+    /// one of them). A prediction does not feed the next one, so without a limit a wrong
+    /// velocity would be repeated for as long as the scans say otherwise.
+    pub max_predicted_scans: u32,
+    /// The reach widens by this many standard deviations of the step the prediction comes
+    /// from (default 0: off), so that after an uncertain step the keyframe match that
+    /// corrects it is not held to the step's error. Measured at 20 vehicles on seven 100 s
+    /// drives (README "Traffic robustness"), drift % with 0 / 1 / 2: 0.84 / 0.84 / 0.84,
+    /// 1.04 / 1.04 / 1.04, 1.25 / 1.25 / 2.54, 0.98 / 1.21 / 1.21, 1.19 / 1.05 / 1.05,
+    /// 6.22 / 8.33 / 5.48, 0.69 / 0.69 / 0.69: it gives up more holds that helped than
+    /// ones that hurt.
+    pub prior_sigmas: f64,
     /// The held estimate is the soft-argmax over the cells within this of the strongest
     /// peak within reach, which none of them exceeds, metres (default 0.75: about twice a
     /// static peak's width at the default smoothing).
@@ -55,8 +70,10 @@ impl Default for ReachConfig {
             enabled: true,
             max_accel_mps2: 8.0,
             margin_m: 0.25,
-            yaw_deg: 3.0,
+            max_yaw_accel_dps2: 80.0,
+            max_predicted_scans: 8,
             mode_radius_m: 0.75,
+            prior_sigmas: 0.0,
         }
     }
 }
@@ -67,27 +84,36 @@ impl ReachConfig {
         for (v, name) in [
             (self.max_accel_mps2, "reach.max_accel_mps2"),
             (self.margin_m, "reach.margin_m"),
-            (self.yaw_deg, "reach.yaw_deg"),
+            (self.max_yaw_accel_dps2, "reach.max_yaw_accel_dps2"),
             (self.mode_radius_m, "reach.mode_radius_m"),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(OdomError::Config(format!("{name} = {v} must be positive")));
             }
         }
+        if !(self.prior_sigmas.is_finite() && self.prior_sigmas >= 0.0) {
+            return Err(OdomError::Config(format!(
+                "reach.prior_sigmas = {} must be >= 0",
+                self.prior_sigmas
+            )));
+        }
         Ok(())
     }
 
     /// The poses scan k can have in the match's frame when `predicted` is its prediction
-    /// there and `dt_s` the predicted step's time span, seconds; `None` when off.
-    pub fn window(&self, predicted: &Pose2, dt_s: f64) -> Option<VolumeWindow> {
+    /// there, `dt_s` the predicted step's time span, seconds, and `prior_std_m` the
+    /// standard deviation of the step the prediction comes from; `None` when off.
+    pub fn window(&self, predicted: &Pose2, dt_s: f64, prior_std_m: f64) -> Option<VolumeWindow> {
         self.enabled.then(|| VolumeWindow {
             centre: Vector3::new(
                 predicted.translation.x,
                 predicted.translation.y,
                 predicted.rotation.angle(),
             ),
-            radius_m: self.max_accel_mps2 * dt_s * dt_s + self.margin_m,
-            radius_rad: self.yaw_deg.to_radians(),
+            radius_m: self.max_accel_mps2 * dt_s * dt_s
+                + self.margin_m
+                + self.prior_sigmas * prior_std_m.max(0.0),
+            radius_rad: (self.max_yaw_accel_dps2 * dt_s * dt_s + 1.0).to_radians(),
         })
     }
 }
@@ -113,7 +139,7 @@ mod tests {
         );
         let c = ReachConfig::default();
         let reach = c
-            .window(&Pose2::new(Vector2::new(6.3, 0.2), 0.0), 0.25)
+            .window(&Pose2::new(Vector2::new(6.3, 0.2), 0.0), 0.25, 0.0)
             .unwrap();
         let peak = v
             .peak_within(&reach, c.mode_radius_m)
@@ -135,26 +161,35 @@ mod tests {
         );
         // on the car's flank, 1.5-2.5 m from it: rising towards the car, no peak
         let flank = c
-            .window(&Pose2::new(Vector2::new(0.0, 5.0), 0.0), 0.25)
+            .window(&Pose2::new(Vector2::new(0.0, 5.0), 0.0), 0.25, 0.0)
             .unwrap();
         assert_eq!(v.peak_within(&flank, c.mode_radius_m), None);
     }
 
     #[test]
-    fn reach_grows_with_the_time_step_and_is_off_when_disabled() {
+    fn reach_grows_with_the_time_step_and_the_prior_uncertainty_and_is_off_when_disabled() {
         let c = ReachConfig::default();
         let p = Pose2::new(Vector2::new(2.25, 0.0), 0.01);
-        let w = c.window(&p, 0.25).unwrap();
+        let w = c.window(&p, 0.25, 0.0).unwrap();
         assert!((w.radius_m - 0.75).abs() < 1e-12, "{}", w.radius_m);
         assert!(w.contains(&Vector3::new(2.8, 0.3, 0.02)));
         // the co-moving lock: 0.37 m read for a predicted 2.25 m
         assert!(!w.contains(&Vector3::new(0.37, 0.0, 0.01)));
-        assert!(c.window(&p, 0.5).unwrap().radius_m > 2.0);
+        assert!(c.window(&p, 0.5, 0.0).unwrap().radius_m > 2.0);
+        // after an uncertain step (0.8 m) the reach takes in the correction
+        let c2 = ReachConfig {
+            prior_sigmas: 2.0,
+            ..c
+        };
+        assert!(c2
+            .window(&p, 0.25, 0.8)
+            .unwrap()
+            .contains(&Vector3::new(4.0, 0.0, 0.0)));
         let off = ReachConfig {
             enabled: false,
             ..c
         };
-        assert!(off.window(&p, 0.25).is_none());
+        assert!(off.window(&p, 0.25, 0.0).is_none());
         assert!(ReachConfig { margin_m: 0.0, ..c }.validate().is_err());
     }
 }
