@@ -13,7 +13,7 @@
 //! quarter of a second is 32 m/s^2, three times an emergency stop. So a match whose pose is
 //! farther from the prediction than the vehicle can reach is re-read from the same volume,
 //! over the cells within reach only ([`crate::DenseMatcher::estimate_within`]); the frame
-//! is flagged `motion_window` (doubtful). A match within reach, i.e. every frame of a drive
+//! is flagged `held_to_reach` (doubtful). A match within reach, i.e. every frame of a drive
 //! without such traffic, is untouched.
 //!
 //! Reach: the constant-velocity step is wrong by at most `a dt^2` when the vehicle
