@@ -99,7 +99,7 @@ pub struct DenseOdometryConfig {
     /// returns that kept their place in the sensor frame since the keyframe while the motion
     /// prior moved at least 3 m are dropped before matching (see [`crate::co_moving`]).
     pub co_moving: CoMovingConfig,
-    /// The vehicle's reach (TOML section `[reach]`, default on): a match whose pose is
+    /// The vehicle's reach (TOML section `[reach]`, default off): a match whose pose is
     /// farther from the constant-velocity prediction than the vehicle can accelerate is
     /// read from the volume's cells within reach (see [`crate::reach`]).
     pub reach: ReachConfig,

@@ -32,7 +32,10 @@ use crate::volume::VolumeWindow;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ReachConfig {
-    /// Hold matches to the vehicle's reach (default true).
+    /// Hold matches to the vehicle's reach (default false: on, it breaks the recovery from
+    /// two injected faults of `crates/cli/tests/faults_cli.rs`, an abrupt 180 deg pivot and a
+    /// sensor clock restart, whose local matches it holds instead of leaving them to the
+    /// wide search; README "Traffic robustness").
     pub enabled: bool,
     /// The largest acceleration of the vehicle along or across its path, m/s^2 (default
     /// 8: braking hard on dry tarmac).
@@ -67,7 +70,7 @@ pub struct ReachConfig {
 impl Default for ReachConfig {
     fn default() -> Self {
         Self {
-            enabled: true,
+            enabled: false,
             max_accel_mps2: 8.0,
             margin_m: 0.25,
             max_yaw_accel_dps2: 80.0,
@@ -137,7 +140,10 @@ mod tests {
             "whole volume: the car's peak {:?}",
             all.mean
         );
-        let c = ReachConfig::default();
+        let c = ReachConfig {
+            enabled: true,
+            ..ReachConfig::default()
+        };
         let reach = c
             .window(&Pose2::new(Vector2::new(6.3, 0.2), 0.0), 0.25, 0.0)
             .unwrap();
@@ -168,7 +174,10 @@ mod tests {
 
     #[test]
     fn reach_grows_with_the_time_step_and_the_prior_uncertainty_and_is_off_when_disabled() {
-        let c = ReachConfig::default();
+        let c = ReachConfig {
+            enabled: true,
+            ..ReachConfig::default()
+        };
         let p = Pose2::new(Vector2::new(2.25, 0.0), 0.01);
         let w = c.window(&p, 0.25, 0.0).unwrap();
         assert!((w.radius_m - 0.75).abs() < 1e-12, "{}", w.radius_m);
