@@ -110,7 +110,7 @@ fn on_v3_the_smaller_traffic_bias_still_shrinks_with_each_defence() {
     assert!(masked_rms < rms, "{masked_rms} vs {rms}");
 }
 
-/// The vehicle's reach (`[reach]`, opt-in) on a heavy-traffic drive (the 100 s loop of
+/// The vehicle's reach (`[reach]`, the default) on a heavy-traffic drive (the 100 s loop of
 /// `radar-slam simulate --seed 9191 --traffic 20`, world model v3), where vehicles moving
 /// with us lock the match for a few frames twice (0-0.4 m read for 2.25 m steps): with it,
 /// fewer steps are more than 1 m off the ground truth (14 -> 5 frames off by > 0.2 m when

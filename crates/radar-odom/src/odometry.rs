@@ -12,7 +12,7 @@ use crate::cartesian::PolarToCartesian;
 use crate::co_moving::{CoMovingConfig, CoMovingMask};
 use crate::error::OdomError;
 use crate::fourier_mellin::FourierMellin;
-use crate::health::{FrameHealth, HealthConfig, HealthReason, ScanCheck};
+use crate::health::{FrameHealth, HealthConfig, HealthReason, ScanCheck, Verdict};
 use crate::keyframe::{KeyframeConfig, KeyframeMatch, KeyframeTrack};
 use crate::learned::LearnedMask;
 use crate::local_map::{LocalMap, LocalMapConfig};
@@ -99,7 +99,7 @@ pub struct DenseOdometryConfig {
     /// returns that kept their place in the sensor frame since the keyframe while the motion
     /// prior moved at least 3 m are dropped before matching (see [`crate::co_moving`]).
     pub co_moving: CoMovingConfig,
-    /// The vehicle's reach (TOML section `[reach]`, default off): a match whose pose is
+    /// The vehicle's reach (TOML section `[reach]`, default on): a match whose pose is
     /// farther from the constant-velocity prediction than the vehicle can accelerate is
     /// read from the volume's cells within reach (see [`crate::reach`]).
     pub reach: ReachConfig,
@@ -231,9 +231,6 @@ pub struct DenseOdometry {
     predicted_in_reach: bool,
     /// How many scans in a row were the prediction.
     predicted_streak: u32,
-    /// Standard deviation of the step the motion prior comes from (its larger translation
-    /// axis), metres: the reach widens by it.
-    last_motion_std_m: f64,
 }
 
 impl DenseOdometry {
@@ -333,7 +330,6 @@ impl DenseOdometry {
             held_to_reach: false,
             predicted_in_reach: false,
             predicted_streak: 0,
-            last_motion_std_m: 0.0,
             config,
         })
     }
@@ -521,6 +517,9 @@ impl DenseOdometry {
         );
         self.scan_check = scan_check;
         prepared?;
+        // an unusable scan is never held: no stale flag may count towards the streak
+        self.held_to_reach = false;
+        self.predicted_in_reach = false;
         let scan_health = scan_health.or_else(|| self.returns_check());
         let stamp = Stamp {
             first: scan.first_timestamp(),
@@ -597,7 +596,6 @@ impl DenseOdometry {
         };
         if !(self.predicted_in_reach && self.last_motion.is_some() && !clock_jump) {
             self.last_motion = (!clock_jump && self.plausible(&pose, dt)).then_some((pose, dt));
-            self.last_motion_std_m = covariance[(0, 0)].max(covariance[(1, 1)]).max(0.0).sqrt();
         }
         self.health = Some(health);
         Ok(Some(RelativePose {
@@ -614,8 +612,6 @@ impl DenseOdometry {
     /// Matches the usable scan k (in [`Self::last_image`]) against its reference, giving
     /// `T_{k-1,k}`; `step` is the predicted `T_{k-1,k}`.
     fn match_usable(&mut self, step: Option<&Pose2>, dt_us: i64) -> Result<MatchResult, OdomError> {
-        self.held_to_reach = false;
-        self.predicted_in_reach = false;
         let bridged = self.bridged(step);
         let m = match self.image_mask.as_mut().filter(|m| m.inputs() == 2) {
             Some(mask) => {
@@ -677,7 +673,8 @@ impl DenseOdometry {
         let result = if self.keyframe.passes_gate(&cfg, &increment, step) {
             // a gross failure fails the gate (and the consecutive match below decides); one
             // that passes it may still be beyond the vehicle's reach
-            let m = self.within_reach(m, prior.as_ref(), dt_us);
+            // (the keyframe's prior exists without a motion prior too: standing still)
+            let m = self.within_reach(m, step.and(prior.as_ref()), dt_us);
             self.last_keyframe_match = Some(KeyframeMatch {
                 in_keyframe: m.pose,
                 previous_in_keyframe,
@@ -737,14 +734,19 @@ impl DenseOdometry {
 
     /// `m`, or, when its pose is beyond the vehicle's reach of `prior` (its prediction in
     /// the match's frame), the matcher's estimate within reach ([`crate::reach`]). Only
-    /// when the prior spans one step (no unusable scans bridged) of `dt_us`.
+    /// when the prior spans one step (no unusable scans bridged) of `dt_us` and comes from
+    /// a match: after a lost track, a wide-search recovery or a clock jump the prediction
+    /// is a guess, and the scans decide.
     fn within_reach(&mut self, m: MatchResult, prior: Option<&Pose2>, dt_us: i64) -> MatchResult {
-        if self.bridge != Pose2::identity() {
+        let guessed = self.health.is_some_and(|h| {
+            h.verdict == Verdict::Failed
+                || matches!(h.reason, HealthReason::Recovered | HealthReason::ClockJump)
+        });
+        if self.bridge != Pose2::identity() || guessed {
             return m;
         }
         let reach = &self.config.reach;
-        let std = self.last_motion_std_m;
-        let Some(w) = prior.and_then(|p| reach.window(p, dt_us as f64 * 1e-6, std)) else {
+        let Some(w) = prior.and_then(|p| reach.window(p, dt_us as f64 * 1e-6)) else {
             return m;
         };
         let pose = nalgebra::Vector3::new(

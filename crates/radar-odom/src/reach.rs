@@ -32,10 +32,12 @@ use crate::volume::VolumeWindow;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ReachConfig {
-    /// Hold matches to the vehicle's reach (default false: on, it breaks the recovery from
-    /// two injected faults of `crates/cli/tests/faults_cli.rs`, an abrupt 180 deg pivot and a
-    /// sensor clock restart, whose local matches it holds instead of leaving them to the
-    /// wide search; README "Traffic robustness").
+    /// Hold matches to the vehicle's reach (default true). Only a prediction from a match
+    /// is held to: not after a lost track, a wide-search recovery or a clock jump (whose
+    /// prediction is a guess: standing still, or the velocity before a pivot), and a held
+    /// step that is the prediction (nothing peaks within reach) still gets the wide search,
+    /// whose any-rotation answer replaces it when it is stronger and beyond the local yaw
+    /// search (an abrupt pivot; `crates/cli/tests/faults_cli.rs`).
     pub enabled: bool,
     /// The largest acceleration of the vehicle along or across its path, m/s^2 (default
     /// 8: braking hard on dry tarmac).
@@ -53,14 +55,6 @@ pub struct ReachConfig {
     /// one of them). A prediction does not feed the next one, so without a limit a wrong
     /// velocity would be repeated for as long as the scans say otherwise.
     pub max_predicted_scans: u32,
-    /// The reach widens by this many standard deviations of the step the prediction comes
-    /// from (default 0: off), so that after an uncertain step the keyframe match that
-    /// corrects it is not held to the step's error. Measured at 20 vehicles on seven 100 s
-    /// drives (README "Traffic robustness"), drift % with 0 / 1 / 2: 0.84 / 0.84 / 0.84,
-    /// 1.04 / 1.04 / 1.04, 1.25 / 1.25 / 2.54, 0.98 / 1.21 / 1.21, 1.19 / 1.05 / 1.05,
-    /// 6.22 / 8.33 / 5.48, 0.69 / 0.69 / 0.69: it gives up more holds that helped than
-    /// ones that hurt.
-    pub prior_sigmas: f64,
     /// The held estimate is the soft-argmax over the cells within this of the strongest
     /// peak within reach, which none of them exceeds, metres (default 0.75: about twice a
     /// static peak's width at the default smoothing).
@@ -70,13 +64,12 @@ pub struct ReachConfig {
 impl Default for ReachConfig {
     fn default() -> Self {
         Self {
-            enabled: false,
+            enabled: true,
             max_accel_mps2: 8.0,
             margin_m: 0.25,
             max_yaw_accel_dps2: 80.0,
             max_predicted_scans: 8,
             mode_radius_m: 0.75,
-            prior_sigmas: 0.0,
         }
     }
 }
@@ -94,28 +87,19 @@ impl ReachConfig {
                 return Err(OdomError::Config(format!("{name} = {v} must be positive")));
             }
         }
-        if !(self.prior_sigmas.is_finite() && self.prior_sigmas >= 0.0) {
-            return Err(OdomError::Config(format!(
-                "reach.prior_sigmas = {} must be >= 0",
-                self.prior_sigmas
-            )));
-        }
         Ok(())
     }
 
     /// The poses scan k can have in the match's frame when `predicted` is its prediction
-    /// there, `dt_s` the predicted step's time span, seconds, and `prior_std_m` the
-    /// standard deviation of the step the prediction comes from; `None` when off.
-    pub fn window(&self, predicted: &Pose2, dt_s: f64, prior_std_m: f64) -> Option<VolumeWindow> {
+    /// there and `dt_s` the predicted step's time span, seconds; `None` when off.
+    pub fn window(&self, predicted: &Pose2, dt_s: f64) -> Option<VolumeWindow> {
         self.enabled.then(|| VolumeWindow {
             centre: Vector3::new(
                 predicted.translation.x,
                 predicted.translation.y,
                 predicted.rotation.angle(),
             ),
-            radius_m: self.max_accel_mps2 * dt_s * dt_s
-                + self.margin_m
-                + self.prior_sigmas * prior_std_m.max(0.0),
+            radius_m: self.max_accel_mps2 * dt_s * dt_s + self.margin_m,
             radius_rad: (self.max_yaw_accel_dps2 * dt_s * dt_s + 1.0).to_radians(),
         })
     }
@@ -145,7 +129,7 @@ mod tests {
             ..ReachConfig::default()
         };
         let reach = c
-            .window(&Pose2::new(Vector2::new(6.3, 0.2), 0.0), 0.25, 0.0)
+            .window(&Pose2::new(Vector2::new(6.3, 0.2), 0.0), 0.25)
             .unwrap();
         let peak = v
             .peak_within(&reach, c.mode_radius_m)
@@ -167,38 +151,29 @@ mod tests {
         );
         // on the car's flank, 1.5-2.5 m from it: rising towards the car, no peak
         let flank = c
-            .window(&Pose2::new(Vector2::new(0.0, 5.0), 0.0), 0.25, 0.0)
+            .window(&Pose2::new(Vector2::new(0.0, 5.0), 0.0), 0.25)
             .unwrap();
         assert_eq!(v.peak_within(&flank, c.mode_radius_m), None);
     }
 
     #[test]
-    fn reach_grows_with_the_time_step_and_the_prior_uncertainty_and_is_off_when_disabled() {
+    fn reach_grows_with_the_time_step_and_is_off_when_disabled() {
         let c = ReachConfig {
             enabled: true,
             ..ReachConfig::default()
         };
         let p = Pose2::new(Vector2::new(2.25, 0.0), 0.01);
-        let w = c.window(&p, 0.25, 0.0).unwrap();
+        let w = c.window(&p, 0.25).unwrap();
         assert!((w.radius_m - 0.75).abs() < 1e-12, "{}", w.radius_m);
         assert!(w.contains(&Vector3::new(2.8, 0.3, 0.02)));
         // the co-moving lock: 0.37 m read for a predicted 2.25 m
         assert!(!w.contains(&Vector3::new(0.37, 0.0, 0.01)));
-        assert!(c.window(&p, 0.5, 0.0).unwrap().radius_m > 2.0);
-        // after an uncertain step (0.8 m) the reach takes in the correction
-        let c2 = ReachConfig {
-            prior_sigmas: 2.0,
-            ..c
-        };
-        assert!(c2
-            .window(&p, 0.25, 0.8)
-            .unwrap()
-            .contains(&Vector3::new(4.0, 0.0, 0.0)));
+        assert!(c.window(&p, 0.5).unwrap().radius_m > 2.0);
         let off = ReachConfig {
             enabled: false,
             ..c
         };
-        assert!(off.window(&p, 0.25, 0.0).is_none());
+        assert!(off.window(&p, 0.25).is_none());
         assert!(ReachConfig { margin_m: 0.0, ..c }.validate().is_err());
     }
 }

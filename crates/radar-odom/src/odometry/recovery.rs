@@ -134,7 +134,11 @@ impl DenseOdometry {
         // without a motion prior (the first match of a sequence) the local search's small
         // rotation is an assumption: check it once with the wide search
         let unverified = prior.is_none();
-        if !(implausible || weak || disagrees || unverified) {
+        // a match held to the prediction because nothing within reach peaks: traffic moving
+        // with us, or the prediction is wrong because the platform turned beyond the local
+        // yaw search (a pivot); the wide search tells which
+        let predicted = self.predicted_in_reach;
+        if !(implausible || weak || disagrees || unverified || predicted) {
             return Ok((m, FrameHealth::OK));
         }
         let reason = if implausible {
@@ -150,12 +154,18 @@ impl DenseOdometry {
             None => None,
         };
         if let Some(w) = wide {
-            let better =
-                implausible || w.peak_correlation > h.wide_min_peak_gain * m.peak_correlation;
+            // a held match gives way only to a rotation the local search cannot see: beside
+            // traffic the wide search finds the same vehicle's peak as the local one
+            let beyond_local = w.pose.rotation.angle().abs() >= edge;
+            let better = (implausible
+                || w.peak_correlation > h.wide_min_peak_gain * m.peak_correlation)
+                && (!self.held_to_reach || beyond_local);
             // the data decides, not the vehicle model: a platform can pivot (the step then
             // resets the motion prior, as every implausible one does)
             if better {
                 self.restart_reference()?;
+                self.held_to_reach = false;
+                self.predicted_in_reach = false;
                 let sigma_m = w.covariance[(0, 0)].max(w.covariance[(1, 1)]).sqrt();
                 if !self.plausible_speed(&w.pose, dt_us)
                     || sigma_m.is_nan()
@@ -194,7 +204,7 @@ impl DenseOdometry {
             return Ok((predicted, FrameHealth::failed(reason)));
         }
         if !(weak || disagrees) {
-            // only unverified, and the wide search found nothing better
+            // only unverified or held, and the wide search found nothing better
             return Ok((m, FrameHealth::OK));
         }
         Ok((m, FrameHealth::doubtful(reason)))
