@@ -755,7 +755,15 @@ impl DenseOdometry {
             m.pose.rotation.angle(),
         );
         if w.contains(&pose) {
-            return m;
+            // within reach: fused with the prediction only when less certain than it
+            return match prior.and_then(|p| reach.fuse_uncertain(&m.pose, &m.covariance, p)) {
+                Some((pose, covariance)) => MatchResult {
+                    pose,
+                    covariance,
+                    ..m
+                },
+                None => m,
+            };
         }
         let held = self.matcher.estimate_within(&w, reach.mode_radius_m);
         if held.is_none() && self.predicted_streak >= reach.max_predicted_scans {

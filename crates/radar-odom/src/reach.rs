@@ -21,7 +21,7 @@
 //! 4 Hz), plus [`ReachConfig::margin_m`] for the error of the last step the prediction
 //! comes from.
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 use radar_io::Pose2;
 use serde::{Deserialize, Serialize};
 
@@ -59,6 +59,17 @@ pub struct ReachConfig {
     /// peak within reach, which none of them exceeds, metres (default 0.75: about twice a
     /// static peak's width at the default smoothing).
     pub mode_radius_m: f64,
+    /// A match within reach that is less certain than the prediction (a standard deviation
+    /// above `prediction_std_m` in x or y, or above `prediction_std_deg` in yaw) is fused
+    /// with the prediction, taken as a measurement with these standard deviations (metres,
+    /// default 0.3, about the reach over 2.5; 0 turns the fusion off). Such a match is
+    /// smeared between the static world and a vehicle moving with us, which the reach does
+    /// not catch when the pull is partial (0.25 m and 3.4 deg read for 1.15 m and 6.0 deg
+    /// in a junction turn with a queue, 2.4 deg standard deviation: simulated loop 7575 at
+    /// 20 vehicles); a confident match is never touched. README "Traffic robustness".
+    pub prediction_std_m: f64,
+    /// See [`Self::prediction_std_m`], degrees (default 1.5, the yaw reach over 4).
+    pub prediction_std_deg: f64,
 }
 
 impl Default for ReachConfig {
@@ -70,6 +81,8 @@ impl Default for ReachConfig {
             max_yaw_accel_dps2: 80.0,
             max_predicted_scans: 8,
             mode_radius_m: 0.75,
+            prediction_std_m: 0.3,
+            prediction_std_deg: 1.5,
         }
     }
 }
@@ -87,7 +100,57 @@ impl ReachConfig {
                 return Err(OdomError::Config(format!("{name} = {v} must be positive")));
             }
         }
+        for (v, name) in [
+            (self.prediction_std_m, "reach.prediction_std_m"),
+            (self.prediction_std_deg, "reach.prediction_std_deg"),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(OdomError::Config(format!("{name} = {v} must be >= 0")));
+            }
+        }
         Ok(())
+    }
+
+    /// The match `pose` with `covariance` (x, y, yaw in the match's frame), fused with the
+    /// prediction `predicted` when the match is less certain than it
+    /// ([`Self::prediction_std_m`]); `None` when it is not, or the fusion is off.
+    pub fn fuse_uncertain(
+        &self,
+        pose: &Pose2,
+        covariance: &Matrix3<f64>,
+        predicted: &Pose2,
+    ) -> Option<(Pose2, Matrix3<f64>)> {
+        let (sm, sd) = (self.prediction_std_m, self.prediction_std_deg.to_radians());
+        if !self.enabled || sm <= 0.0 || sd <= 0.0 {
+            return None;
+        }
+        let c = covariance;
+        if !(c[(0, 0)] > sm * sm || c[(1, 1)] > sm * sm || c[(2, 2)] > sd * sd) {
+            return None;
+        }
+        // isotropic in x and y, so the same in any frame
+        let q_inv = Matrix3::from_diagonal(&Vector3::new(
+            1.0 / (sm * sm),
+            1.0 / (sm * sm),
+            1.0 / (sd * sd),
+        ));
+        let c_inv = c.try_inverse()?;
+        let fused = (c_inv + q_inv).try_inverse()?;
+        let p = Vector3::new(
+            predicted.translation.x,
+            predicted.translation.y,
+            predicted.rotation.angle(),
+        );
+        // the match's yaw next to the prediction's (no wrap between them)
+        let dyaw = (pose.rotation.angle() - p.z + std::f64::consts::PI)
+            .rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        let z = Vector3::new(pose.translation.x, pose.translation.y, p.z + dyaw);
+        let f = fused * (c_inv * z + q_inv * p);
+        Some((
+            Pose2::new(nalgebra::Vector2::new(f.x, f.y), f.z),
+            0.5 * (fused + fused.transpose()),
+        ))
     }
 
     /// The poses scan k can have in the match's frame when `predicted` is its prediction
@@ -156,6 +219,43 @@ mod tests {
         assert_eq!(v.peak_within(&flank, c.mode_radius_m), None);
     }
 
+    /// A smeared match (0.25 m, 3.4 deg with 2.4 deg and 0.5 m standard deviations) for a
+    /// predicted 0.83 m, 5.4 deg is pulled most of the way to the prediction; a confident
+    /// match is left alone, and so is any match with the fusion off.
+    #[test]
+    fn an_uncertain_match_is_fused_with_the_prediction_and_a_confident_one_is_not() {
+        let c = ReachConfig::default();
+        let predicted = Pose2::new(Vector2::new(0.83, 0.0), 5.44f64.to_radians());
+        let smeared = Pose2::new(Vector2::new(0.25, 0.05), 3.43f64.to_radians());
+        let wide = Matrix3::from_diagonal(&Vector3::new(0.25, 0.04, 2.37f64.to_radians().powi(2)));
+        let (pose, cov) = c
+            .fuse_uncertain(&smeared, &wide, &predicted)
+            .expect("fused");
+        let yaw = pose.rotation.angle().to_degrees();
+        assert!(yaw > 4.5 && yaw < 5.44, "{yaw}");
+        assert!(
+            pose.translation.x > 0.6 && pose.translation.x < 0.83,
+            "{pose:?}"
+        );
+        assert!(cov[(2, 2)] < wide[(2, 2)] && cov[(0, 0)] < wide[(0, 0)]);
+        let sharp = Matrix3::from_diagonal(&Vector3::new(0.01, 0.01, 0.3f64.to_radians().powi(2)));
+        assert!(c.fuse_uncertain(&smeared, &sharp, &predicted).is_none());
+        let off = ReachConfig {
+            prediction_std_m: 0.0,
+            ..c
+        };
+        assert!(off.fuse_uncertain(&smeared, &wide, &predicted).is_none());
+        // across the yaw wrap the fusion stays between the two
+        let a = Pose2::new(Vector2::zeros(), 179f64.to_radians());
+        let b = Pose2::new(Vector2::zeros(), -179f64.to_radians());
+        let (f, _) = c.fuse_uncertain(&a, &wide, &b).unwrap();
+        assert!(
+            f.rotation.angle().abs() > 178f64.to_radians(),
+            "{:?}",
+            f.rotation.angle()
+        );
+    }
+
     #[test]
     fn reach_grows_with_the_time_step_and_is_off_when_disabled() {
         let c = ReachConfig {
@@ -174,6 +274,12 @@ mod tests {
             ..c
         };
         assert!(off.window(&p, 0.25).is_none());
+        assert!(ReachConfig {
+            prediction_std_m: -1.0,
+            ..c
+        }
+        .validate()
+        .is_err());
         assert!(ReachConfig { margin_m: 0.0, ..c }.validate().is_err());
     }
 }
