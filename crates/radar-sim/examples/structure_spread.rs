@@ -117,7 +117,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             header.push_str(&format!(" {:>12}", format!(">={thr} {lo:.0}-{hi:.0}")));
         }
     }
-    println!("{header}  worst(%) bytes(%)");
+    println!("{header}  worst(%) bytes(%)  cells outside +-30 % (of 16)");
     let mut line = format!("{:<14}", "real");
     for t in 0..2 {
         for b in 0..4 {
@@ -147,6 +147,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let sb = ScanStatistics::compute(&s);
             let mut line = format!("{:<14}", format!("{m} {drive}"));
             let mut worst = 0f64;
+            let mut outside = 0;
             for t in 0..2 {
                 for b in 0..4 {
                     line.push_str(&format!(" {:>12}", cell(&ss, t, b)));
@@ -155,6 +156,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         (rs.azimuth_share[t][b], ss.azimuth_share[t][b]),
                     ] {
                         let rel = (x - r) / r;
+                        if rel.abs() > 0.3 {
+                            outside += 1;
+                        }
                         if rel.abs() > worst.abs() {
                             worst = rel;
                         }
@@ -173,7 +177,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 }
             }
             line.push_str(&format!(
-                "  {:>+6.0} {:>+6.0}  ({secs:.1} s)",
+                "  {:>+6.0} {:>+6.0}  out30={outside:>2}  ({secs:.1} s)",
                 100.0 * worst,
                 100.0 * wb
             ));
