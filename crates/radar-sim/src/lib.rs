@@ -159,6 +159,23 @@
 //! exponent of 5 alone: 21, but a raw-byte statistic 21 % off), and the two best there give
 //! 18 and 21 of 96 on seeds 7-8, where v3 as it is gets 18: none is kept. Traffic (4 or 8 vehicles in
 //! range) hides far structure and lowers the far bright bins further (29, 31 cells).
+//!
+//! Tried in session 13 and not kept (a `v4` world model, not merged): the streets closed
+//! and the views down side streets cut together, as the along/across split above asks:
+//! centre-district frontage all terraces (0.95 facades, no open plots; v3 0.85 / 0.03),
+//! fewer and narrower gaps between buildings (0.04 of 2-4 m; v3 0.1 of 3-8 m), corner
+//! buildings up to the side street's kerb, and side streets 40 m long either side of a
+//! junction on gt routes (v3 150 m). Cells outside 30 % (`structure_spread -- v3,v4
+//! tiny:S,loop:S,full:S`, `out30=` per drive): 24 -> 20 of 144 on seeds 1-3, 18 -> 15 of 96
+//! on held-out seeds 7-8, almost all of the gain on the full_seq_1 route (13 -> 5; tiny's
+//! route 6 -> 8), bright bins at 50-100 m still -30 to -54 % on 6 of 15 drives; and the worst
+//! raw-byte statistic -28 % (p90 on tiny's route at seed 3: 21 against the real 29; v3 -19
+//! %): the closed sides also take the weak returns from beyond the first row. Each part
+//! alone was worse than v3 (the closure 31 / 18 cells, the short side streets 26 / 17);
+//! ground and road clutter, background density, obstruction, diffuse exponent, detail gain
+//! and shadowing, kerb poles as line targets, more parked cars and cluttered side streets
+//! on top gave 20-48 of 144 with p90 still -25 to -29 %. Generation speed unchanged (25-26
+//! scans/s both, 4 vehicles, 2 threads).
 
 //! Conventions (DESIGN.md section 2): sensor frame x forward, y right; yaw positive turns x
 //! towards y (a right turn); the scan frame is the sensor pose at the scan mid-time
