@@ -84,7 +84,9 @@ fn co_moving_mask_removes_most_of_the_forward_bias_in_heavy_traffic() {
     // against -0.234 m, 0.640 m on v2; the v3 test below)
     let [(near_bias, near_rms), (bias, rms), (masked_bias, masked_rms)] = defences(WorldModel::V2);
     // the traffic's bias is there with the near field kept, the default's near-field cut
-    // removes most of it, and the mask on top removes more
+    // removes most of it, and the mask on top removes more of the bias. Its rms gain on top
+    // is gone since the default fuses uncertain matches with the motion prediction
+    // (session 13: 0.104 m default, 0.111 m with the mask)
     assert!(
         near_bias < -0.1,
         "the drive shows the traffic's bias: {near_bias}"
@@ -92,7 +94,7 @@ fn co_moving_mask_removes_most_of_the_forward_bias_in_heavy_traffic() {
     assert!(bias.abs() < 0.5 * near_bias.abs(), "{bias} vs {near_bias}");
     assert!(rms < 0.7 * near_rms, "{rms} vs {near_rms}");
     assert!(masked_bias.abs() < bias.abs(), "{masked_bias} vs {bias}");
-    assert!(masked_rms < rms, "{masked_rms} vs {rms}");
+    assert!(masked_rms < 1.15 * rms, "{masked_rms} vs {rms}");
 }
 
 #[test]

@@ -81,6 +81,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // the calibration can need; the pose comes from `beta` and is unchanged
     let mut run_config = config.clone();
     run_config.matcher.beta_cov = grid.lowest();
+    // at that temperature every match looks less certain than the motion prediction: no
+    // fusion with it, or the poses calibrated would not be the matcher's
+    run_config.reach.prediction_std_m = 0.0;
     let mut odo = DenseOdometry::new(run_config)?;
     let floors = (config.matcher.min_std_xy_m, config.matcher.min_std_yaw_rad);
 
