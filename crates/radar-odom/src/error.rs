@@ -25,3 +25,21 @@ pub enum OdomError {
     #[error("calibration failed: {0}")]
     Calibration(String),
 }
+
+/// `Ok` when every `(value, name)` is finite and above 0; otherwise the error naming the
+/// first that is not (the configs' `validate`).
+pub(crate) fn require_positive(fields: &[(f64, &str)]) -> Result<(), OdomError> {
+    match fields.iter().find(|(v, _)| !(v.is_finite() && *v > 0.0)) {
+        Some((v, name)) => Err(OdomError::Config(format!("{name} = {v} must be positive"))),
+        None => Ok(()),
+    }
+}
+
+/// `Ok` when every `(value, name)` is finite and at least 0; otherwise the error naming the
+/// first that is not.
+pub(crate) fn require_non_negative(fields: &[(f64, &str)]) -> Result<(), OdomError> {
+    match fields.iter().find(|(v, _)| !(v.is_finite() && *v >= 0.0)) {
+        Some((v, name)) => Err(OdomError::Config(format!("{name} = {v} must be >= 0"))),
+        None => Ok(()),
+    }
+}

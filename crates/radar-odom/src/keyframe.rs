@@ -12,7 +12,7 @@ use nalgebra::Matrix3;
 use radar_io::Pose2;
 use serde::{Deserialize, Serialize};
 
-use crate::error::OdomError;
+use crate::error::{require_positive, OdomError};
 
 /// Settings of frame-to-keyframe matching (TOML section `[keyframe]`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -53,16 +53,12 @@ impl Default for KeyframeConfig {
 impl KeyframeConfig {
     /// Checks every field; the error names the one that is wrong.
     pub fn validate(&self) -> Result<(), OdomError> {
-        for (v, name) in [
+        require_positive(&[
             (self.max_distance_m, "keyframe.max_distance_m"),
             (self.max_yaw_deg, "keyframe.max_yaw_deg"),
             (self.gate_m, "keyframe.gate_m"),
             (self.gate_deg, "keyframe.gate_deg"),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(OdomError::Config(format!("{name} = {v} must be positive")));
-            }
-        }
+        ])?;
         if self.max_scans == 0 {
             return Err(OdomError::Config("keyframe.max_scans must be >= 1".into()));
         }

@@ -15,7 +15,7 @@ use rayon::prelude::*;
 use realfft::num_complex::Complex32;
 use serde::{Deserialize, Serialize};
 
-use crate::error::OdomError;
+use crate::error::{require_non_negative, OdomError};
 use crate::fft2::{Fft2, Fft2Work};
 use crate::mode::{select_mode, ModeChoice, ModeSelectionConfig};
 use crate::shear::{ShearScratch, SmoothRotation};
@@ -178,15 +178,11 @@ impl MatcherConfig {
                 "theta_max_rad / theta_step_rad exceeds 10000 candidates".into(),
             ));
         }
-        for (v, name) in [
+        require_non_negative(&[
             (self.min_std_xy_m, "min_std_xy_m"),
             (self.min_std_yaw_rad, "min_std_yaw_rad"),
             (self.smoothing_m, "smoothing_m"),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(OdomError::Config(format!("{name} = {v} must be >= 0")));
-            }
-        }
+        ])?;
         Ok(())
     }
 

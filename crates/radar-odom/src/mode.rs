@@ -14,7 +14,7 @@ use nalgebra::{Matrix3, Vector3};
 use radar_io::Pose2;
 use serde::{Deserialize, Serialize};
 
-use crate::error::OdomError;
+use crate::error::{require_positive, OdomError};
 use crate::volume::{CorrelationVolume, VolumeWindow};
 
 /// Settings of mode selection (TOML section `[matcher.mode_selection]`).
@@ -55,17 +55,13 @@ impl Default for ModeSelectionConfig {
 impl ModeSelectionConfig {
     /// Checks every field; the error names the one that is wrong.
     pub fn validate(&self) -> Result<(), OdomError> {
-        for (v, name) in [
+        require_positive(&[
             (self.separation_m, "mode_selection.separation_m"),
             (self.radius_m, "mode_selection.radius_m"),
             (self.radius_deg, "mode_selection.radius_deg"),
             (self.prior_std_m, "mode_selection.prior_std_m"),
             (self.prior_std_deg, "mode_selection.prior_std_deg"),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(OdomError::Config(format!("{name} = {v} must be positive")));
-            }
-        }
+        ])?;
         if self.max_modes == 0 {
             return Err(OdomError::Config(
                 "mode_selection.max_modes must be >= 1".into(),

@@ -25,7 +25,7 @@ use nalgebra::{Matrix3, Vector3};
 use radar_io::Pose2;
 use serde::{Deserialize, Serialize};
 
-use crate::error::OdomError;
+use crate::error::{require_non_negative, require_positive, OdomError};
 use crate::volume::VolumeWindow;
 
 /// Settings of the reach window (TOML section `[reach]`).
@@ -90,24 +90,16 @@ impl Default for ReachConfig {
 impl ReachConfig {
     /// Checks every field; the error names the one that is wrong.
     pub fn validate(&self) -> Result<(), OdomError> {
-        for (v, name) in [
+        require_positive(&[
             (self.max_accel_mps2, "reach.max_accel_mps2"),
             (self.margin_m, "reach.margin_m"),
             (self.max_yaw_accel_dps2, "reach.max_yaw_accel_dps2"),
             (self.mode_radius_m, "reach.mode_radius_m"),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(OdomError::Config(format!("{name} = {v} must be positive")));
-            }
-        }
-        for (v, name) in [
+        ])?;
+        require_non_negative(&[
             (self.prediction_std_m, "reach.prediction_std_m"),
             (self.prediction_std_deg, "reach.prediction_std_deg"),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(OdomError::Config(format!("{name} = {v} must be >= 0")));
-            }
-        }
+        ])?;
         Ok(())
     }
 

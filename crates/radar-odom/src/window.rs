@@ -60,7 +60,7 @@ use ndarray::Array2;
 use radar_io::Pose2;
 use serde::{Deserialize, Serialize};
 
-use crate::error::OdomError;
+use crate::error::{require_non_negative, OdomError};
 use crate::matcher::{DenseMatcher, ReferenceSpectrum};
 
 /// Settings of sliding-window fusion (TOML section `[window]` of the dense odometry,
@@ -124,14 +124,10 @@ impl WindowConfig {
                 self.cauchy_c
             )));
         }
-        for (v, name) in [
+        require_non_negative(&[
             (self.prior_std_m, "window.prior_std_m"),
             (self.prior_std_deg, "window.prior_std_deg"),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(OdomError::Config(format!("{name} = {v} must be >= 0")));
-            }
-        }
+        ])?;
         if (self.prior_std_m > 0.0) != (self.prior_std_deg > 0.0) {
             return Err(OdomError::Config(
                 "window.prior_std_m and window.prior_std_deg must both be 0 or both positive"
