@@ -33,6 +33,8 @@ def main(argv=None) -> int:
         p.add_argument("--clip-grad-norm", type=float, default=d["clip"],
                        help="clip gradients to this global norm before Adam (0: off; masks: 1, keypoints: 0)")
         p.add_argument("--seed", type=int, default=0)
+        p.add_argument("--keep-best", action="store_true",
+                       help="export the parameters of the lowest validation loss (checked every --val-every steps), not the last")
         p.add_argument("--max-gap", type=int, default=d["max_gap"], help="pairs (k-s, k) for s = 1..max-gap")
         p.add_argument("--checkpoint-every", type=int, default=25)
         p.add_argument("--val-every", type=int, default=50)
@@ -44,6 +46,8 @@ def main(argv=None) -> int:
     k.add_argument("--descriptor-dim", type=int, default=16, help="D, the descriptor length")
     k.add_argument("--alpha", type=float, default=10.0, help="loss |t - t_gt| + alpha |R R_gt^T - I|")
     k.add_argument("--temperature", type=float, default=0.01, help="descriptor softmax temperature")
+    k.add_argument("--no-scores", action="store_true",
+                   help="ablate the score head: every keypoint weighs 1 (UtR's without-scores ablation)")
     k.add_argument("--rotate-deg", type=float, default=180.0, help="rotation augmentation of the later scan, +-deg (0: none)")
     m.add_argument("--dual", action="store_true", help="dual input: the pair (earlier, later) together")
     m.add_argument("--supervision", choices=["pose", "labels"], default="pose",
@@ -103,11 +107,13 @@ def main(argv=None) -> int:
             batch=args.batch,
             lr=args.lr,
             clip_grad_norm=args.clip_grad_norm,
+            keep_best=args.keep_best,
             seed=args.seed,
             max_gap=args.max_gap,
             alpha=args.alpha,
             temperature=args.temperature,
             rotate_deg=args.rotate_deg,
+            scores=not args.no_scores,
             input_gain=args.input_gain,
             checkpoint_every=args.checkpoint_every,
             val_every=args.val_every,
@@ -132,6 +138,7 @@ def main(argv=None) -> int:
             batch=args.batch,
             lr=args.lr,
             clip_grad_norm=args.clip_grad_norm,
+            keep_best=args.keep_best,
             seed=args.seed,
             max_gap=args.max_gap,
             checkpoint_every=args.checkpoint_every,

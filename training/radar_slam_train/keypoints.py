@@ -64,6 +64,7 @@ class KeypointTrainConfig:
     # U-Net: its mask goes spatially constant (= raw power) and never recovers (keypoints:
     # off by default, the shipped keypoint model was trained without it)
     clip_grad_norm: float = 0.0
+    keep_best: bool = False  # export the parameters of the lowest validation loss, not the last
     seed: int = 0
     input_gain: float = 1.0  # first-layer weight scale at initialisation (unet.init_params)
     alpha: float = 10.0  # loss |t - t_gt| + alpha |R R_gt^T - I|
@@ -72,6 +73,9 @@ class KeypointTrainConfig:
     prior_std_m: float = 0.5
     prior_std_deg: float = 1.0
     rotate_deg: float = 180.0  # rotation augmentation of the later scan: uniform in +-rotate_deg
+    # False: the score head is ablated (UtR's "without scores"): every keypoint weighs 1 in
+    # matching and SVD, and the exported `scores` output is that constant
+    scores: bool = True
     checkpoint_every: int = 25
     val_every: int = 50
     trained_on: str = ""
@@ -87,11 +91,26 @@ def init_params(cfg: KeypointTrainConfig):
     )
 
 
+# the score logit of an ablated score head: sigmoid(20) = 1 - 2e-9, i.e. weight 1
+ABLATED_SCORE_LOGIT = 20.0
+
+
 def heads(params, x, levels: int):
     """x [N, 1, W, W] -> (locations [N, W, W], scores [N, W, W], descriptors [N, D, W, W]),
     the three ONNX outputs (logits, logits, raw)."""
     z = unet.logits(params, x, levels)
     return z[:, 0], z[:, 1], z[:, 2:]
+
+
+def without_scores(params):
+    """The same network with its score channel (head channel 1) constant at
+    :data:`ABLATED_SCORE_LOGIT`: what a model trained with `scores = False` exports, so the
+    Rust front end weighs every keypoint as training did."""
+    head = params["head"]
+    return {
+        **params,
+        "head": {"w": head["w"].at[1].set(0.0), "b": head["b"].at[1].set(ABLATED_SCORE_LOGIT)},
+    }
 
 
 def cell_keypoints(loc, cell: int):
@@ -235,6 +254,8 @@ def make_loss(cfg: KeypointTrainConfig):
     def objective(params, e, l_, poses, prior_f, poses_inv, prior_r):
         """e, l_ [B, W, W]; poses [B, 3] = T_{e,l}; their inverses; priors of both."""
         n = e.shape[0]
+        if not cfg.scores:
+            params = without_scores(params)
         loc, sc, desc = heads(params, jnp.concatenate([e, l_])[:, None], levels)
         frames = jax.vmap(lambda a, b, c: frame(a, b, c, cfg.cell_px))(loc, sc, desc)
         fe = jax.tree_util.tree_map(lambda t: t[:n], frames)
@@ -312,6 +333,7 @@ def metadata(cfg: KeypointTrainConfig, trained_on: str, extra: dict | None = Non
         "alpha": repr(float(cfg.alpha)),
         "temperature": repr(float(cfg.temperature)),
         "rotate_deg": repr(float(cfg.rotate_deg)),
+        "scores": "learned" if cfg.scores else "ablated",
     }
     meta.update(extra or {})
     return meta
@@ -336,6 +358,8 @@ def train_keypoints(cfg: KeypointTrainConfig, out: str, checkpoint: str | None =
                 "val_loss_prior": "" if history["val_raw"] is None else f"{history['val_raw']:.6g}",
             },
         )
+        if not cfg.scores:
+            params = without_scores(params)
         return export.keypoint_model(params, cfg.channels, cfg.width_px, cfg.descriptor_dim, meta)
 
     task = Task(

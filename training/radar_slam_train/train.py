@@ -51,6 +51,7 @@ class MaskTrainConfig:
     # the wrong peak otherwise gives a step large enough to kill every ReLU of a small
     # U-Net: its mask goes spatially constant (= raw power) and never recovers
     clip_grad_norm: float = 1.0
+    keep_best: bool = False  # export the parameters of the lowest validation loss, not the last
     seed: int = 0
     yaw_weight: float = 1.0  # loss: dx^2 + dy^2 [m^2] + yaw_weight dyaw^2 [deg^2]
     prior_std_m: float = 0.5
@@ -168,7 +169,7 @@ def _unflatten(template, arrays, prefix):
     return jax.tree_util.tree_unflatten(treedef, [jnp.asarray(arrays[f"{prefix}{i}"]) for i in range(n)])
 
 
-def save_checkpoint(path, params, opt_state, step, cfg, history):
+def save_checkpoint(path, params, opt_state, step, cfg, history, best_params=None):
     tmp = path + ".tmp.npz"
     np.savez(
         tmp,
@@ -177,6 +178,7 @@ def save_checkpoint(path, params, opt_state, step, cfg, history):
         history=np.array(json.dumps(history)),
         **_flatten(params, "p"),
         **_flatten(opt_state, "o"),
+        **({} if best_params is None else _flatten(best_params, "b")),
     )
     os.replace(tmp, path)
 
@@ -241,7 +243,8 @@ def fit(task: Task, cfg, train_pairs, val_pairs, out: str, checkpoint: str | Non
         opt = optax.chain(optax.clip_by_global_norm(cfg.clip_grad_norm), opt)
     opt_state = opt.init(params)
     start = 0
-    history = {"train": [], "val": [], "val_raw": None, "seconds": 0.0}
+    history = {"train": [], "val": [], "val_raw": None, "seconds": 0.0, "best": None}
+    best_params = None  # with cfg.keep_best: the parameters of history["best"] = [step, val]
     if resume and os.path.isfile(checkpoint):
         ck = np.load(checkpoint)
         saved = json.loads(str(ck["config"]))
@@ -251,6 +254,8 @@ def fit(task: Task, cfg, train_pairs, val_pairs, out: str, checkpoint: str | Non
         opt_state = _unflatten(opt_state, ck, "o")
         start = int(ck["step"])
         history = json.loads(str(ck["history"]))
+        if history.get("best") is not None:
+            best_params = _unflatten(params, ck, "b")
 
     @jax.jit
     def step_fn(params, opt_state, *batch):
@@ -293,11 +298,18 @@ def fit(task: Task, cfg, train_pairs, val_pairs, out: str, checkpoint: str | Non
             if v is not None:
                 history["val"].append([done, v])
                 prog.log(f"step {done}: validation pose loss {v:.4f}{base}")
+                if cfg.keep_best and (history.get("best") is None or v < history["best"][1]):
+                    history["best"] = [done, v]
+                    best_params = params
         if done % cfg.checkpoint_every == 0 or done == cfg.steps:
             history["seconds"] = seconds0 + time.time() - t0
-            save_checkpoint(checkpoint, params, opt_state, done, cfg, history)
+            save_checkpoint(checkpoint, params, opt_state, done, cfg, history, best_params)
     history["seconds"] = seconds0 + time.time() - t0
     final_val = history["val"][-1][1] if history["val"] else None
+    if cfg.keep_best and best_params is not None:
+        params = best_params
+        final_val = history["best"][1]
+        prog.log(f"keeping step {history['best'][0]}'s parameters (lowest validation loss {final_val:.4f})")
     model = task.export(jax.device_get(params), history, final_val)
     export.save(model, out)
     prog.log(f"wrote {out} ({os.path.getsize(out)} bytes) after {history['seconds']:.0f} s of training")

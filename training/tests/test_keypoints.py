@@ -119,6 +119,30 @@ def test_keypoint_export_matches_jax():
     assert model.opset_import[0].version >= 17
 
 
+def test_score_ablation_weighs_every_keypoint_alike_in_training_and_export(tiny):
+    cfg = K.KeypointTrainConfig(data=[tiny], **SMALL, scores=False)
+    d = Dataset(tiny)
+    batch = K.make_batch(PolarCache([d], cfg.resolution_m, cfg.width_px), d.pairs(2)[:4], cfg, [0, 0], rotate=True)
+    objective, _ = K.make_loss(cfg)
+    params = K.init_params(cfg)
+    loss, g = jax.value_and_grad(objective)(params, *batch)
+    # the score channel gets no gradient, the locations and descriptors do
+    assert np.isfinite(float(loss))
+    assert float(jnp.abs(g["head"]["w"][1]).max()) == 0.0 and float(jnp.abs(g["head"]["b"][1])) == 0.0
+    assert float(jnp.abs(g["head"]["w"][0]).max()) > 0 and float(jnp.abs(g["head"]["w"][2:]).max()) > 0
+    # with learned scores the same batch's loss differs (the scores weigh the SVD)
+    learned, _ = K.make_loss(K.KeypointTrainConfig(data=[tiny], **SMALL))
+    assert abs(float(learned(params, *batch)) - float(loss)) > 1e-6
+    # the export carries the constant score, so the Rust front end weighs keypoints alike too
+    x = np.random.default_rng(5).random((1, 1, 64, 64), dtype=np.float32)
+    model = export.keypoint_model(jax.device_get(K.without_scores(params)), cfg.channels, 64, cfg.descriptor_dim, K.metadata(cfg, "test"))
+    loc, sc, desc = export.run_onnx_outputs(model, x, ["locations", "scores", "descriptors"])
+    assert np.abs(sc - K.ABLATED_SCORE_LOGIT).max() <= 1e-5
+    ours = K.heads(params, x, len(cfg.channels))
+    assert np.abs(loc[:, 0] - np.asarray(ours[0])).max() <= 1e-5 and np.abs(desc - np.asarray(ours[2])).max() <= 1e-5
+    assert {p.key: p.value for p in model.metadata_props}["scores"] == "ablated"
+
+
 def test_keypoints_cli_trains_checkpoints_and_resumes_after_a_kill(tiny, tmp_path):
     args = ["--data", tiny, "--resolution", "2.0", "--width", "32", "--channels", "4,8", "--cell", "8",
             "--descriptor-dim", "4", "--steps", "5", "--checkpoint-every", "1", "--val-every", "5", "--seed", "12"]

@@ -104,3 +104,41 @@ def test_cli_trains_checkpoints_and_resumes_after_a_kill(tiny, tmp_path):
     assert meta["width_px"] == "63" and float(meta["resolution_m"]) == 1.6
     assert meta["representation"] == "cartesian" and "tiny" in meta["trained_on"]
     assert float(meta["val_loss"]) > 0
+
+
+def test_keep_best_exports_the_lowest_validation_loss_and_survives_a_resume(tmp_path, monkeypatch):
+    """Adam at a large step on (w - 1)^2 overshoots and oscillates: the last parameters are
+    not the best validated ones. With keep_best the export is the best, also when the run is
+    resumed from a checkpoint partway (the best so far travels in the checkpoint)."""
+    from radar_slam_train import train as T
+
+    exported = []
+    def save(model, path):
+        exported.append(model)
+        open(path, "wb").close()
+
+    monkeypatch.setattr(T.export, "save", save)
+    loss = lambda p, target: (p["layer"]["w"] - target[0]) ** 2  # noqa: E731
+    task = lambda: T.Task(  # noqa: E731
+        describe="a scalar",
+        params={"layer": {"w": jax.numpy.zeros(())}},
+        objective=loss,
+        batch=lambda pairs, step: (np.ones(1, np.float32),),
+        val_batch=lambda chunk, i: (np.ones(1, np.float32),),
+        val_loss=loss,
+        export=lambda params, history, final: (float(params["layer"]["w"]), final, history),
+        baseline=None,
+    )
+    cfg = MaskTrainConfig(steps=12, lr=0.7, clip_grad_norm=0.0, val_every=1, checkpoint_every=1, keep_best=True, batch=1)
+    T.fit(task(), cfg, [0, 1], [0], str(tmp_path / "a.onnx"))
+    w, final, history = exported[-1]
+    vals = [v for _, v in history["val"]]
+    assert final == min(vals) and vals[-1] > 1.5 * min(vals), vals
+    assert abs((w - 1.0) ** 2 - final) < 1e-6
+    # the same run in two parts: 5 steps, then resumed to 12
+    T.fit(task(), dataclasses.replace(cfg, steps=5), [0, 1], [0], str(tmp_path / "b.onnx"))
+    T.fit(task(), cfg, [0, 1], [0], str(tmp_path / "b.onnx"))
+    assert exported[-1][:2] == (w, final)
+    # without keep_best the last parameters are exported
+    T.fit(task(), dataclasses.replace(cfg, keep_best=False), [0, 1], [0], str(tmp_path / "c.onnx"))
+    assert exported[-1][1] == vals[-1]
