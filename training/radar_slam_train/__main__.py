@@ -33,6 +33,8 @@ def main(argv=None) -> int:
         p.add_argument("--clip-grad-norm", type=float, default=d["clip"],
                        help="clip gradients to this global norm before Adam (0: off; masks: 1, keypoints: 0)")
         p.add_argument("--seed", type=int, default=0)
+        p.add_argument("--lr-schedule", choices=["constant", "cosine"], default="constant",
+                       help="cosine: lr decays to 0 over --steps (resuming with other --steps changes the schedule)")
         p.add_argument("--keep-best", action="store_true",
                        help="export the parameters of the lowest validation loss (checked every --val-every steps), not the last")
         p.add_argument("--max-gap", type=int, default=d["max_gap"], help="pairs (k-s, k) for s = 1..max-gap")
@@ -108,6 +110,7 @@ def main(argv=None) -> int:
             lr=args.lr,
             clip_grad_norm=args.clip_grad_norm,
             keep_best=args.keep_best,
+            lr_schedule=args.lr_schedule,
             seed=args.seed,
             max_gap=args.max_gap,
             alpha=args.alpha,
@@ -139,6 +142,7 @@ def main(argv=None) -> int:
             lr=args.lr,
             clip_grad_norm=args.clip_grad_norm,
             keep_best=args.keep_best,
+            lr_schedule=args.lr_schedule,
             seed=args.seed,
             max_gap=args.max_gap,
             checkpoint_every=args.checkpoint_every,

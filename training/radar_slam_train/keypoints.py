@@ -65,6 +65,7 @@ class KeypointTrainConfig:
     # off by default, the shipped keypoint model was trained without it)
     clip_grad_norm: float = 0.0
     keep_best: bool = False  # export the parameters of the lowest validation loss, not the last
+    lr_schedule: str = "constant"  # constant | cosine (decays lr to 0 over `steps`)
     seed: int = 0
     input_gain: float = 1.0  # first-layer weight scale at initialisation (unet.init_params)
     alpha: float = 10.0  # loss |t - t_gt| + alpha |R R_gt^T - I|

@@ -52,6 +52,7 @@ class MaskTrainConfig:
     # U-Net: its mask goes spatially constant (= raw power) and never recovers
     clip_grad_norm: float = 1.0
     keep_best: bool = False  # export the parameters of the lowest validation loss, not the last
+    lr_schedule: str = "constant"  # constant | cosine (decays lr to 0 over `steps`)
     seed: int = 0
     yaw_weight: float = 1.0  # loss: dx^2 + dy^2 [m^2] + yaw_weight dyaw^2 [deg^2]
     prior_std_m: float = 0.5
@@ -185,7 +186,8 @@ def save_checkpoint(path, params, opt_state, step, cfg, history, best_params=Non
 
 def _comparable(d):
     d = dict(d)
-    d.pop("steps", None)
+    if d.get("lr_schedule", "constant") == "constant":
+        d.pop("steps", None)  # a constant-lr run may be resumed to go on longer
     d.pop("cache_dir", None)
     d.pop("trained_on", None)
     return json.loads(json.dumps(d))  # tuples and lists alike
@@ -238,7 +240,9 @@ def fit(task: Task, cfg, train_pairs, val_pairs, out: str, checkpoint: str | Non
     run's), and exports `out` (ONNX). Returns (history, params)."""
     checkpoint = checkpoint or out + ".ckpt.npz"
     params = task.params
-    opt = optax.adam(cfg.lr)
+    if cfg.lr_schedule not in ("constant", "cosine"):
+        raise ValueError(f"lr schedule {cfg.lr_schedule!r}: expected constant or cosine")
+    opt = optax.adam(optax.cosine_decay_schedule(cfg.lr, cfg.steps) if cfg.lr_schedule == "cosine" else cfg.lr)
     if cfg.clip_grad_norm > 0:
         opt = optax.chain(optax.clip_by_global_norm(cfg.clip_grad_norm), opt)
     opt_state = opt.init(params)

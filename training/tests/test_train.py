@@ -106,7 +106,7 @@ def test_cli_trains_checkpoints_and_resumes_after_a_kill(tiny, tmp_path):
     assert float(meta["val_loss"]) > 0
 
 
-def test_keep_best_exports_the_lowest_validation_loss_and_survives_a_resume(tmp_path, monkeypatch):
+def test_keep_best_exports_the_lowest_validation_loss_and_a_cosine_schedule_damps_the_end(tmp_path, monkeypatch):
     """Adam at a large step on (w - 1)^2 overshoots and oscillates: the last parameters are
     not the best validated ones. With keep_best the export is the best, also when the run is
     resumed from a checkpoint partway (the best so far travels in the checkpoint)."""
@@ -142,3 +142,6 @@ def test_keep_best_exports_the_lowest_validation_loss_and_survives_a_resume(tmp_
     # without keep_best the last parameters are exported
     T.fit(task(), dataclasses.replace(cfg, keep_best=False), [0, 1], [0], str(tmp_path / "c.onnx"))
     assert exported[-1][1] == vals[-1]
+    # a cosine schedule damps the oscillation: the last parameters end nearer the minimum
+    T.fit(task(), dataclasses.replace(cfg, keep_best=False, lr_schedule="cosine"), [0, 1], [0], str(tmp_path / "d.onnx"))
+    assert exported[-1][1] < 0.1 * vals[-1], (exported[-1][1], vals[-1])
