@@ -237,7 +237,8 @@ def fit(task: Task, cfg, train_pairs, val_pairs, out: str, checkpoint: str | Non
     """Trains `task` with `cfg`'s seed, steps, batch, lr, val_every and checkpoint_every;
     checkpoints to `checkpoint` (default `<out>.ckpt.npz`), resumes from it when present
     (same settings required: the same batches follow, so the result equals an uninterrupted
-    run's), and exports `out` (ONNX). Returns (history, params)."""
+    run's), and exports `out` (ONNX): the last parameters, or with `cfg.keep_best` those of
+    the lowest validation loss (kept in the checkpoint too). Returns (history, params)."""
     checkpoint = checkpoint or out + ".ckpt.npz"
     params = task.params
     if cfg.lr_schedule not in ("constant", "cosine"):

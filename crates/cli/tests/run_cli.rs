@@ -190,6 +190,17 @@ fn the_printed_default_configuration_checks_and_is_commented() {
     let text = String::from_utf8(o.stdout).unwrap();
     assert!(text.contains("[keyframes]") && text.contains("[output]"));
     assert!(text.contains("# New keyframe once the path"));
+    // every model shipped in models/ is named where its option is documented
+    let models = radar_io::test_data::workspace_root().join("models");
+    for entry in std::fs::read_dir(&models).unwrap() {
+        let name = entry.unwrap().file_name().into_string().unwrap();
+        if name.ends_with(".onnx") {
+            assert!(
+                text.contains(&format!("models/{name}")),
+                "models/{name} is shipped but not listed by config --print-default"
+            );
+        }
+    }
     let tmp = tempfile::tempdir().unwrap();
     let path = tmp.path().join("default.toml");
     std::fs::write(&path, &text).unwrap();
