@@ -107,11 +107,8 @@ def without_scores(params):
     """The same network with its score channel (head channel 1) constant at
     :data:`ABLATED_SCORE_LOGIT`: what a model trained with `scores = False` exports, so the
     Rust front end weighs every keypoint as training did."""
-    head = params["head"]
-    return {
-        **params,
-        "head": {"w": head["w"].at[1].set(0.0), "b": head["b"].at[1].set(ABLATED_SCORE_LOGIT)},
-    }
+    w, b = jnp.asarray(params["head"]["w"]), jnp.asarray(params["head"]["b"])  # numpy or traced
+    return {**params, "head": {"w": w.at[1].set(0.0), "b": b.at[1].set(ABLATED_SCORE_LOGIT)}}
 
 
 def cell_keypoints(loc, cell: int):
@@ -360,7 +357,7 @@ def train_keypoints(cfg: KeypointTrainConfig, out: str, checkpoint: str | None =
             },
         )
         if not cfg.scores:
-            params = without_scores(params)
+            params = jax.device_get(without_scores(params))
         return export.keypoint_model(params, cfg.channels, cfg.width_px, cfg.descriptor_dim, meta)
 
     task = Task(

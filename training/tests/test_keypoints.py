@@ -135,7 +135,7 @@ def test_score_ablation_weighs_every_keypoint_alike_in_training_and_export(tiny)
     assert abs(float(learned(params, *batch)) - float(loss)) > 1e-6
     # the export carries the constant score, so the Rust front end weighs keypoints alike too
     x = np.random.default_rng(5).random((1, 1, 64, 64), dtype=np.float32)
-    model = export.keypoint_model(jax.device_get(K.without_scores(params)), cfg.channels, 64, cfg.descriptor_dim, K.metadata(cfg, "test"))
+    model = export.keypoint_model(jax.device_get(K.without_scores(jax.device_get(params))), cfg.channels, 64, cfg.descriptor_dim, K.metadata(cfg, "test"))
     loc, sc, desc = export.run_onnx_outputs(model, x, ["locations", "scores", "descriptors"])
     assert np.abs(sc - K.ABLATED_SCORE_LOGIT).max() <= 1e-5
     ours = K.heads(params, x, len(cfg.channels))
