@@ -50,6 +50,8 @@ def main(argv=None) -> int:
     k.add_argument("--temperature", type=float, default=0.01, help="descriptor softmax temperature")
     k.add_argument("--no-scores", action="store_true",
                    help="ablate the score head: every keypoint weighs 1 (UtR's without-scores ablation)")
+    k.add_argument("--place-weight", type=float, default=0.0,
+                   help="add this times a place loss (InfoNCE over the batch on the max-pooled embeddings; 0: off)")
     k.add_argument("--rotate-deg", type=float, default=180.0, help="rotation augmentation of the later scan, +-deg (0: none)")
     m.add_argument("--dual", action="store_true", help="dual input: the pair (earlier, later) together")
     m.add_argument("--supervision", choices=["pose", "labels"], default="pose",
@@ -117,6 +119,7 @@ def main(argv=None) -> int:
             temperature=args.temperature,
             rotate_deg=args.rotate_deg,
             scores=not args.no_scores,
+            place_weight=args.place_weight,
             input_gain=args.input_gain,
             checkpoint_every=args.checkpoint_every,
             val_every=args.val_every,

@@ -77,6 +77,10 @@ class KeypointTrainConfig:
     # False: the score head is ablated (UtR's "without scores"): every keypoint weighs 1 in
     # matching and SVD, and the exported `scores` output is that constant
     scores: bool = True
+    # weight of the place loss (0: off, UtR's pose loss alone): InfoNCE over the batch on the
+    # max-pooled embeddings, each pair's two scans the positive, the other pairs' the negatives
+    place_weight: float = 0.0
+    place_temperature: float = 0.1
     checkpoint_every: int = 25
     val_every: int = 50
     trained_on: str = ""
@@ -246,6 +250,19 @@ def register(src_frame, dst_frame, prior, cfg: KeypointTrainConfig):
     return weighted_kabsch(src, dst, wts)
 
 
+def place_loss(dense_e, dense_l, temperature: float):
+    """InfoNCE of the place embeddings (:func:`embedding`) of a batch of pairs: scan i of the
+    earlier images should be most similar to scan i of the later ones (the same place), both
+    ways. dense_* [B, D, W, W] -> scalar (ln B when the embeddings cannot tell pairs apart)."""
+    ze = jax.vmap(embedding)(dense_e)
+    zl = jax.vmap(embedding)(dense_l)
+    logits = ze @ zl.T / temperature
+    idx = jnp.arange(logits.shape[0])
+    fwd = -jnp.mean(jax.nn.log_softmax(logits, axis=1)[idx, idx])
+    rev = -jnp.mean(jax.nn.log_softmax(logits, axis=0)[idx, idx])
+    return 0.5 * (fwd + rev)
+
+
 def make_loss(cfg: KeypointTrainConfig):
     levels = len(cfg.channels)
 
@@ -264,7 +281,10 @@ def make_loss(cfg: KeypointTrainConfig):
             rev = pose_error(register(fe, fl, pr, cfg), pinv, cfg.alpha)
             return 0.5 * (fwd + rev)
 
-        return jnp.mean(jax.vmap(one)(fe, fl, poses, prior_f, poses_inv, prior_r))
+        loss = jnp.mean(jax.vmap(one)(fe, fl, poses, prior_f, poses_inv, prior_r))
+        if cfg.place_weight > 0:
+            loss = loss + cfg.place_weight * place_loss(fe[0], fl[0], cfg.place_temperature)
+        return loss
 
     def prior_loss(e, l_, poses, prior_f, poses_inv, prior_r):
         """The same loss of the priors themselves (what matching starts from)."""
@@ -332,6 +352,7 @@ def metadata(cfg: KeypointTrainConfig, trained_on: str, extra: dict | None = Non
         "temperature": repr(float(cfg.temperature)),
         "rotate_deg": repr(float(cfg.rotate_deg)),
         "scores": "learned" if cfg.scores else "ablated",
+        "place_weight": repr(float(cfg.place_weight)),
     }
     meta.update(extra or {})
     return meta

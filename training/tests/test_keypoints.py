@@ -143,6 +143,27 @@ def test_score_ablation_weighs_every_keypoint_alike_in_training_and_export(tiny)
     assert {p.key: p.value for p in model.metadata_props}["scores"] == "ablated"
 
 
+def test_place_loss_is_infonce_of_the_embeddings_and_adds_to_the_pose_loss(tiny):
+    d = Dataset(tiny)
+    cfg = K.KeypointTrainConfig(data=[tiny], **SMALL, place_weight=0.5)
+    batch = K.make_batch(PolarCache([d], cfg.resolution_m, cfg.width_px), d.pairs(2)[:4], cfg, [0, 0], rotate=True)
+    params = K.init_params(cfg)
+    with_place, _ = K.make_loss(cfg)
+    pose_only, _ = K.make_loss(K.KeypointTrainConfig(data=[tiny], **SMALL))
+    # the same term computed from the ONNX-side post-processing (numpy)
+    model = export.keypoint_model(jax.device_get(params), cfg.channels, 64, cfg.descriptor_dim, K.metadata(cfg, "test"))
+    embs = []
+    for images in (batch[0], batch[1]):
+        out = export.run_onnx_outputs(model, images[:, None].astype(np.float32), ["locations", "scores", "descriptors"])
+        embs.append(np.stack([K.postprocess_numpy(out[0][i, 0], out[1][i, 0], out[2][i], cfg.cell_px)[3] for i in range(4)]))
+    logits = embs[0] @ embs[1].T / cfg.place_temperature
+    lse = lambda z, ax: np.log(np.exp(z - z.max(ax, keepdims=True)).sum(ax)) + z.max(ax)  # noqa: E731
+    want = 0.5 * (np.mean(lse(logits, 1) - np.diag(logits)) + np.mean(lse(logits, 0) - np.diag(logits)))
+    got = float(with_place(params, *batch)) - float(pose_only(params, *batch))
+    assert abs(got - 0.5 * want) < 1e-3 * max(1.0, want), (got, want)
+    assert 0 < want < 2 * math.log(4) + 1
+
+
 def test_keypoints_cli_trains_checkpoints_and_resumes_after_a_kill(tiny, tmp_path):
     args = ["--data", tiny, "--resolution", "2.0", "--width", "32", "--channels", "4,8", "--cell", "8",
             "--descriptor-dim", "4", "--steps", "5", "--checkpoint-every", "1", "--val-every", "5", "--seed", "12"]
