@@ -62,7 +62,7 @@ class KeypointTrainConfig:
     # gradients scaled to at most this global norm before Adam (0: off); a pair matched at
     # the wrong peak otherwise gives a step large enough to kill every ReLU of a small
     # U-Net: its mask goes spatially constant (= raw power) and never recovers (keypoints:
-    # off by default, the shipped keypoint model was trained without it)
+    # off by default; the shipped keypoint model was trained with 1.0, see its card)
     clip_grad_norm: float = 0.0
     keep_best: bool = False  # export the parameters of the lowest validation loss, not the last
     lr_schedule: str = "constant"  # constant | cosine (decays lr to 0 over `steps`)
